@@ -1,0 +1,86 @@
+"""The human side of paper 1 as one diagram: sEMG -> envelope -> activation -> muscles -> impedance.
+
+Li et al. 2017 Fig. 1: processed sEMG u_i -> activations a_i (1) -> muscle-tendon forces (2)-(8),
+fed by the joint angles -> net torque, STI, stiffness and viscosity of each joint (9)-(12).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from exo_drake.impedance import JointImpedance, JointImpedanceParams
+from exo_drake.muscle import HillMuscles, MuscleSetParams
+from exo_drake.params import check_positive, check_range
+from exo_drake.semg import (ActivationParams, MuscleActivation, SemgFilterParams, SemgProcessing,
+                            SyntheticSemgParams, cocontraction_profile, estimate_mvc,
+                            semg_playback_source, synthetic_semg)
+
+
+@dataclasses.dataclass(frozen=True)
+class HumanArmParams:
+    """Everything on the human side: recording, processing, activation, muscles, impedance.
+
+    ``tight_s``, ``relaxed_level``, ``tight_level``: the co-contraction profile of Section II-E.
+    ``mvc_error``: relative error of the MVC normaliser per channel (0 = exact calibration).
+    """
+
+    fs: float = 1024.0
+    seed: int = 0
+    tight_s: tuple[float, float] = (5.0, 13.0)
+    relaxed_level: float = 0.08
+    tight_level: float = 0.5
+    mvc_error: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    synthetic: SyntheticSemgParams = SyntheticSemgParams()
+    filters: SemgFilterParams = SemgFilterParams()
+    activation: ActivationParams = ActivationParams()
+    muscles: MuscleSetParams = MuscleSetParams()
+    impedance: JointImpedanceParams = JointImpedanceParams()
+
+    def __post_init__(self):
+        check_positive("fs", self.fs)
+        check_range("relaxed_level", self.relaxed_level, 0.0, 1.0)
+        check_range("tight_level", self.tight_level, 0.0, 1.0)
+        check_range("mvc_error", self.mvc_error, -0.9, 10.0)
+
+
+def synthetic_recording(params: HumanArmParams, duration_s: float):
+    """Raw sEMG of the session and the MVC normaliser from a separate synthetic MVC trial.
+
+    Returns (raw (n, 4) mV, activation profile (n, 4), mvc (4,)). Seeded by ``params.seed``.
+    """
+    check_positive("duration_s", duration_s)
+    n = int(np.ceil(duration_s * params.fs)) + 1
+    t = np.arange(n) / params.fs
+    profile = cocontraction_profile(t, params.tight_s, params.relaxed_level, params.tight_level)
+    raw = synthetic_semg(profile, params.fs, params.seed, params.synthetic)
+    mvc_trial = synthetic_semg(np.ones((int(4 * params.fs), 4)), params.fs, params.seed + 1,
+                               params.synthetic)
+    mvc = estimate_mvc(mvc_trial, params.fs, params.filters)
+    return raw, profile, mvc * (1.0 + np.asarray(params.mvc_error))
+
+
+def add_human_arm(builder: DiagramBuilder, params: HumanArmParams, duration_s: float,
+                  raw=None, mvc=None):
+    """Adds the chain to ``builder``; returns a dict of the added systems.
+
+    The muscles' ``joint_angle`` input is left for the caller to connect. ``raw``/``mvc`` replace
+    the synthetic recording (a user's own data).
+    """
+    if raw is None:
+        raw, _, mvc_synth = synthetic_recording(params, duration_s)
+        mvc = mvc_synth if mvc is None else mvc
+    source = builder.AddSystem(semg_playback_source(raw, params.fs))
+    processing = builder.AddSystem(SemgProcessing(params.fs, 4, mvc, params.filters))
+    act = builder.AddNamedSystem("activation", MuscleActivation(params.activation))
+    muscles = builder.AddNamedSystem("muscles", HillMuscles(params.muscles))
+    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(params.muscles,
+                                                                   params.impedance))
+    builder.Connect(source.get_output_port(), processing.get_input_port())
+    builder.Connect(processing.get_output_port(), act.get_input_port())
+    builder.Connect(act.get_output_port(), muscles.GetInputPort("activation"))
+    builder.Connect(muscles.GetOutputPort("muscle_torque"), imp.get_input_port())
+    return {"semg_source": source, "semg_processing": processing, "activation": act,
+            "muscles": muscles, "joint_impedance": imp}

@@ -1,0 +1,114 @@
+"""Human joint impedance from muscle torques, Li et al. 2017 eqs (9)-(12).
+
+For joint j with agonist muscles (flexors) and antagonist muscles (extensors), tau_i = F_i r_i:
+
+  (9)   tau_joint = |sum_agonist tau_i| - |sum_antagonist tau_i|     net joint torque (N m)
+  (10)  STI = |sum_agonist tau_i| + |sum_antagonist tau_i|           stiffness trend index (N m)
+  (11)  K_l = alpha_l STI + beta_l                                   joint stiffness (N m/rad)
+  (12)  C_l = nu sqrt(K_l)                                           joint viscosity (N m s/rad)
+
+alpha_l (1/rad) and beta_l (N m/rad) are identified per subject (``exo_drake.stiffness_transfer.
+fit_stiffness_trend``); the defaults are illustrative. nu = 2.0 by default: the reference model's
+factorisation Lambda + Gamma = C_r/M_r, Gamma Lambda = K_r/M_r has real roots only when
+nu >= 2 sqrt(M_r) (1.41 for Section V's M_r = 0.5), so nu = 2 keeps it real for every K_l.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.muscle import MuscleSetParams
+from exo_drake.params import check_finite, check_positive, check_range, check_size
+
+
+@dataclasses.dataclass(frozen=True)
+class JointImpedanceParams:
+    """Eqs (11)-(12) coefficients per joint (shoulder, elbow)."""
+
+    alpha_per_rad: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
+    beta_Nm_per_rad: list[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0])
+    nu: list[float] = dataclasses.field(default_factory=lambda: [2.0, 2.0])
+
+    def __post_init__(self):
+        n = len(self.alpha_per_rad)
+        check_range("alpha_per_rad", self.alpha_per_rad, 0.0)
+        check_size("beta_Nm_per_rad", self.beta_Nm_per_rad, n)
+        check_positive("beta_Nm_per_rad", self.beta_Nm_per_rad)
+        check_size("nu", self.nu, n)
+        check_positive("nu", self.nu)
+
+
+def pair_matrices(muscles: MuscleSetParams):
+    """(n_joints x n_muscles) 0/1 matrices selecting each joint's agonists and antagonists."""
+    n = len(muscles.names)
+    ago = np.zeros((muscles.n_joints, n))
+    anta = np.zeros((muscles.n_joints, n))
+    for i, (j, role) in enumerate(zip(muscles.joint, muscles.role)):
+        (ago if role == "agonist" else anta)[j, i] = 1.0
+    return ago, anta
+
+
+def joint_impedance(muscle_torque, ago, anta, params: JointImpedanceParams):
+    """Eqs (9)-(12) for any scalar type: returns (tau_joint, STI, K_l, C_l) per joint.
+
+    ``muscle_torque`` has the muscles on its last axis (a vector, or one row per sample).
+    """
+    s_ago = np.abs(muscle_torque @ ago.T)
+    s_anta = np.abs(muscle_torque @ anta.T)
+    sti = s_ago + s_anta
+    stiffness = np.asarray(params.alpha_per_rad) * sti + np.asarray(params.beta_Nm_per_rad)
+    return s_ago - s_anta, sti, stiffness, np.asarray(params.nu) * np.sqrt(stiffness)
+
+
+@TemplateSystem.define("JointImpedance_")
+def JointImpedance_(T):
+    class Impl(LeafSystem_[T]):
+        """Net torque, STI, stiffness and viscosity of each joint, Li et al. 2017 eqs (9)-(12).
+
+        Input ``muscle_torque`` (n_muscles, N m). Outputs (n_joints each): ``joint_torque`` (N m),
+        ``sti`` (N m), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l (N m s/rad).
+        """
+
+        def _construct(self, muscles: MuscleSetParams | None = None,
+                       params: JointImpedanceParams = JointImpedanceParams(), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.muscles = muscles if muscles is not None else MuscleSetParams()
+            self.params = params
+            nj = self.muscles.n_joints
+            if len(params.alpha_per_rad) != nj:
+                raise ValueError(f"alpha_per_rad={params.alpha_per_rad!r} must have one entry per "
+                                 f"joint ({nj})")
+            self._ago, self._anta = pair_matrices(self.muscles)
+            self._tau = self.DeclareVectorInputPort("muscle_torque", len(self.muscles.names))
+            deps = {self._tau.ticket()}
+            for k, name in enumerate(("joint_torque", "sti", "stiffness", "viscosity")):
+                self.DeclareVectorOutputPort(name, nj, self._make_calc(k),
+                                             prerequisites_of_calc=deps)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.muscles, other.params, converter=converter)
+
+        def _make_calc(self, k):
+            def calc(context, output):
+                out = joint_impedance(self._tau.Eval(context), self._ago, self._anta, self.params)
+                output.SetFromVector(out[k])
+            return calc
+
+    return Impl
+
+
+JointImpedance = JointImpedance_[None]
+
+
+def joint_impedance_checked(muscle_torque, muscles: MuscleSetParams,
+                            params: JointImpedanceParams = JointImpedanceParams()):
+    """Offline eqs (9)-(12) on an array of muscle torques (..., n_muscles), with input checks."""
+    tau = check_finite("muscle_torque", muscle_torque)
+    if tau.shape[-1] != len(muscles.names):
+        raise ValueError(f"muscle_torque has {tau.shape[-1]} columns, expected "
+                         f"{len(muscles.names)} ({muscles.names})")
+    return joint_impedance(tau, *pair_matrices(muscles), params)

@@ -1,0 +1,228 @@
+"""Hill-type muscle with musculoskeletal geometry, Li et al. 2017 eqs (2)-(8).
+
+For muscle i acting on joint j(i) with angle theta (rad) and activation a in [0, 1]:
+
+  (7)  l_mt = b0 + b1 * theta                    muscle-tendon length (m)
+  (8)  r = d l_mt / d theta = b1                 moment arm (m/rad, i.e. m)
+  (3)  sin(psi) = l_opt' sin(psi_o) / l_m        pennation: the fibre's height h = l_opt' sin psi_o
+                                                 is constant (Lloyd and Besier 2003)
+  (6)  l_t = l_mt - l_m cos(psi), with l_t = l_s (tendon slack length, rigid tendon):
+       l_m = sqrt((l_mt - l_s)^2 + h^2),  cos(psi) = (l_mt - l_s) / l_m
+  (5)  l_opt(a) = l_opt' (gamma (1 - a) + 1),    gamma = 0.15
+       l = l_m / l_opt(a)                        normalised fibre length
+  (4)  f_l(l) = q0 + q1 l + q2 l^2 on [0.5, 1.5], 0 elsewhere; q = (-2.06, 6.16, -3.13)
+       f_p(l) = exp(10 l - 15), f(v) = 1
+  (2)  F_mt = F_max (f_l(l) f(v) a + f_p(l)) cos(psi)  (N)
+       tau_i = F_mt * r                           (N m), the sign of r says which way it pulls
+
+Readings (the OCR of (6) is garbled; the text says the tendon length "can be set as constant"):
+the tendon is rigid at its slack length, which together with (3) gives l_m in closed form. The
+fibre height of (3) uses the optimal length at maximum activation l_opt' (anatomy does not change
+with activation); (5) only rescales the normalisation. A slack tendon (l_mt < l_s) transmits no
+force (documented saturation: cos(psi) is floored at 0). ``force_length="paper"`` keeps (4)'s
+jumps at l = 0.5 and 1.5; ``"continuous"`` uses max(0, quadratic), whose roots (0.427, 1.541) make it
+continuous, for linearisation near the range ends.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.params import (check_choice, check_finite, check_positive, check_range,
+                              load_yaml)
+from exo_drake.scalar import greater_equal, less_equal, positive_part, select
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+FORCE_LENGTH_Q = (-2.06, 6.16, -3.13)
+FIBER_RANGE = (0.5, 1.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class MuscleSetParams:
+    """Per-muscle parameters (one list entry per muscle) and the shared constants of eqs (4)-(5).
+
+    Defaults: the four muscles of Section V from ``models/upper_limb_muscles.yaml`` (sources there).
+    ``joint_range_rad`` is the range over which the geometry is checked at construction: every
+    normalised fibre length must stay inside [0.5, 1.5] there for every activation.
+    """
+
+    names: list[str] = dataclasses.field(default_factory=lambda: ["BILH", "TRIM", "PMJC", "DELS"])
+    joint: list[int] = dataclasses.field(default_factory=lambda: [1, 1, 0, 0])
+    role: list[str] = dataclasses.field(
+        default_factory=lambda: ["agonist", "antagonist", "agonist", "antagonist"])
+    max_isometric_force_N: list[float] = dataclasses.field(
+        default_factory=lambda: [624.3, 624.3, 364.4, 259.9])
+    optimal_fiber_length_m: list[float] = dataclasses.field(
+        default_factory=lambda: [0.1157, 0.1138, 0.1443, 0.1367])
+    pennation_at_optimal_rad: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.1571, 0.2967, 0.3142])
+    tendon_slack_length_m: list[float] = dataclasses.field(
+        default_factory=lambda: [0.2723, 0.0908, 0.0028, 0.0385])
+    moment_arm_m: list[float] = dataclasses.field(
+        default_factory=lambda: [-0.036, 0.020, -0.025, 0.022])
+    """b1 of eq (7); negative when flexion shortens the muscle."""
+    length_at_zero_m: list[float] = dataclasses.field(default_factory=list)
+    """b0 of eq (7); empty: b0 = l_s + l_opt' cos(psi_o) (optimal fibre length at theta = 0)."""
+    gamma: float = 0.15
+    force_length: str = "paper"
+    n_joints: int = 2
+    joint_range_rad: tuple[float, float] = (-1.0, 1.0)
+
+    def __post_init__(self):
+        n = len(self.names)
+        if n == 0:
+            raise ValueError("names must list at least one muscle")
+        for name in ("joint", "role", "max_isometric_force_N", "optimal_fiber_length_m",
+                     "pennation_at_optimal_rad", "tendon_slack_length_m", "moment_arm_m"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{name}={getattr(self, name)!r} must have one entry per muscle "
+                                 f"({n}: {self.names})")
+        if self.length_at_zero_m and len(self.length_at_zero_m) != n:
+            raise ValueError(f"length_at_zero_m={self.length_at_zero_m!r} must be empty or have "
+                             f"{n} entries")
+        check_range("n_joints", self.n_joints, 1)
+        check_range("joint", self.joint, 0, self.n_joints - 1)
+        for r in self.role:
+            check_choice("role", r, {"agonist", "antagonist"})
+        check_positive("max_isometric_force_N", self.max_isometric_force_N)
+        check_positive("optimal_fiber_length_m", self.optimal_fiber_length_m)
+        check_range("pennation_at_optimal_rad", self.pennation_at_optimal_rad, 0.0, np.pi / 2,
+                    high_open=True)
+        check_positive("tendon_slack_length_m", self.tendon_slack_length_m)
+        check_finite("moment_arm_m", self.moment_arm_m)
+        if self.length_at_zero_m:
+            check_positive("length_at_zero_m", self.length_at_zero_m)
+        check_range("gamma", self.gamma, 0.0, 1.0, high_open=True)
+        check_choice("force_length", self.force_length, {"paper", "continuous"})
+        lo, hi = self.joint_range_rad
+        if not lo < hi:
+            raise ValueError(f"joint_range_rad={self.joint_range_rad!r} must be (low, high)")
+        self._check_geometry()
+
+    @property
+    def b0(self) -> np.ndarray:
+        if self.length_at_zero_m:
+            return np.asarray(self.length_at_zero_m, dtype=float)
+        return (np.asarray(self.tendon_slack_length_m)
+                + np.asarray(self.optimal_fiber_length_m)
+                * np.cos(self.pennation_at_optimal_rad))
+
+    @property
+    def sign(self) -> np.ndarray:
+        """+1 for agonists, -1 for antagonists, eq (9)."""
+        return np.where(np.asarray(self.role) == "agonist", 1.0, -1.0)
+
+    def _check_geometry(self):
+        theta = np.linspace(*self.joint_range_rad, 41)
+        for i, name in enumerate(self.names):
+            l_mt = self.b0[i] + self.moment_arm_m[i] * theta
+            slack = l_mt - self.tendon_slack_length_m[i]
+            if np.any(slack <= 0):
+                raise ValueError(f"muscle {name}: muscle-tendon length falls below the tendon "
+                                 f"slack length within joint_range_rad={self.joint_range_rad}")
+            h = self.optimal_fiber_length_m[i] * np.sin(self.pennation_at_optimal_rad[i])
+            l_m = np.sqrt(slack ** 2 + h ** 2)
+            for a in (0.0, 1.0):
+                l_norm = l_m / (self.optimal_fiber_length_m[i] * (self.gamma * (1 - a) + 1))
+                if l_norm.min() < FIBER_RANGE[0] or l_norm.max() > FIBER_RANGE[1]:
+                    raise ValueError(
+                        f"muscle {name}: normalised fibre length {l_norm.min():.3f}-"
+                        f"{l_norm.max():.3f} leaves the model's range {FIBER_RANGE} within "
+                        f"joint_range_rad={self.joint_range_rad} at activation {a}")
+
+
+def load_muscle_set(path: str | Path = MODELS_DIR / "upper_limb_muscles.yaml") -> MuscleSetParams:
+    """Reads a ``MuscleSetParams`` from YAML (unknown keys rejected)."""
+    return load_yaml(MuscleSetParams, filename=path)
+
+
+def force_length(l, form: str = "paper"):
+    """Eq (4): active normalised force-length curve, any scalar type."""
+    q0, q1, q2 = FORCE_LENGTH_Q
+    quad = q0 + q1 * l + q2 * l * l
+    zero = 0.0 * l
+    if form == "continuous":
+        return positive_part(quad)
+    inside = select(greater_equal(l, FIBER_RANGE[0]), quad, zero)
+    return select(less_equal(l, FIBER_RANGE[1]), inside, zero)
+
+
+def hill_muscle(activation, joint_angles, params: MuscleSetParams):
+    """Eqs (2)-(8) for every muscle at once, any scalar type.
+
+    Returns a dict of arrays (one entry per muscle): ``force`` F_mt (N), ``torque`` tau_i (N m),
+    ``moment_arm`` (m), ``fiber_length`` l_m (m), ``normalized_length`` l, ``pennation_cos``.
+    """
+    a = np.asarray(activation)
+    theta = np.asarray(joint_angles)[np.asarray(params.joint)]
+    b1 = np.asarray(params.moment_arm_m, dtype=float)
+    l_s = np.asarray(params.tendon_slack_length_m, dtype=float)
+    l_opt = np.asarray(params.optimal_fiber_length_m, dtype=float)
+    h = l_opt * np.sin(params.pennation_at_optimal_rad)
+    l_mt = params.b0 + b1 * theta                                        # (7)
+    along = l_mt - l_s                                                   # (6), rigid tendon
+    along = positive_part(along)                                         # slack tendon: no force
+    l_m = np.sqrt(along * along + h * h + 1e-12)                         # (3)+(6); 1 um floor
+    cos_psi = along / l_m                                                # (3)
+    l_norm = l_m / (l_opt * (params.gamma * (1.0 - a) + 1.0))            # (5)
+    f_l = force_length(l_norm, params.force_length)                      # (4)
+    f_p = np.exp(10.0 * l_norm - 15.0)
+    force = np.asarray(params.max_isometric_force_N) * (f_l * a + f_p) * cos_psi   # (2)
+    return {"force": force, "torque": force * b1, "moment_arm": b1, "fiber_length": l_m,
+            "normalized_length": l_norm, "pennation_cos": cos_psi}
+
+
+def hill_muscle_checked(activation, joint_angles, params: MuscleSetParams):
+    """``hill_muscle`` for float arrays, with input checks (offline use)."""
+    n = len(params.names)
+    a = check_finite("activation", activation).reshape(-1)
+    q = check_finite("joint_angles", joint_angles).reshape(-1)
+    if a.size != n:
+        raise ValueError(f"activation has {a.size} entries, expected {n} ({params.names})")
+    if q.size != params.n_joints:
+        raise ValueError(f"joint_angles has {q.size} entries, expected {params.n_joints}")
+    check_range("activation", a, 0.0, 1.0)
+    return hill_muscle(a, q, params)
+
+
+@TemplateSystem.define("HillMuscles_")
+def HillMuscles_(T):
+    class Impl(LeafSystem_[T]):
+        """A set of Hill muscles on the joints of a limb, Li et al. 2017 eqs (2)-(8).
+
+        Inputs: ``activation`` (n_muscles, [0, 1]), ``joint_angle`` (n_joints, rad).
+        Outputs: ``muscle_force`` (n_muscles, N), ``muscle_torque`` (n_muscles, N m, tau_i = F r).
+        Both outputs are direct feedthrough of both inputs; the equations and readings are in
+        ``exo_drake.muscle``'s module docstring.
+        """
+
+        def _construct(self, params: MuscleSetParams | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = params if params is not None else MuscleSetParams()
+            n = len(self.params.names)
+            self._act = self.DeclareVectorInputPort("activation", n)
+            self._q = self.DeclareVectorInputPort("joint_angle", self.params.n_joints)
+            deps = {self._act.ticket(), self._q.ticket()}
+            self._force = self.DeclareVectorOutputPort(
+                "muscle_force", n, self._calc_force, prerequisites_of_calc=deps)
+            b1 = np.asarray(self.params.moment_arm_m, dtype=float)
+            self.DeclareVectorOutputPort(
+                "muscle_torque", n, lambda c, o: o.SetFromVector(b1 * self._force.Eval(c)),
+                prerequisites_of_calc={self._force.cache_entry().ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def _calc_force(self, context, output):
+            output.SetFromVector(hill_muscle(self._act.Eval(context), self._q.Eval(context),
+                                             self.params)["force"])
+
+    return Impl
+
+
+HillMuscles = HillMuscles_[None]

@@ -1,0 +1,81 @@
+"""Scalar-type-generic helpers so one equation serves float, AutoDiffXd and symbolic Expression.
+
+NumPy's ufuncs (``np.exp``, ``np.sqrt``, ``np.tanh``, ...) already dispatch on Drake's scalar types;
+what they lack is a branch that stays a branch in symbolic form. ``where`` is that branch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import Formula, if_then_else
+
+
+def where(condition, if_true, if_false):
+    """Elementwise ``if_true if condition else if_false`` for any Drake scalar type.
+
+    A boolean condition (float or AutoDiffXd comparisons) picks a branch; a symbolic ``Formula``
+    becomes ``if_then_else`` so the piecewise definition survives symbolic conversion.
+    """
+    cond, a, b = np.broadcast_arrays(np.asarray(condition, dtype=object),
+                                     np.asarray(if_true, dtype=object),
+                                     np.asarray(if_false, dtype=object))
+    out = np.empty(cond.shape, dtype=object)
+    for idx in np.ndindex(cond.shape):
+        c = cond[idx]
+        out[idx] = if_then_else(c, a[idx], b[idx]) if isinstance(c, Formula) else (
+            a[idx] if bool(c) else b[idx])
+    return out
+
+
+def is_float_array(x) -> bool:
+    """True when ``x`` holds plain floats (the fast path may use vectorised ``np.where``)."""
+    return np.asarray(x).dtype != object
+
+
+def select(condition, if_true, if_false):
+    """``np.where`` for float arrays, ``where`` for Drake's AutoDiff and symbolic scalars."""
+    if is_float_array(condition) and is_float_array(if_true) and is_float_array(if_false):
+        return np.where(condition, if_true, if_false)
+    return where(condition, if_true, if_false)
+
+
+def _compare(ufunc, a, b):
+    if is_float_array(a) and is_float_array(b):
+        return ufunc(a, b)
+    with np.errstate(invalid="ignore"):  # NumPy flags object loops over symbolic Formulas
+        return ufunc(a, b, dtype=object)
+
+
+def greater(a, b):
+    """``a > b`` elementwise, keeping symbolic ``Formula``s (NumPy would coerce them to bool)."""
+    return _compare(np.greater, a, b)
+
+
+def less(a, b):
+    """``a < b`` elementwise, keeping symbolic ``Formula``s."""
+    return _compare(np.less, a, b)
+
+
+def greater_equal(a, b):
+    """``a >= b`` elementwise, keeping symbolic ``Formula``s."""
+    return _compare(np.greater_equal, a, b)
+
+
+def less_equal(a, b):
+    """``a <= b`` elementwise, keeping symbolic ``Formula``s."""
+    return _compare(np.less_equal, a, b)
+
+
+def clip(x, low, high):
+    """``np.clip`` for any Drake scalar type (documented saturations)."""
+    x = np.asarray(x)
+    if is_float_array(x):
+        return np.clip(x, low, high)
+    x = select(less(x, low), 0.0 * x + low, x)
+    return select(greater(x, high), 0.0 * x + high, x)
+
+
+def positive_part(x):
+    """max(x, 0) elementwise for any Drake scalar type."""
+    x = np.asarray(x)
+    return np.maximum(x, 0.0) if is_float_array(x) else select(greater(x, 0.0), x, 0.0 * x)

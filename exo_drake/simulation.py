@@ -1,0 +1,122 @@
+"""Running a diagram: a Simulator with a monitor that stops with a clear status, and outputs."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+
+@dataclass
+class RunResult:
+    """What a simulation did: its final time, status ("ok" or why it stopped) and wall time."""
+
+    final_time_s: float
+    status: str
+    message: str
+    wall_time_s: float
+    context: object = None
+    """The root context at the end (loggers: ``logger.FindLog(result.context)``)."""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.final_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+
+def _state_vector(context) -> np.ndarray:
+    parts = [context.get_continuous_state_vector().CopyToVector()]
+    discrete = context.get_discrete_state()
+    for i in range(discrete.num_groups()):
+        parts.append(discrete.get_vector(i).CopyToVector())
+    return np.concatenate(parts)
+
+
+def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1e6,
+             max_step_s: float | None = None, accuracy: float | None = None,
+             integrator: str = "runge_kutta3", progress: bool = False) -> RunResult:
+    """Simulates ``diagram`` for ``duration_s`` seconds with a monitor.
+
+    The monitor stops the run (status ``"diverged"``) when any state is NaN, inf or larger than
+    ``state_bound`` in magnitude; an exception from a system ends it with status ``"error"``.
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
+
+    simulator = Simulator(diagram, context) if context is not None else Simulator(diagram)
+    config = SimulatorConfig(integration_scheme=integrator,
+                             max_step_size=max_step_s or 0.01,
+                             accuracy=accuracy or 1e-4, use_error_control=True,
+                             publish_every_time_step=False)
+    ApplySimulatorConfig(config, simulator)
+    reason = {}
+    next_report = [0.0]
+
+    def monitor(root_context):
+        x = _state_vector(root_context)
+        if not np.all(np.isfinite(x)):
+            reason["diverged"] = f"non-finite state at t={root_context.get_time():.4f} s"
+            return EventStatus.ReachedTermination(diagram, reason["diverged"])
+        if x.size and np.max(np.abs(x)) > state_bound:
+            reason["diverged"] = (f"state magnitude {np.max(np.abs(x)):.3g} exceeds "
+                                  f"{state_bound:.3g} at t={root_context.get_time():.4f} s")
+            return EventStatus.ReachedTermination(diagram, reason["diverged"])
+        if progress and root_context.get_time() >= next_report[0]:
+            print(f"  t = {root_context.get_time():6.2f} / {duration_s:.2f} s", flush=True)
+            next_report[0] += max(duration_s / 10.0, 1e-9)
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    start = time.perf_counter()
+    status, message = "ok", ""
+    try:
+        simulator.AdvanceTo(duration_s)
+    except RuntimeError as err:
+        status, message = "error", str(err).splitlines()[0]
+    wall = time.perf_counter() - start
+    if "diverged" in reason:
+        status, message = "diverged", reason["diverged"]
+    ctx = simulator.get_context()
+    return RunResult(ctx.get_time(), status, message, wall, ctx)
+
+
+def write_json(path: str | Path, data) -> Path:
+    """Writes ``data`` as indented JSON (NumPy arrays and scalars become lists and numbers)."""
+    def default(o):
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.generic):
+            return o.item()
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2, default=default) + "\n")
+    return path
+
+
+def write_diagram_svg(diagram, path: str | Path, max_depth: int = 1) -> Path:
+    """Renders the block diagram with graphviz (pydot) to SVG; falls back to the .dot text.
+
+    Returns the written path (``.svg``, or ``.dot`` when the graphviz ``dot`` program is missing).
+    """
+    import pydot
+
+    path = Path(path)
+    dot = diagram.GetGraphvizString(max_depth=max_depth)
+    try:
+        (graph,) = pydot.graph_from_dot_data(dot)
+        path.write_bytes(graph.create_svg())
+        return path
+    except (FileNotFoundError, OSError, AssertionError):
+        fallback = path.with_suffix(".dot")
+        fallback.write_text(dot)
+        return fallback

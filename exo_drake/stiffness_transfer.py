@@ -1,0 +1,223 @@
+"""Stiffness transfer from sEMG, Li et al. 2017 Section II-D/E, eqs (13)-(18).
+
+  (13) f_j = sum_i alpha_ij A_ago_i - sum_i beta_ij A_anta_i + r_j     endpoint force, j = x, y, z
+  (15) K_jj = sum_i |alpha_ij| A_ago_i + sum_i |beta_ij| A_anta_i + r_f  endpoint stiffness
+  (16) Delta K_jj = sum_i |alpha_ij| Delta A_ago_i + sum_i |beta_ij| Delta A_anta_i, accumulated
+  (17) K_P = diag(K_xx, K_yy, K_zz)
+  (18) K_J = J^T K_P J (joint stiffness)
+
+``calibrate`` estimates alpha, beta, r by least squares from isometric trials (the paper: 4, 8,
+12, 16 N along +-X, +-Y, +-Z, three repetitions: 72 trials) and reports the fit.
+``EndpointStiffnessEstimator`` runs (16)-(17) online; ``fit_stiffness_trend`` identifies eq (11).
+
+Reading: the estimator starts at the robot's initial stiffness and each accumulated step is
+floored there (Section II-D: the calibration avoids "sudden fall of stiffness on robot"), so the
+transferred stiffness never drops below the robot's own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.params import check_finite, check_positive, check_range
+from exo_drake.scalar import greater, select
+
+AXES = ("x", "y", "z")
+PROTOCOL_FORCES_N = (4.0, 8.0, 12.0, 16.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class StiffnessModel:
+    """Coefficients of eq (13): alpha (n_pairs x 3), beta (n_pairs x 3), residual r (3)."""
+
+    alpha: np.ndarray
+    beta: np.ndarray
+    residual: np.ndarray
+
+    def forces(self, a_ago, a_anta):
+        """Eq (13): endpoint forces (..., 3) from amplitudes (..., n_pairs)."""
+        return np.asarray(a_ago) @ self.alpha - np.asarray(a_anta) @ self.beta + self.residual
+
+    def stiffness(self, a_ago, a_anta, r_f=0.0):
+        """Eq (15): endpoint stiffness diagonal (..., 3)."""
+        return (np.asarray(a_ago) @ np.abs(self.alpha) + np.asarray(a_anta) @ np.abs(self.beta)
+                + r_f)
+
+
+@dataclasses.dataclass(frozen=True)
+class CalibrationReport:
+    """Result of ``calibrate``: the model and how well it fits."""
+
+    model: StiffnessModel
+    r_squared: np.ndarray
+    """Coefficient of determination per axis."""
+    rms_residual_N: np.ndarray
+    condition_number: float
+    """Of the design matrix [A_ago, -A_anta, 1]: large means the trials do not separate muscles."""
+    n_trials: int
+    good: bool
+    problems: tuple[str, ...]
+
+
+def calibrate(a_ago, a_anta, forces, *, min_r_squared=0.8, max_condition=1e4) -> CalibrationReport:
+    """Least-squares estimate of eq (13) from isometric trials.
+
+    Args:
+      a_ago, a_anta: (n_trials, n_pairs) preprocessed sEMG amplitudes of agonists/antagonists.
+      forces: (n_trials, 3) measured endpoint forces (N).
+    The fit is reported ``good`` when every axis has R^2 >= ``min_r_squared`` and the design matrix's
+    condition number is at most ``max_condition``; ``problems`` says what failed.
+    """
+    a_ago = check_finite("a_ago", a_ago)
+    a_anta = check_finite("a_anta", a_anta)
+    forces = check_finite("forces", forces)
+    if a_ago.ndim != 2 or a_anta.shape != a_ago.shape:
+        raise ValueError(f"a_ago {a_ago.shape} and a_anta {a_anta.shape} must both be "
+                         f"(n_trials, n_pairs)")
+    if forces.shape != (a_ago.shape[0], 3):
+        raise ValueError(f"forces must have shape ({a_ago.shape[0]}, 3), got {forces.shape}")
+    n_trials, n = a_ago.shape
+    if n_trials < 2 * n + 1:
+        raise ValueError(f"{n_trials} trials cannot determine {2 * n + 1} coefficients per axis")
+    X = np.hstack([a_ago, -a_anta, np.ones((n_trials, 1))])
+    coef, *_ = np.linalg.lstsq(X, forces, rcond=None)
+    pred = X @ coef
+    ss_res = ((forces - pred) ** 2).sum(axis=0)
+    ss_tot = ((forces - forces.mean(axis=0)) ** 2).sum(axis=0)
+    r2 = 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, np.inf)
+    cond = float(np.linalg.cond(X))
+    problems = []
+    for axis, value in zip(AXES, r2):
+        if value < min_r_squared:
+            problems.append(f"R^2 on {axis} is {value:.2f} < {min_r_squared}")
+    if cond > max_condition:
+        problems.append(f"condition number {cond:.3g} > {max_condition:.3g}: the trials do not "
+                        f"separate the muscles")
+    model = StiffnessModel(alpha=coef[:n], beta=coef[n:2 * n], residual=coef[2 * n])
+    return CalibrationReport(model=model, r_squared=r2, rms_residual_N=np.sqrt(ss_res / n_trials),
+                             condition_number=cond, n_trials=n_trials, good=not problems,
+                             problems=tuple(problems))
+
+
+def isometric_protocol(repetitions: int = 3, forces_N=PROTOCOL_FORCES_N):
+    """Target endpoint forces of the calibration: each level along +-X, +-Y, +-Z, repeated.
+
+    Returns (n_trials, 3); the paper's protocol gives 4 levels x 6 directions x 3 = 72 trials.
+    """
+    check_range("repetitions", repetitions, 1)
+    check_positive("forces_N", forces_N)
+    dirs = np.vstack([np.eye(3), -np.eye(3)])
+    one = np.array([f * d for d in dirs for f in forces_N])
+    return np.tile(one, (repetitions, 1))
+
+
+def synthetic_trials(model: StiffnessModel, targets, seed: int, *, cocontraction=(0.05, 0.2),
+                     amplitude_noise=0.01, force_noise_N=0.3):
+    """Synthetic calibration data: sEMG amplitudes that produce ``targets`` under ``model``.
+
+    Each trial has a random co-contraction baseline; the muscle drive reaching the target is the
+    least-norm solution of eq (13) with negative parts moved to the opposite muscle (a muscle pulls,
+    never pushes). Measured forces are eq (13) of the noisy amplitudes plus sensor noise.
+    Returns (a_ago, a_anta, forces).
+    """
+    rng = np.random.default_rng(seed)
+    targets = check_finite("targets", targets)
+    n = model.alpha.shape[0]
+    G = np.hstack([model.alpha.T, -model.beta.T])          # forces = G [a_ago; a_anta] + r
+    base = rng.uniform(*cocontraction, size=(targets.shape[0], 2 * n))
+    drive = (targets - model.residual - base @ G.T) @ np.linalg.pinv(G).T
+    amps = base + np.maximum(drive, 0.0)
+    amps[:, :n] += np.maximum(-drive[:, n:], 0.0) * np.abs(model.beta).sum(1) / np.maximum(
+        np.abs(model.alpha).sum(1), 1e-9)
+    amps[:, n:] += np.maximum(-drive[:, :n], 0.0) * np.abs(model.alpha).sum(1) / np.maximum(
+        np.abs(model.beta).sum(1), 1e-9)
+    amps = np.clip(amps + amplitude_noise * rng.standard_normal(amps.shape), 0.0, None)
+    a_ago, a_anta = amps[:, :n], amps[:, n:]
+    forces = model.forces(a_ago, a_anta) + force_noise_N * rng.standard_normal(targets.shape)
+    return a_ago, a_anta, forces
+
+
+def fit_stiffness_trend(sti, stiffness):
+    """Least-squares alpha_l, beta_l of eq (11), K_l = alpha_l STI + beta_l, and R^2."""
+    sti = check_finite("sti", sti).reshape(-1)
+    stiffness = check_finite("stiffness", stiffness).reshape(-1)
+    if sti.size != stiffness.size or sti.size < 2:
+        raise ValueError("sti and stiffness must be equal-length with at least 2 samples")
+    X = np.column_stack([sti, np.ones_like(sti)])
+    (alpha, beta), *_ = np.linalg.lstsq(X, stiffness, rcond=None)
+    resid = stiffness - X @ [alpha, beta]
+    ss_tot = ((stiffness - stiffness.mean()) ** 2).sum()
+    return float(alpha), float(beta), float(1.0 - (resid ** 2).sum() / ss_tot) if ss_tot else 1.0
+
+
+def planar_two_link_jacobian(q, l1: float, l2: float):
+    """Translational Jacobian (3 x 2) of a planar 2-link arm's endpoint in the x-z plane.
+
+    Angles from the downward vertical (q = 0: arm hanging), positive = flexion (forward):
+    p = [l1 sin q1 + l2 sin(q1+q2), 0, -l1 cos q1 - l2 cos(q1+q2)].
+    """
+    q1, q12 = q[0], q[0] + q[1]
+    return np.array([[l1 * np.cos(q1) + l2 * np.cos(q12), l2 * np.cos(q12)],
+                     [0.0 * q1, 0.0 * q1],
+                     [l1 * np.sin(q1) + l2 * np.sin(q12), l2 * np.sin(q12)]])
+
+
+def joint_stiffness_from_endpoint(endpoint_stiffness, jacobian):
+    """Eq (18): K_J = J^T K_P J with K_P = diag(endpoint_stiffness) (eq 17)."""
+    J = np.asarray(jacobian)
+    return J.T @ (np.asarray(endpoint_stiffness)[:, None] * J)
+
+
+@TemplateSystem.define("EndpointStiffnessEstimator_")
+def EndpointStiffnessEstimator_(T):
+    class Impl(LeafSystem_[T]):
+        """Incremental endpoint stiffness from sEMG, eqs (16)-(17), sampled at ``period`` s.
+
+        Input ``semg_envelope`` (n_channels); ``agonists`` / ``antagonists`` index its channels.
+        Discrete state [K_xx, K_yy, K_zz, A_previous]; each sample
+        K <- max(K_floor, K + |alpha|^T Delta A_ago + |beta|^T Delta A_anta). Output
+        ``endpoint_stiffness`` (3, N/m): the diagonal of K_P. ``initial_stiffness`` (3, N/m) is the
+        robot's initial stiffness and the floor.
+        """
+
+        def _construct(self, model: StiffnessModel | None = None, agonists=(0, 2),
+                       antagonists=(1, 3), initial_stiffness=(200.0, 200.0, 200.0),
+                       period: float = 1.0 / 1024, n_channels: int = 4, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if model is None:
+                raise ValueError("model: a calibrated StiffnessModel is required (see calibrate)")
+            check_positive("initial_stiffness", initial_stiffness)
+            check_positive("period", period)
+            self.args = (model, tuple(agonists), tuple(antagonists), tuple(initial_stiffness),
+                         period, n_channels)
+            self._gain = np.zeros((n_channels, 3))
+            self._gain[list(agonists)] = np.abs(model.alpha)
+            self._gain[list(antagonists)] = np.abs(model.beta)
+            self._floor = np.asarray(initial_stiffness, dtype=float)
+            self._u = self.DeclareVectorInputPort("semg_envelope", n_channels)
+            state = self.DeclareDiscreteState(np.concatenate([self._floor, np.zeros(n_channels)]))
+            self._state = state
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            self.DeclareVectorOutputPort(
+                "endpoint_stiffness", 3,
+                lambda c, o: o.SetFromVector(c.get_discrete_state(state).value()[:3]),
+                prerequisites_of_calc={self.discrete_state_ticket(state)})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other.args, converter=converter)
+
+        def _update(self, context, discrete_state):
+            x = context.get_discrete_state(self._state).value()
+            u = self._u.Eval(context)
+            k = x[:3] + (u - x[3:]) @ self._gain
+            k = select(greater(k, self._floor), k, 0.0 * k + self._floor)
+            discrete_state.set_value(self._state, np.concatenate([k, u]))
+
+    return Impl
+
+
+EndpointStiffnessEstimator = EndpointStiffnessEstimator_[None]

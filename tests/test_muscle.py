@@ -1,0 +1,99 @@
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from exo_drake.muscle import (HillMuscles, MuscleSetParams, force_length, hill_muscle,
+                              hill_muscle_checked, load_muscle_set)
+
+
+def test_yaml_muscle_set_matches_defaults():
+    assert load_muscle_set() == MuscleSetParams()
+
+
+def test_force_length_eq4():
+    assert force_length(1.0) == pytest.approx(-2.06 + 6.16 - 3.13)
+    assert force_length(0.5) == pytest.approx(-2.06 + 3.08 - 0.7825)
+    assert force_length(1.5) == pytest.approx(-2.06 + 9.24 - 7.0425)
+    assert force_length(0.49) == 0.0 and force_length(1.51) == 0.0
+    # The continuous variant is zero at the quadratic's roots, positive in between.
+    roots = np.roots([-3.13, 6.16, -2.06])
+    for r in roots:
+        assert force_length(r, "continuous") == pytest.approx(0.0, abs=1e-12)
+    assert force_length(1.0, "continuous") == force_length(1.0)
+
+
+def test_unpennated_muscle_at_optimal_length_hand_computed():
+    p = MuscleSetParams()
+    out = hill_muscle_checked([1.0, 0.0, 0.0, 0.0], [0.0, 0.0], p)
+    # BILH: psi_o = 0, theta = 0: fibre at l_opt' (0.1157 m); a = 1 so l = 1.
+    assert out["fiber_length"][0] == pytest.approx(0.1157)
+    assert out["normalized_length"][0] == pytest.approx(1.0)
+    expected = 624.3 * (0.97 * 1.0 + math.exp(-5.0))
+    assert out["force"][0] == pytest.approx(expected)
+    assert out["torque"][0] == pytest.approx(expected * -0.036)
+
+
+def test_pennated_muscle_satisfies_eqs_3_5_6():
+    p = MuscleSetParams()
+    a = np.array([0.3, 0.3, 0.3, 0.3])
+    theta = np.array([0.4, -0.6])
+    out = hill_muscle_checked(a, theta, p)
+    i = 3  # DELS on the shoulder, pennated
+    l_mt = p.b0[i] + p.moment_arm_m[i] * theta[0]                      # (7)
+    l_m = out["fiber_length"][i]
+    psi = math.asin(p.optimal_fiber_length_m[i] * math.sin(p.pennation_at_optimal_rad[i]) / l_m)
+    assert l_mt - l_m * math.cos(psi) == pytest.approx(p.tendon_slack_length_m[i])   # (6)
+    l_opt = p.optimal_fiber_length_m[i] * (0.15 * (1 - 0.3) + 1)                     # (5)
+    l = l_m / l_opt
+    f = p.max_isometric_force_N[i] * ((-2.06 + 6.16 * l - 3.13 * l * l) * 0.3
+                                      + math.exp(10 * l - 15)) * math.cos(psi)      # (2)
+    assert out["force"][i] == pytest.approx(f)
+
+
+def test_bad_parameters_name_the_field():
+    with pytest.raises(ValueError, match="max_isometric_force_N"):
+        MuscleSetParams(max_isometric_force_N=[-1.0, 624.3, 364.4, 259.9])
+    with pytest.raises(ValueError, match="optimal_fiber_length_m"):
+        MuscleSetParams(optimal_fiber_length_m=[0.0, 0.1, 0.1, 0.1])
+    with pytest.raises(ValueError, match="tendon_slack_length_m"):
+        MuscleSetParams(tendon_slack_length_m=[0.27, -0.09, 0.003, 0.04])
+    with pytest.raises(ValueError, match="one entry per muscle"):
+        MuscleSetParams(moment_arm_m=[0.01])
+
+
+def test_geometry_outside_fibre_range_is_rejected():
+    with pytest.raises(ValueError, match="BILH.*normalised fibre length"):
+        MuscleSetParams(length_at_zero_m=[0.36, 0.2032, 0.1408, 0.1685])
+    with pytest.raises(ValueError, match="fibre length"):
+        MuscleSetParams(joint_range_rad=(-3.0, 3.0))
+
+
+def test_offline_inputs_are_checked():
+    p = MuscleSetParams()
+    with pytest.raises(ValueError, match="joint_angles"):
+        hill_muscle_checked([0.1] * 4, [np.nan, 0.0], p)
+    with pytest.raises(ValueError, match="activation"):
+        hill_muscle_checked([0.1] * 3, [0.0, 0.0], p)
+    with pytest.raises(ValueError, match="activation"):
+        hill_muscle_checked([1.2] * 4, [0.0, 0.0], p)
+
+
+def test_slack_tendon_gives_zero_force_not_nan():
+    p = dataclasses.replace(MuscleSetParams(), joint_range_rad=(-0.1, 0.1))
+    out = hill_muscle(np.full(4, 0.5), np.array([0.0, 20.0]), p)   # BILH far too short
+    assert np.all(np.isfinite(out["force"]))
+    assert out["force"][0] == 0.0
+
+
+def test_scalar_conversion_and_derivative(scalar_conversion):
+    a = np.array([0.2, 0.5, 0.4, 0.6])
+    q = np.array([0.3, -0.2])
+    values, grads = scalar_conversion(HillMuscles(), [a, q])
+    np.testing.assert_allclose(values[0], hill_muscle(a, q, MuscleSetParams())["force"])
+    h = 1e-6
+    dq = np.array([0.0, h])
+    fd = (hill_muscle(a, q + dq, MuscleSetParams())["force"]
+          - hill_muscle(a, q - dq, MuscleSetParams())["force"]) / (2 * h)
+    np.testing.assert_allclose(grads[0][:, 5], fd, rtol=1e-5, atol=1e-6)

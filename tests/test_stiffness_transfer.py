@@ -1,0 +1,114 @@
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from exo_drake.stiffness_transfer import (EndpointStiffnessEstimator, StiffnessModel, calibrate,
+                                          fit_stiffness_trend, isometric_protocol,
+                                          joint_stiffness_from_endpoint,
+                                          planar_two_link_jacobian, synthetic_trials)
+
+TRUE = StiffnessModel(alpha=np.array([[30.0, 5.0, 12.0], [8.0, 25.0, -6.0]]),
+                      beta=np.array([[20.0, -4.0, 10.0], [6.0, 18.0, 9.0]]),
+                      residual=np.array([0.5, -0.3, 0.2]))
+
+
+def test_protocol_has_72_trials():
+    targets = isometric_protocol()
+    assert targets.shape == (72, 3)
+    assert set(np.abs(targets).max(axis=1)) == {4.0, 8.0, 12.0, 16.0}
+
+
+def test_calibrate_recovers_known_coefficients():
+    a_ago, a_anta, forces = synthetic_trials(TRUE, isometric_protocol(), seed=2)
+    report = calibrate(a_ago, a_anta, forces)
+    assert report.good, report.problems
+    assert report.n_trials == 72
+    np.testing.assert_allclose(report.model.alpha, TRUE.alpha, atol=1.5)
+    np.testing.assert_allclose(report.model.beta, TRUE.beta, atol=1.5)
+    assert np.all(report.r_squared > 0.99)
+
+
+def test_calibrate_reports_a_bad_fit_as_bad():
+    rng = np.random.default_rng(0)
+    a_ago, a_anta, _ = synthetic_trials(TRUE, isometric_protocol(), seed=2)
+    report = calibrate(a_ago, a_anta, rng.normal(0, 10, size=(72, 3)))
+    assert not report.good
+    assert any("R^2" in p for p in report.problems)
+    # Identical agonist and antagonist drive: the design matrix cannot separate them.
+    same = calibrate(a_ago, a_ago, TRUE.forces(a_ago, a_ago))
+    assert not same.good and any("condition" in p for p in same.problems)
+
+
+def test_calibrate_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="forces"):
+        calibrate(np.ones((10, 2)), np.ones((10, 2)), np.ones((9, 3)))
+    with pytest.raises(ValueError, match="trials"):
+        calibrate(np.ones((3, 2)), np.ones((3, 2)), np.ones((3, 3)))
+    with pytest.raises(ValueError, match="a_ago"):
+        calibrate(np.full((10, 2), np.nan), np.ones((10, 2)), np.ones((10, 3)))
+
+
+def test_fit_stiffness_trend_eq11():
+    sti = np.linspace(1, 20, 30)
+    alpha, beta, r2 = fit_stiffness_trend(sti, 1.7 * sti + 3.2)
+    assert (alpha, beta, r2) == pytest.approx((1.7, 3.2, 1.0))
+
+
+def run_estimator(u_values, initial=(100.0, 100.0, 100.0)):
+    builder = DiagramBuilder()
+    src = builder.AddSystem(ConstantVectorSource(np.zeros(4)))
+    est = builder.AddSystem(EndpointStiffnessEstimator(TRUE, initial_stiffness=initial,
+                                                       period=0.01))
+    builder.Connect(src.get_output_port(), est.get_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_context()
+    src_ctx = src.GetMyContextFromRoot(ctx)
+    out = []
+    for k, u in enumerate(u_values):
+        src.get_mutable_source_value(src_ctx).SetFromVector(u)
+        sim.AdvanceTo(0.01 * k + 0.005)
+        out.append(est.get_output_port().Eval(est.GetMyContextFromRoot(ctx)).copy())
+    return np.array(out)
+
+
+def test_estimator_accumulates_increments_eq16_and_is_floored():
+    u0 = np.array([0.1, 0.1, 0.1, 0.1])
+    u1 = np.array([0.3, 0.2, 0.1, 0.4])   # channels: ago0, anta0, ago1, anta1
+    k = run_estimator([u0, u1, u1, u0, np.zeros(4)])
+    expected_first = 100.0 + u0[[0, 2]] @ np.abs(TRUE.alpha) + u0[[1, 3]] @ np.abs(TRUE.beta)
+    np.testing.assert_allclose(k[0], expected_first)
+    d = (u1 - u0)
+    np.testing.assert_allclose(k[1] - k[0], d[[0, 2]] @ np.abs(TRUE.alpha)
+                               + d[[1, 3]] @ np.abs(TRUE.beta))
+    np.testing.assert_allclose(k[2], k[1])          # no change, no increment
+    np.testing.assert_allclose(k[3], k[0])          # back to the first amplitudes
+    np.testing.assert_allclose(k[4], [100.0] * 3)   # never below the robot's initial stiffness
+
+
+def test_estimator_scalar_conversion():
+    est = EndpointStiffnessEstimator(TRUE)
+    est.ToAutoDiffXd()
+    est.ToSymbolic()
+    with pytest.raises(ValueError, match="model"):
+        EndpointStiffnessEstimator()
+
+
+def test_joint_stiffness_eq18_against_numerical_jacobian():
+    q = np.array([0.4, 0.7])
+    l1, l2 = 0.3, 0.25
+
+    def p(q):
+        return np.array([l1 * np.sin(q[0]) + l2 * np.sin(q[0] + q[1]), 0.0,
+                         -l1 * np.cos(q[0]) - l2 * np.cos(q[0] + q[1])])
+    h = 1e-6
+    J_num = np.column_stack([(p(q + h * e) - p(q - h * e)) / (2 * h) for e in np.eye(2)])
+    J = planar_two_link_jacobian(q, l1, l2)
+    np.testing.assert_allclose(J, J_num, atol=1e-8)
+    kp = np.array([300.0, 150.0, 200.0])
+    kj = joint_stiffness_from_endpoint(kp, J)
+    np.testing.assert_allclose(kj, J.T @ np.diag(kp) @ J)
+    np.testing.assert_allclose(kj, kj.T)
+    assert np.all(np.linalg.eigvalsh(kj) > 0)
