@@ -16,9 +16,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.symbolic import MakeVectorVariable, abs as sym_abs
 from pydrake.systems.framework import DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import LinearSystem, SymbolicVectorSystem, TrajectorySource
+from pydrake.systems.primitives import LinearSystem, TrajectorySource
 from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
@@ -283,6 +282,27 @@ def _latched(A, B, C, D):
     return A2, B2, C2, np.zeros((p, m))
 
 
+@TemplateSystem.define("Rectifier_")
+def Rectifier_(T):
+    class Impl(LeafSystem_[T]):
+        """Full-wave rectification |y|: input ``filtered`` (n), output ``rectified`` (n)."""
+
+        def _construct(self, n: int, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.n = n
+            self._u = self.DeclareVectorInputPort("filtered", n)
+            self.DeclareVectorOutputPort("rectified", n, lambda c, o: o.SetFromVector(
+                np.abs(self._u.Eval(c))), prerequisites_of_calc={self._u.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.n, converter=converter)
+
+    return Impl
+
+
+Rectifier = Rectifier_[None]
+
+
 def SemgProcessing(fs: float, n_channels: int = 4, mvc=None,
                    params: SemgFilterParams = SemgFilterParams()):
     """The online sEMG chain as a Diagram of Drake primitives (all C++, scalar-convertible).
@@ -291,7 +311,7 @@ def SemgProcessing(fs: float, n_channels: int = 4, mvc=None,
     envelope divided by ``mvc`` when given (dimensionless u_i), else in mV.
 
     Stage 1 (band-pass + notch) is a discrete ``LinearSystem`` in latched form, stage 2 a
-    ``SymbolicVectorSystem`` |y| (full-wave rectification), stage 3 the envelope low-pass with the
+    ``Rectifier`` |y| (full-wave rectification), stage 3 the envelope low-pass with the
     MVC normalisation folded into its output matrices. Between samples k and k+1 the output is the
     offline ``semg_envelope`` value at sample k: no extra delay.
     """
@@ -307,9 +327,7 @@ def SemgProcessing(fs: float, n_channels: int = 4, mvc=None,
     builder = DiagramBuilder()
     pre = builder.AddNamedSystem("bandpass_notch", LinearSystem(
         *per_channel(*_latched(*sos_to_state_space(filters.prefilter_sos))), period))
-    u = MakeVectorVariable(n_channels, "y")
-    rect = builder.AddNamedSystem("rectifier", SymbolicVectorSystem(
-        input=u, output=[sym_abs(v) for v in u]))
+    rect = builder.AddNamedSystem("rectifier", Rectifier(n_channels))
     env = builder.AddNamedSystem("envelope_lowpass", LinearSystem(
         *per_channel(*sos_to_state_space(filters.envelope_sos), out_scale=1.0 / mvc), period))
     builder.Connect(pre.get_output_port(), rect.get_input_port())

@@ -204,14 +204,14 @@ def EndpointStiffnessEstimator_(T):
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
             self.DeclareVectorOutputPort(
                 "endpoint_stiffness", 3,
-                lambda c, o: o.SetFromVector(c.get_discrete_state(state).value()[:3]),
+                lambda c, o: o.SetFromVector(c.get_discrete_state(state).CopyToVector()[:3]),
                 prerequisites_of_calc={self.discrete_state_ticket(state)})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, *other.args, converter=converter)
 
         def _update(self, context, discrete_state):
-            x = context.get_discrete_state(self._state).value()
+            x = context.get_discrete_state(self._state).CopyToVector()
             u = self._u.Eval(context)
             k = x[:3] + (u - x[3:]) @ self._gain
             k = select(greater(k, self._floor), k, 0.0 * k + self._floor)

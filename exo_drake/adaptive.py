@@ -1,0 +1,203 @@
+"""RBF neural-network adaptive controller with output feedback, Li et al. 2017 eqs (45)-(47).
+
+  (45) tau = -z1 - K2 z2_hat + W_tau^T S_tau(Z_tau_hat) + W^T S(Z_hat) + robust term
+  (46) W'     = -Gamma     (S(Z_hat) z2_hat^T + theta W)
+  (47) W_tau' = -Gamma_tau (S_tau(Z_tau_hat) z2_hat^T + theta_tau W_tau)
+
+with Z_hat = [x1, x2_hat, q_r', q_r''] (2^8 = 256 nodes on the corners of [-0.5, 0.5]^8) and
+Z_tau_hat = [tau, x1, x2_hat] (2^6 = 64 nodes), Gaussian nodes of width ``rbf_width``.
+Section V: Gamma = Gamma_tau = 0.001, theta = 0.2, theta_tau = 0.1, K2 = diag(2.514, 2.54),
+f_bar = 2.0, W(0) = W_tau(0) = 0. Only the observer's velocity estimate x2_hat is used.
+
+Discrete at the control rate (1 kHz, Section III-A): at each sample the block reads its inputs,
+computes tau (held until the next sample, output ``torque_command``) and takes one explicit Euler
+step of (46)-(47). Z_tau contains tau itself; the sample uses the previous sample's tau (the only
+causal reading).
+
+Robust term (``robust_form``): printed as "+ f_bar", a constant push of 2 N m in one direction on
+every joint, which the proof bounds by z2^T(f_bar - f_dis) <= ... but which does not oppose the
+disturbance. Default ``"signed"``: -f_bar tanh(z2_hat / delta), the boundary-layer version of the
+-f_bar sgn(z2) that makes z2^T(robust - f_dis) <= 0 outside the layer. ``"printed"`` keeps +f_bar.
+The paper does not give the RBF width; the default 1.0 puts the nodes' overlap at the origin at
+exp(-1) for Z_hat.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.params import check_choice, check_positive, check_range, check_size
+from exo_drake.rbf import GaussianBasis, corner_centres
+
+
+@dataclasses.dataclass(frozen=True)
+class AdaptiveControllerParams:
+    """Section V's controller parameters (n = 2 joints)."""
+
+    K2: list[float] = dataclasses.field(default_factory=lambda: [2.514, 2.54])
+    gamma: list[float] = dataclasses.field(default_factory=lambda: [0.001, 0.001])
+    gamma_tau: list[float] = dataclasses.field(default_factory=lambda: [0.001, 0.001])
+    theta: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.2])
+    theta_tau: list[float] = dataclasses.field(default_factory=lambda: [0.1, 0.1])
+    f_bar: list[float] = dataclasses.field(default_factory=lambda: [2.0, 2.0])
+    robust_form: str = "signed"
+    boundary_layer: float = 0.05
+    rbf_width: float = 1.0
+    centre_value: float = 0.5
+    period_s: float = 1e-3
+    use_nn: bool = True
+    use_deadzone_compensation: bool = True
+
+    def __post_init__(self):
+        n = len(self.K2)
+        for name in ("gamma", "gamma_tau", "theta", "theta_tau", "f_bar"):
+            check_size(name, getattr(self, name), n)
+        check_range("K2", self.K2, 0.0, low_open=True)
+        check_positive("gamma", self.gamma)
+        check_positive("gamma_tau", self.gamma_tau)
+        check_range("theta", self.theta, 0.0)
+        check_range("theta_tau", self.theta_tau, 0.0)
+        check_range("f_bar", self.f_bar, 0.0)
+        check_choice("robust_form", self.robust_form, {"printed", "signed", "none"})
+        check_positive("boundary_layer", self.boundary_layer)
+        check_positive("rbf_width", self.rbf_width)
+        check_positive("centre_value", self.centre_value)
+        check_positive("period_s", self.period_s)
+
+    @property
+    def n(self) -> int:
+        return len(self.K2)
+
+
+def robust_term(z2_hat, p: AdaptiveControllerParams):
+    f_bar = np.asarray(p.f_bar)
+    if p.robust_form == "printed":
+        return f_bar + 0.0 * z2_hat
+    if p.robust_form == "signed":
+        return -f_bar * np.tanh(z2_hat / p.boundary_layer)
+    return 0.0 * z2_hat
+
+
+def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basis_tau,
+                p: AdaptiveControllerParams):
+    """Eq (45) and the Euler step of (46)-(47); returns (tau, W_next, W_tau_next)."""
+    z2_hat = x2_hat - qr_dot
+    tau = -z1 - np.asarray(p.K2) * z2_hat + robust_term(z2_hat, p)
+    W_next, W_tau_next = W, W_tau
+    if p.use_nn:
+        s = basis(np.concatenate([x1, x2_hat, qr_dot, qr_ddot]))
+        tau = tau + W.T @ s
+        W_next = W - p.period_s * np.asarray(p.gamma) * (np.outer(s, z2_hat)
+                                                         + np.asarray(p.theta) * W)
+    if p.use_deadzone_compensation:
+        s_tau = basis_tau(np.concatenate([tau_prev, x1, x2_hat]))
+        tau = tau + W_tau.T @ s_tau
+        W_tau_next = W_tau - p.period_s * np.asarray(p.gamma_tau) * (
+            np.outer(s_tau, z2_hat) + np.asarray(p.theta_tau) * W_tau)
+    return tau, W_next, W_tau_next
+
+
+@TemplateSystem.define("AdaptiveNeuralController_")
+def AdaptiveNeuralController_(T):
+    class Impl(LeafSystem_[T]):
+        """Li et al. 2017 eqs (45)-(47), discrete at ``period_s``; see ``exo_drake.adaptive``.
+
+        Inputs (n each): ``joint_angle`` x1, ``velocity_estimate`` x2_hat, ``qr_dot``,
+        ``qr_ddot``, ``z1``. Output ``torque_command`` tau (n, N m), held between samples.
+        Discrete state: [tau (n), W (N x n, column-major), W_tau (N_tau x n)].
+        Output ``weight_norms``: [||W||_F, ||W_tau||_F].
+        """
+
+        def _construct(self, params: AdaptiveControllerParams = AdaptiveControllerParams(),
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = p = params
+            n = p.n
+            self.basis = GaussianBasis(corner_centres(4 * n, p.centre_value), p.rbf_width)
+            self.basis_tau = GaussianBasis(corner_centres(3 * n, p.centre_value), p.rbf_width)
+            self._sizes = (n, self.basis.size * n, self.basis_tau.size * n)
+            self._ports = [self.DeclareVectorInputPort(name, n) for name in
+                           ("joint_angle", "velocity_estimate", "qr_dot", "qr_ddot", "z1")]
+            self._state = self.DeclareDiscreteState(sum(self._sizes))
+            self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
+            ticket = {self.discrete_state_ticket(self._state)}
+            self.DeclareVectorOutputPort(
+                "torque_command", n, lambda c, o: o.SetFromVector(
+                    c.get_discrete_state(self._state).CopyToVector()[:n]), prerequisites_of_calc=ticket)
+            self.DeclareVectorOutputPort("weight_norms", 2, self._calc_norms,
+                                         prerequisites_of_calc=ticket)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def unpack(self, x):
+            """(tau, W, W_tau) from the discrete state vector."""
+            n, nw, _ = self._sizes
+            W = np.reshape(x[n:n + nw], (self.basis.size, n), order="F")
+            W_tau = np.reshape(x[n + nw:], (self.basis_tau.size, n), order="F")
+            return x[:n], W, W_tau
+
+        def _update(self, context, discrete_state):
+            tau_prev, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
+            inputs = [port.Eval(context) for port in self._ports]
+            tau, W, W_tau = control_law(*inputs, tau_prev, W, W_tau, self.basis,
+                                        self.basis_tau, self.params)
+            discrete_state.set_value(self._state, np.concatenate(
+                [tau, W.reshape(-1, order="F"), W_tau.reshape(-1, order="F")]))
+
+        def _calc_norms(self, context, output):
+            _, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
+            output.SetFromVector(np.array([np.sqrt(np.sum(W * W)),
+                                           np.sqrt(np.sum(W_tau * W_tau))]))
+
+    return Impl
+
+
+AdaptiveNeuralController = AdaptiveNeuralController_[None]
+
+
+@dataclasses.dataclass(frozen=True)
+class Theorem1Report:
+    """Theorem 1's sufficient conditions: each with whether it holds and its margin."""
+
+    conditions: dict
+    satisfied: bool
+    kappa: float
+    """Decay rate of (56) (negative when a condition fails)."""
+
+
+def check_theorem1(Lambda, K2, theta, theta_tau, gamma, gamma_tau, max_inertia) -> Theorem1Report:
+    """Evaluates Theorem 1's conditions (after eq (56)) and kappa.
+
+    Conditions: Lambda - I/2 > 0, K2 - (7/2) I > 0, theta_i > 0, theta_tau,j > 0, Gamma > 0,
+    Gamma_tau > 0. ``Lambda`` and ``K2`` are diagonals or matrices; ``max_inertia`` is
+    lambda_max(M) over the workspace. kappa = min(2 l_min(Lambda - I/2),
+    2 l_min(K2 - 7/2 I) / l_max(M), min theta / (2 l_max(Gamma^-1)), min theta_tau / (2 ...)).
+    """
+    def mat(x):
+        x = np.asarray(x, dtype=float)
+        return np.diag(x) if x.ndim == 1 else x
+
+    L, K = mat(Lambda), mat(K2)
+    eye = np.eye(L.shape[0])
+    l_margin = float(np.min(np.linalg.eigvalsh(0.5 * (L + L.T) - 0.5 * eye)))
+    k_margin = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T) - 3.5 * eye)))
+    theta, theta_tau = np.asarray(theta, float), np.asarray(theta_tau, float)
+    gamma, gamma_tau = np.asarray(gamma, float), np.asarray(gamma_tau, float)
+    conditions = {
+        "Lambda - I/2 > 0": {"holds": l_margin > 0, "margin": l_margin},
+        "K2 - 7/2 I > 0": {"holds": k_margin > 0, "margin": k_margin},
+        "theta > 0": {"holds": bool(np.all(theta > 0)), "margin": float(theta.min())},
+        "theta_tau > 0": {"holds": bool(np.all(theta_tau > 0)), "margin": float(theta_tau.min())},
+        "Gamma > 0": {"holds": bool(np.all(gamma > 0)), "margin": float(gamma.min())},
+        "Gamma_tau > 0": {"holds": bool(np.all(gamma_tau > 0)), "margin": float(gamma_tau.min())},
+    }
+    kappa = min(2 * l_margin, 2 * k_margin / max_inertia,
+                float(np.min(theta * gamma)) / 2, float(np.min(theta_tau * gamma_tau)) / 2)
+    for c in conditions.values():
+        c["holds"] = bool(c["holds"])
+    return Theorem1Report(conditions, all(c["holds"] for c in conditions.values()), kappa)

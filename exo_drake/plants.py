@@ -1,0 +1,274 @@
+"""The two exoskeleton-limb plants: 2-DOF planar arms in a vertical plane, as MultibodyPlants.
+
+Both are two revolute joints about -y (x forward, z up), angles measured from the downward
+vertical, positive = flexion (the link swings forward, toward +x); joint 2 is relative to link 1.
+Each link carries the human segment and the exoskeleton link strapped to it (one rigid body: the
+straps are stiff compared with the dynamics of interest); the motors' rotor inertia, reflected
+through the gear (rotor_inertia x gear_ratio^2), adds to each joint's inertia.
+
+Closed form (the check of Drake's plant in the tests), with m_i, c_i (joint to centre of mass),
+I_i (about the centre of mass), l1 (link 1 length), J_i (reflected rotor inertia), g = 9.81:
+
+  M11 = I1 + m1 c1^2 + I2 + m2 (l1^2 + c2^2 + 2 l1 c2 cos q2) + J1
+  M12 = I2 + m2 (c2^2 + l1 c2 cos q2),       M22 = I2 + m2 c2^2 + J2
+  C(q, v) v = [-h (2 v1 v2 + v2^2), h v1^2],  h = m2 l1 c2 sin q2
+  G = [(m1 c1 + m2 l1) g sin q1 + m2 c2 g sin(q1 + q2), m2 c2 g sin(q1 + q2)]
+
+Corrections to Zhang et al. 2022 eq (3) (OCR and typesetting): the term "l_h theta1''" is
+I_eh theta1''; "m_k" is m_ek; the cross term is m_ek l_h l_ck (2 theta1'' + theta2'') cos theta2
+- m_ek l_h l_ck (2 theta1' theta2' + theta2'^2) sin theta2 (the printed 2 m_k ... and
+m_ek ... (theta2'' cos - theta2'^2 sin) are this split in two); m_ek l_h^2 theta1'' belongs to
+tau_1; the two "m_ek l_ck^2 theta''" terms are one. Eq (4) as printed is right up to its
+Coriolis term, which simplifies to m_ek l_h l_ck theta1'^2 sin theta2. Paper 2 measures theta2 as
+the angle between calf and thigh with counterclockwise positive, the same convention as here; knee
+*flexion* in gait data is therefore -theta2 (``exo_drake.gait``).
+
+Continuous plant (time_step = 0): Drake linearises a continuous MultibodyPlant (AutoDiff) and
+converts it to symbolic form; a discrete plant cannot be handed to ``Linearize`` in a loop with
+the 1 kHz controllers. The integrator stops at every controller sample anyway.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+
+from exo_drake.params import check_positive, check_range
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+GRAVITY = 9.81
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """A human segment from Winter's anthropometric table (fractions of body mass / length)."""
+
+    mass_fraction: float
+    com_fraction: float
+    """Centre of mass from the proximal joint, fraction of segment length."""
+    gyration_fraction: float
+    """Radius of gyration about the centre of mass, fraction of segment length."""
+
+
+# D. A. Winter, Biomechanics and Motor Control of Human Movement, 4th ed., Wiley 2009, Table 4.1.
+WINTER_UPPER_ARM = Segment(0.028, 0.436, 0.322)
+WINTER_FOREARM_HAND = Segment(0.022, 0.682, 0.468)
+WINTER_THIGH = Segment(0.100, 0.433, 0.323)
+WINTER_LEG_FOOT = Segment(0.061, 0.606, 0.416)
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoLinkParams:
+    """Mass properties of a 2-link limb plant (human + exoskeleton per link, motor inertia)."""
+
+    name: str
+    joint_names: tuple[str, str]
+    length: tuple[float, float]
+    mass: tuple[float, float]
+    com: tuple[float, float]
+    inertia: tuple[float, float]
+    """About the centre of mass, for rotation in the plane (kg m^2)."""
+    rotor_inertia: tuple[float, float]
+    gear_ratio: tuple[float, float]
+    joint_limits: tuple[tuple[float, float], tuple[float, float]]
+    effort_limit: tuple[float, float]
+
+    def __post_init__(self):
+        for f in ("length", "mass", "com", "inertia", "gear_ratio", "effort_limit"):
+            check_positive(f, getattr(self, f))
+        check_range("rotor_inertia", self.rotor_inertia, 0.0)
+
+    @property
+    def reflected_inertia(self) -> np.ndarray:
+        return np.asarray(self.rotor_inertia) * np.asarray(self.gear_ratio) ** 2
+
+    def scaled(self, mass_scale=(1.0, 1.0), inertia_scale=(1.0, 1.0)) -> "TwoLinkParams":
+        """A copy with masses and inertias scaled (model error, Monte Carlo draws)."""
+        return dataclasses.replace(
+            self, mass=tuple(np.multiply(self.mass, mass_scale).tolist()),
+            inertia=tuple(np.multiply(self.inertia, inertia_scale).tolist()))
+
+
+def _combine(human: Segment, body_mass, length, exo_mass):
+    """Human segment plus a uniform exoskeleton rod of the same length: (m, c, I about com)."""
+    m_h = human.mass_fraction * body_mass
+    c_h = human.com_fraction * length
+    i_h = m_h * (human.gyration_fraction * length) ** 2
+    c_e, i_e = length / 2, exo_mass * length ** 2 / 12
+    m = m_h + exo_mass
+    c = (m_h * c_h + exo_mass * c_e) / m
+    i = i_h + m_h * (c_h - c) ** 2 + i_e + exo_mass * (c_e - c) ** 2
+    return m, c, i
+
+
+def upper_limb_params() -> TwoLinkParams:
+    """Paper 1's arm: subject 55 kg, 170 cm (Section II-E); robot links assumed.
+
+    Segment lengths from Winter's length fractions (upper arm 0.186 H, forearm 0.146 H); the
+    exoskeleton links are assumed aluminium rods of 1.0 kg and 0.8 kg (the paper gives no masses).
+    Motors: Maxon EC45 flat (Section III-A), rotor inertia 181 g cm^2 (datasheet, 70 W version)
+    through an assumed 100:1 gear, i.e. 0.181 kg m^2 reflected per joint. Section V's desired
+    inertia M_r = diag(0.47, 0.50) kg m^2 is of the same order as these joint inertias.
+    """
+    body_mass, height = 55.0, 1.70
+    l1, l2 = 0.186 * height, 0.146 * height
+    m1, c1, i1 = _combine(WINTER_UPPER_ARM, body_mass, l1, 1.0)
+    m2, c2, i2 = _combine(WINTER_FOREARM_HAND, body_mass, l2, 0.8)
+    return TwoLinkParams(name="upper_limb_exo", joint_names=("shoulder", "elbow"),
+                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
+                         rotor_inertia=(1.81e-5, 1.81e-5), gear_ratio=(100.0, 100.0),
+                         joint_limits=((-1.5, 2.5), (0.0, 2.4)), effort_limit=(40.0, 40.0))
+
+
+def lower_limb_params() -> TwoLinkParams:
+    """Paper 2's leg: 170 cm, 70 kg, thigh 0.38 m, calf 0.40 m (Section 4.1).
+
+    Thigh and leg-and-foot from Winter's table at 70 kg; exoskeleton thigh and calf links assumed
+    2.0 kg and 1.5 kg rods; motors with ball screws (eq 5) modelled as a rotor of 1e-4 kg m^2
+    through an effective 50:1 reduction (0.25 kg m^2 reflected; assumed, the paper gives none).
+    The URDF limits are wide mechanical stops; the hardware's range of motion (Section 5.1) is
+    enforced by ``exo_drake.safety``.
+    """
+    body_mass = 70.0
+    l1, l2 = 0.38, 0.40
+    m1, c1, i1 = _combine(WINTER_THIGH, body_mass, l1, 2.0)
+    m2, c2, i2 = _combine(WINTER_LEG_FOOT, body_mass, l2, 1.5)
+    return TwoLinkParams(name="lower_limb_exo", joint_names=("hip", "knee"),
+                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
+                         rotor_inertia=(1e-4, 1e-4), gear_ratio=(50.0, 50.0),
+                         joint_limits=((-0.8, 1.2), (-1.6, 0.1)), effort_limit=(200.0, 200.0))
+
+
+def two_link_urdf(p: TwoLinkParams) -> str:
+    """URDF text of the plant, with visual geometry (exoskeleton rod and human limb capsule)."""
+    links, joints = [], []
+    parent = "world"
+    radius = (0.045, 0.038) if p.name.startswith("upper") else (0.07, 0.05)
+    for k in range(2):
+        L, link = p.length[k], f"link{k + 1}"
+        links.append(f"""
+  <link name="{link}">
+    <inertial>
+      <origin xyz="0 0 {-p.com[k]:.12g}"/>
+      <mass value="{p.mass[k]:.12g}"/>
+      <inertia ixx="{p.inertia[k]:.12g}" iyy="{p.inertia[k]:.12g}" izz="{p.inertia[k] * 0.05:.12g}"
+               ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+    <visual name="{link}_exo">
+      <origin xyz="0 0.07 {-L / 2:.12g}"/>
+      <geometry><box size="0.03 0.015 {L:.12g}"/></geometry>
+      <material name="exo_grey"><color rgba="0.55 0.58 0.62 1"/></material>
+    </visual>
+    <visual name="{link}_human">
+      <origin xyz="0 0 {-L / 2:.12g}"/>
+      <geometry><capsule radius="{radius[k]}" length="{L - 2 * radius[k]:.12g}"/></geometry>
+      <material name="skin"><color rgba="0.93 0.75 0.62 0.85"/></material>
+    </visual>
+    <visual name="{link}_motor">
+      <origin xyz="0 0.09 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.035" length="0.04"/></geometry>
+      <material name="motor_blue"><color rgba="0.15 0.3 0.7 1"/></material>
+    </visual>
+  </link>""")
+        origin = "0 0 0" if k == 0 else f"0 0 {-p.length[0]:.12g}"
+        lo, hi = p.joint_limits[k]
+        joints.append(f"""
+  <joint name="{p.joint_names[k]}" type="revolute">
+    <parent link="{parent}"/>
+    <child link="{link}"/>
+    <origin xyz="{origin}"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="{lo}" upper="{hi}" effort="{p.effort_limit[k]}" velocity="20"/>
+  </joint>
+  <transmission name="{p.joint_names[k]}_transmission" type="SimpleTransmission">
+    <actuator name="{p.joint_names[k]}_motor">
+      <drake:rotor_inertia value="{p.rotor_inertia[k]}"/>
+      <drake:gear_ratio value="{p.gear_ratio[k]}"/>
+    </actuator>
+    <joint name="{p.joint_names[k]}"/>
+    <mechanicalReduction>1</mechanicalReduction>
+  </transmission>""")
+        parent = link
+    return (f'<?xml version="1.0"?>\n<!-- Generated by exo_drake.plants.two_link_urdf from '
+            f'{p.name} parameters; sources in exo_drake/plants.py. -->\n'
+            f'<robot name="{p.name}" xmlns:drake="http://drake.mit.edu">'
+            + "".join(links) + "".join(joints) + "\n</robot>\n")
+
+
+def model_path(p: TwoLinkParams) -> Path:
+    return MODELS_DIR / f"{p.name}.urdf"
+
+
+def write_models() -> list[Path]:
+    """Regenerates the URDF files in ``models/`` from the parameter functions."""
+    paths = []
+    for p in (upper_limb_params(), lower_limb_params()):
+        model_path(p).write_text(two_link_urdf(p))
+        paths.append(model_path(p))
+    return paths
+
+
+def add_plant(builder, p: TwoLinkParams, *, with_scene_graph: bool = True):
+    """Adds the limb plant (continuous) to ``builder`` from its URDF; returns (plant, scene_graph).
+
+    The URDF is parsed from ``models/`` when its parameters are the defaults, else generated from
+    ``p`` (a scaled or drawn variant); joint limits are not enforced as constraints (the safety
+    supervisor handles them, Section 5).
+    """
+    if with_scene_graph:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    else:
+        plant, scene_graph = builder.AddSystem(MultibodyPlant(0.0)), None
+    parser = Parser(plant)
+    path = model_path(p)
+    defaults = {upper_limb_params().name: upper_limb_params(),
+                lower_limb_params().name: lower_limb_params()}
+    if path.exists() and defaults.get(p.name) == p:
+        parser.AddModels(str(path))
+    else:
+        parser.AddModelsFromString(two_link_urdf(p), "urdf")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY])
+    plant.Finalize()
+    plant.set_name(p.name)
+    return plant, scene_graph
+
+
+def mass_matrix(p: TwoLinkParams, q) -> np.ndarray:
+    """Closed-form M(q) (module docstring), any scalar type."""
+    m1, m2 = p.mass
+    c1, c2 = p.com
+    i1, i2 = p.inertia
+    l1 = p.length[0]
+    j1, j2 = p.reflected_inertia
+    cq2 = np.cos(q[1])
+    m12 = i2 + m2 * (c2 * c2 + l1 * c2 * cq2)
+    return np.array([[i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2 + 2 * l1 * c2 * cq2) + j1,
+                      m12], [m12, i2 + m2 * c2 * c2 + j2]])
+
+
+def coriolis_vector(p: TwoLinkParams, q, v) -> np.ndarray:
+    """Closed-form C(q, v) v (module docstring)."""
+    h = p.mass[1] * p.length[0] * p.com[1] * np.sin(q[1])
+    return np.array([-h * (2 * v[0] * v[1] + v[1] * v[1]), h * v[0] * v[0]])
+
+
+def gravity_torque(p: TwoLinkParams, q) -> np.ndarray:
+    """Closed-form G(q) (module docstring): the torque gravity demands, M v' + C v + G = tau."""
+    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
+    m1, m2 = p.mass
+    c1, c2 = p.com
+    return GRAVITY * np.array([(m1 * c1 + m2 * p.length[0]) * s1 + m2 * c2 * s12, m2 * c2 * s12])
+
+
+def inverse_dynamics(p: TwoLinkParams, q, v, vdot) -> np.ndarray:
+    """tau = M(q) vdot + C(q, v) v + G(q): a controller's (possibly wrong) model of the limb."""
+    return mass_matrix(p, q) @ vdot + coriolis_vector(p, q, v) + gravity_torque(p, q)
+
+
+if __name__ == "__main__":
+    for path in write_models():
+        print(f"wrote {path}")

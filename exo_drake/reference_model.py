@@ -1,0 +1,157 @@
+"""Reference impedance model and matching error, Li et al. 2017 eqs (23)-(29), Section IV-A.
+
+  (23) M_r q'' + C_r q' + K_r q = -F_r             impedance with a virtual torque F_r
+  (24) M_r e'' + C_r e' + K_r e = -eta,  e = q - q_d
+  (26) C_m = M_r^-1 C_r, K_m = M_r^-1 K_r, K_eta = M_r^-1
+       Lambda + Gamma = C_m,  Gamma Lambda + Lambda' = K_m
+  (27) eta_l' + Gamma eta_l = K_eta eta
+  (28) r = e' + Lambda e + eta_l
+       q_r' = q_d' - Lambda e - eta_l,  q_r'' = q_d'' - Lambda e' - eta_l',  z1 = e
+
+C_r, K_r are the human's C_l, K_l (inputs ``viscosity``, ``stiffness``) and F_r is derived from the
+human's net joint torque (input ``joint_torque``), as Section II-C and V prescribe. The controller
+never measures velocity, so e' = x2_hat - q_d' uses the observer's estimate.
+
+Readings (each one option of ``ReferenceModelParams``):
+
+- ``lambda_root``: Lambda and Gamma are the two roots of s^2 - C_m s + K_m = 0 per joint; the
+  paper does not say which is Lambda. Default ``"larger"``: z1' = -Lambda z1 + ... then converges
+  fastest and Theorem 1's Lambda > I/2 holds with the widest margin. ``"smaller"`` is the other
+  assignment. Roots are real when C_m^2 >= 4 K_m (nu >= 2 sqrt(M_r) in eq (12)); otherwise the
+  discriminant is floored at 0 (Lambda = Gamma = C_m / 2, a documented saturation). Lambda' is
+  neglected (quasi-static factorisation) although K_l varies with co-contraction.
+- ``eta_form``: as printed, eta = F_r + M_r q_d'' + C_r q_d' + K_r q_d (``"printed"``), which makes
+  the reference (24) equivalent to (23): the robot then settles on the impedance's own
+  equilibrium -K_r^-1 F_r, not on q_d. ``"interaction"`` uses eta = F_r: the robot tracks q_d and
+  yields to the human's torque through the impedance (e -> -K_r^-1 F_r). ``"tracking"`` (default)
+  uses eta = 0: the robot tracks q_d and the human's transferred stiffness and viscosity shape the
+  error dynamics (24). Measured on Section V's loop (10 s, last 5 s RMS error shoulder/elbow):
+  tracking 0.081/0.008 rad; interaction 0.114/0.186 rad, because the muscles' net torque (the
+  biceps' larger moment arm) keeps pushing the reference away from q_d by design.
+- ``virtual_torque_sign``: F_r = sign * tau_joint. Printed: +1 (F_r = tau_joint with eq (23)'s
+  minus sign, which moves the robot *against* the human's torque). Default -1: the human's net
+  torque drives the reference in its own direction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.params import check_choice, check_positive_definite
+from exo_drake.scalar import positive_part
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceModelParams:
+    """Section V: M_r = diag(0.47, 0.50); C_r, K_r, F_r from the human (inputs)."""
+
+    M_r: list[list[float]] = dataclasses.field(
+        default_factory=lambda: [[0.47, 0.0], [0.0, 0.50]])
+    lambda_root: str = "larger"
+    eta_form: str = "tracking"
+    virtual_torque_sign: float = -1.0
+
+    def __post_init__(self):
+        m = check_positive_definite("M_r", self.M_r)
+        if not np.allclose(m, np.diag(np.diag(m))):
+            raise ValueError(f"M_r={self.M_r!r} must be diagonal: Lambda and Gamma are "
+                             f"factorised joint by joint")
+        check_choice("lambda_root", self.lambda_root, {"larger", "smaller"})
+        check_choice("eta_form", self.eta_form, {"printed", "interaction", "tracking"})
+        check_choice("virtual_torque_sign", self.virtual_torque_sign, {-1.0, 1.0})
+
+    @property
+    def mass_diagonal(self) -> np.ndarray:
+        return np.diag(np.asarray(self.M_r, dtype=float))
+
+
+def factorise(damping, stiffness, mass, root: str = "larger"):
+    """(Lambda, Gamma) per joint with Lambda + Gamma = C/M and Gamma Lambda = K/M (any scalar)."""
+    c_m = damping / mass
+    k_m = stiffness / mass
+    disc = np.sqrt(positive_part(c_m * c_m - 4.0 * k_m))
+    big, small = 0.5 * (c_m + disc), 0.5 * (c_m - disc)
+    return (big, small) if root == "larger" else (small, big)
+
+
+@TemplateSystem.define("ReferenceImpedanceModel_")
+def ReferenceImpedanceModel_(T):
+    class Impl(LeafSystem_[T]):
+        """Reference impedance model and filtered matching error, Li et al. 2017 eqs (23)-(29).
+
+        Inputs (n each): ``joint_angle`` x1 (rad), ``velocity_estimate`` x2_hat (rad/s),
+        ``desired_state`` [q_d, q_d', q_d''] (3n), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l
+        (N m s/rad), ``joint_torque`` tau_joint (N m).
+        State: eta_l (n), continuous, eta_l(0) = 0.
+        Outputs (n each): ``qr_dot`` q_r', ``qr_ddot`` q_r'', ``z1`` = e, ``z2_estimate``
+        x2_hat - q_r', ``lambda`` Lambda. Readings: module docstring.
+        """
+
+        def _construct(self, params: ReferenceModelParams = ReferenceModelParams(),
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = params
+            n = len(params.mass_diagonal)
+            self._n = n
+            self._q = self.DeclareVectorInputPort("joint_angle", n)
+            self._v = self.DeclareVectorInputPort("velocity_estimate", n)
+            self._d = self.DeclareVectorInputPort("desired_state", 3 * n)
+            self._k = self.DeclareVectorInputPort("stiffness", n)
+            self._c = self.DeclareVectorInputPort("viscosity", n)
+            self._f = self.DeclareVectorInputPort("joint_torque", n)
+            self.DeclareContinuousState(n)
+            self._quantities = self.DeclareVectorOutputPort(
+                "all", 6 * n, self._calc_all,
+                prerequisites_of_calc={self.all_input_ports_ticket(),
+                                       self.all_state_ticket()})
+            deps = {self._quantities.cache_entry().ticket()}
+            for k, name in enumerate(("qr_dot", "qr_ddot", "z1", "z2_estimate", "lambda")):
+                self.DeclareVectorOutputPort(name, n, self._slice(k), prerequisites_of_calc=deps)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def _slice(self, k):
+            n = self._n
+
+            def calc(context, output):
+                output.SetFromVector(self._quantities.Eval(context)[k * n:(k + 1) * n])
+            return calc
+
+        def _calc_all(self, context, output):
+            """[q_r', q_r'', z1, z2_hat, Lambda, eta_l'] in one pass."""
+            n, p = self._n, self.params
+            m = p.mass_diagonal
+            q, v = self._q.Eval(context), self._v.Eval(context)
+            d = self._d.Eval(context)
+            qd, qd_dot, qd_ddot = d[:n], d[n:2 * n], d[2 * n:]
+            k, c = self._k.Eval(context), self._c.Eval(context)
+            f_r = p.virtual_torque_sign * self._f.Eval(context)
+            eta_l = context.get_continuous_state_vector().CopyToVector()
+            lam, gam = factorise(c, k, m, p.lambda_root)
+            if p.eta_form == "printed":
+                eta = f_r + m * qd_ddot + c * qd_dot + k * qd
+            elif p.eta_form == "interaction":
+                eta = f_r
+            else:
+                eta = 0.0 * f_r
+            eta_l_dot = eta / m - gam * eta_l                      # (27)
+            e, e_dot = q - qd, v - qd_dot
+            qr_dot = qd_dot - lam * e - eta_l
+            qr_ddot = qd_ddot - lam * e_dot - eta_l_dot
+            output.SetFromVector(np.concatenate([qr_dot, qr_ddot, e, v - qr_dot, lam,
+                                                 eta_l_dot]))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            n = self._n
+            derivatives.get_mutable_vector().SetFromVector(
+                self._quantities.Eval(context)[5 * n:6 * n])
+
+    return Impl
+
+
+ReferenceImpedanceModel = ReferenceImpedanceModel_[None]

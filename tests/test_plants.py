@@ -1,0 +1,63 @@
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from exo_drake.plants import (add_plant, coriolis_vector, gravity_torque, lower_limb_params,
+                              mass_matrix, model_path, two_link_urdf, upper_limb_params)
+
+PARAMS = [upper_limb_params(), lower_limb_params()]
+
+
+@pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
+def test_committed_urdf_matches_parameters(p):
+    assert model_path(p).read_text() == two_link_urdf(p)
+
+
+@pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
+def test_plant_dynamics_match_closed_form(p):
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, p, with_scene_graph=False)
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        q, v = rng.uniform(-1.2, 1.2, 2), rng.uniform(-3, 3, 2)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        np.testing.assert_allclose(plant.CalcMassMatrix(ctx), mass_matrix(p, q), rtol=1e-9)
+        np.testing.assert_allclose(plant.CalcBiasTerm(ctx), coriolis_vector(p, q, v), atol=1e-9)
+        # Drake's generalized gravity force is the force gravity applies: -G(q).
+        np.testing.assert_allclose(plant.CalcGravityGeneralizedForces(ctx),
+                                   -gravity_torque(p, q), atol=1e-9)
+
+
+def test_gravity_is_zero_hanging_and_largest_horizontal():
+    p = upper_limb_params()
+    np.testing.assert_allclose(gravity_torque(p, [0.0, 0.0]), 0.0, atol=1e-12)
+    horizontal = gravity_torque(p, [np.pi / 2, 0.0])
+    m1, m2 = p.mass
+    assert horizontal[0] == pytest.approx(9.81 * (m1 * p.com[0] + m2 * (p.length[0] + p.com[1])))
+
+
+def test_mass_matrix_is_positive_definite_and_reflects_rotor_inertia():
+    p = upper_limb_params()
+    M = mass_matrix(p, [0.3, 1.0])
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+    no_motor = mass_matrix(p.__class__(**{**p.__dict__, "rotor_inertia": (0.0, 0.0)}), [0.3, 1.0])
+    np.testing.assert_allclose(np.diag(M - no_motor), p.reflected_inertia)
+
+
+def test_scaled_and_bad_parameters():
+    p = upper_limb_params().scaled((1.2, 0.8))
+    assert p.mass[0] == pytest.approx(upper_limb_params().mass[0] * 1.2)
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, p, with_scene_graph=False)   # generated, not the file
+    assert plant.num_positions() == 2
+    with pytest.raises(ValueError, match="mass"):
+        upper_limb_params().scaled((-1.0, 1.0))
+
+
+def test_plant_converts_scalar_type():
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
+    plant.ToAutoDiffXd()
+    plant.ToSymbolic()

@@ -1,0 +1,36 @@
+import numpy as np
+import pytest
+from pydrake.autodiffutils import InitializeAutoDiff, ExtractGradient
+
+from exo_drake.rbf import GaussianBasis, corner_centres, grid_centres
+
+
+def test_corner_centres():
+    c = corner_centres(8)
+    assert c.shape == (256, 8)
+    assert set(np.unique(c)) == {-0.5, 0.5}
+    assert len({tuple(r) for r in c}) == 256
+    assert grid_centres([-2, -1, 0, 1, 2], 2).shape == (25, 2)
+
+
+def test_basis_matches_definition_and_loop():
+    basis = GaussianBasis(corner_centres(3), width=0.7)
+    z = np.array([0.1, -0.3, 0.45])
+    loop = [np.exp(-np.sum((z - c) ** 2) / (2 * 0.7 ** 2)) for c in basis.centres]
+    np.testing.assert_allclose(basis(z), loop, rtol=1e-12)
+    assert basis(basis.centres[2])[2] == pytest.approx(1.0)
+
+
+def test_basis_autodiff_gradient():
+    basis = GaussianBasis(corner_centres(2), width=0.5)
+    z = np.array([0.2, -0.1])
+    s_ad = basis(InitializeAutoDiff(z).reshape(-1))
+    grad = ExtractGradient(s_ad)
+    expected = -(z[None, :] - basis.centres) / 0.25 * basis(z)[:, None]
+    np.testing.assert_allclose(grad, expected, rtol=1e-10)
+    np.testing.assert_allclose(basis.gradient_wrt_centres(z), -expected, rtol=1e-10)
+
+
+def test_bad_width():
+    with pytest.raises(ValueError, match="width"):
+        GaussianBasis(corner_centres(2), 0.0)
