@@ -27,7 +27,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_finite, check_positive, check_range, check_size
-from exo_drake.scalar import greater_equal, less_equal, select
+from exo_drake.scalar import greater_equal, less_equal, quiet_for_objects, select
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +59,7 @@ def _slope_left(tau, b):
     return 0.8 - 0.2 * np.cos(tau), (0.8 - 0.2 * np.cos(tau)) * (tau - b)
 
 
+@quiet_for_objects
 def deadzone(tau, params: DeadzoneParams):
     """Eq (20) elementwise for any scalar type."""
     tau = np.asarray(tau)

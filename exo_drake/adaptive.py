@@ -32,6 +32,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.rbf import GaussianBasis, corner_centres
+from exo_drake.scalar import quiet_for_objects
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +83,7 @@ def robust_term(z2_hat, p: AdaptiveControllerParams):
     return 0.0 * z2_hat
 
 
+@quiet_for_objects
 def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basis_tau,
                 p: AdaptiveControllerParams):
     """Eq (45) and the Euler step of (46)-(47); returns (tau, W_next, W_tau_next)."""

@@ -23,6 +23,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.muscle import MuscleSetParams
 from exo_drake.params import check_finite, check_positive, check_range, check_size
+from exo_drake.scalar import quiet_for_objects
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +53,7 @@ def pair_matrices(muscles: MuscleSetParams):
     return ago, anta
 
 
+@quiet_for_objects
 def joint_impedance(muscle_torque, ago, anta, params: JointImpedanceParams):
     """Eqs (9)-(12) for any scalar type: returns (tau_joint, STI, K_l, C_l) per joint.
 

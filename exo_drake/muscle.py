@@ -35,7 +35,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import (check_choice, check_finite, check_positive, check_range,
                               load_yaml)
-from exo_drake.scalar import greater_equal, less_equal, positive_part, select
+from exo_drake.scalar import (greater_equal, less_equal, positive_part, quiet_for_objects,
+                              select)
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 FORCE_LENGTH_Q = (-2.06, 6.16, -3.13)
@@ -152,6 +153,7 @@ def force_length(l, form: str = "paper"):
     return select(less_equal(l, FIBER_RANGE[1]), inside, zero)
 
 
+@quiet_for_objects
 def hill_muscle(activation, joint_angles, params: MuscleSetParams):
     """Eqs (2)-(8) for every muscle at once, any scalar type.
 

@@ -42,7 +42,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_positive_definite
-from exo_drake.scalar import positive_part
+from exo_drake.scalar import positive_part, quiet_for_objects
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +69,7 @@ class ReferenceModelParams:
         return np.diag(np.asarray(self.M_r, dtype=float))
 
 
+@quiet_for_objects
 def factorise(damping, stiffness, mass, root: str = "larger"):
     """(Lambda, Gamma) per joint with Lambda + Gamma = C/M and Gamma Lambda = K/M (any scalar)."""
     c_m = damping / mass

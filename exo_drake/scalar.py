@@ -6,6 +6,8 @@ what they lack is a branch that stays a branch in symbolic form. ``where`` is th
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydrake.symbolic import Formula, if_then_else
 
@@ -79,3 +81,19 @@ def positive_part(x):
     """max(x, 0) elementwise for any Drake scalar type."""
     x = np.asarray(x)
     return np.maximum(x, 0.0) if is_float_array(x) else select(greater(x, 0.0), x, 0.0 * x)
+
+
+def quiet_for_objects(fn):
+    """Runs ``fn`` under ``np.errstate(all="ignore")`` when any argument is an object array.
+
+    NumPy raises spurious floating-point flags for object loops over Drake's symbolic scalars,
+    e.g. when ``DiagramBuilder.Build()`` probes a system symbolically for direct feedthrough.
+    Float calls run untouched, so a real NaN in a simulation still warns.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if any(isinstance(a, np.ndarray) and a.dtype == object for a in args):
+            with np.errstate(all="ignore"):
+                return fn(*args, **kwargs)
+        return fn(*args, **kwargs)
+    return wrapper

@@ -23,7 +23,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
 from exo_drake.params import check_finite, check_positive, check_range
-from exo_drake.scalar import clip
+from exo_drake.scalar import clip, quiet_for_objects
 
 MUSCLES = ("BILH", "TRIM", "PMJC", "DELS")
 """Paper 1's four muscles: biceps long head, triceps medial head, pectoralis major clavicular
@@ -359,6 +359,7 @@ class ActivationParams:
         check_range("n_channels", self.n_channels, 1)
 
 
+@quiet_for_objects
 def activation(u, shape_factor: float):
     """Eq (1) for any scalar type; u is saturated to [0, 1] first (documented saturation)."""
     u = clip(np.asarray(u), 0.0, 1.0)

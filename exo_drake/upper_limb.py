@@ -153,3 +153,35 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     diagram = builder.Build()
     diagram.set_name("upper_limb_section_v")
     return Built(diagram, systems, loggers)
+
+
+TORQUE_PER_AMP_NM = 3.69
+"""Joint torque per motor ampere: EC45 flat torque constant 36.9 mN m/A (datasheet, 70 W, 24 V)
+through the assumed 100:1 gear of ``exo_drake.plants.upper_limb_params``."""
+
+
+def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
+    """The experiment's figures of merit from a finished (or stopped) run."""
+    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    t = logs["state"].sample_times()
+    e = (logs["state"].data()[:2] - logs["desired"].data()[:2]).T
+    tau = logs["torque_command"].data().T
+    k = logs["stiffness"].data().T
+    last = t >= t[-1] - 5.0
+    tight = (t >= s.human.tight_s[0]) & (t <= s.human.tight_s[1])
+    settled = t > 1.0
+    finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(tau)))
+    return {
+        "status": result.status,
+        "message": result.message,
+        "duration_s": float(result.final_time_s),
+        "rms_error_rad": np.sqrt(np.mean(e ** 2, axis=0)),
+        "max_error_rad": np.max(np.abs(e), axis=0),
+        "rms_error_last5s_rad": np.sqrt(np.mean(e[last] ** 2, axis=0)),
+        "max_abs_torque_Nm": np.max(np.abs(tau), axis=0),
+        "bounded": bool(result.ok and finite and np.max(np.abs(e)) < 1.5),
+        "stiffness_mean_tight_Nm_per_rad": k[tight].mean(axis=0) if tight.any() else None,
+        "stiffness_mean_relaxed_Nm_per_rad": k[~tight & settled].mean(axis=0),
+        "wall_time_s": result.wall_time_s,
+        "realtime_factor": result.realtime_factor,
+    }

@@ -1,0 +1,94 @@
+"""Li et al. 2017 Section V: sEMG-driven adaptive impedance control of the upper-limb exoskeleton.
+
+    python diagrams/upper_limb.py --out DIR [--duration S] [--config FILE] [--no-html]
+
+Writes metrics.json, stiffness.png, tracking.png, errors.png, torques.png, z2_estimate.png,
+diagram.svg and (unless --no-html) recording.html into DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from exo_drake.cli_support import run_main
+from exo_drake.figures import Panel, plot_panels
+from exo_drake.params import load_yaml
+from exo_drake.recording import make_meshcat, start_recording, write_recording
+from exo_drake.simulation import simulate, write_diagram_svg, write_json
+from exo_drake.upper_limb import TORQUE_PER_AMP_NM, UpperLimbScenario, build_upper_limb, metrics
+
+JOINTS = ("shoulder", "elbow")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    parser.add_argument("--config", type=Path, help="YAML scenario (see diagrams/upper_limb.yaml)")
+    parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
+    args = parser.parse_args(argv)
+    scenario = (load_yaml(UpperLimbScenario, filename=args.config) if args.config
+                else UpperLimbScenario())
+    if args.duration is not None:
+        if args.duration <= 0:
+            raise ValueError(f"--duration={args.duration} must be positive")
+        scenario = dataclasses.replace(scenario, duration_s=args.duration)
+    meshcat = None if args.no_html else make_meshcat()
+    built = build_upper_limb(scenario, meshcat=meshcat)
+    if meshcat is not None:
+        start_recording(built.systems["visualizer"])
+    print(f"upper limb (Section V): simulating {scenario.duration_s:.1f} s")
+    result = simulate(built.diagram, scenario.duration_s, progress=True)
+    m = metrics(built, result, scenario)
+    out = args.out
+    write_json(out / "metrics.json", m)
+    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    t = logs["state"].sample_times()
+    q, qd = logs["state"].data()[:2].T, logs["desired"].data()[:2].T
+    shade = tuple(scenario.human.tight_s)
+    k = logs["stiffness"].data().T
+    plot_panels(out / "stiffness.png", t, [
+        Panel(f"Estimated stiffness of joint {i + 1} ({j}), from sEMG", "N m/rad",
+              [("K_l", k[:, i])], shade=shade) for i, j in enumerate(JOINTS)],
+        "Transferred human joint stiffness (analogue of Figs. 7-8)")
+    plot_panels(out / "tracking.png", t, [
+        Panel(f"Joint {i + 1} ({j})", "rad", [("desired q_d", qd[:, i]), ("actual q", q[:, i])],
+              styles=[{"linestyle": "--", "color": "k"}, {"color": "C0"}])
+        for i, j in enumerate(JOINTS)], "Trajectory tracking (analogue of Figs. 9-10)")
+    plot_panels(out / "errors.png", t, [
+        Panel("Tracking error q - q_d", "rad", [(j, q[:, i] - qd[:, i]) for i, j in
+                                                 enumerate(JOINTS)])],
+        "Tracking errors (analogue of Fig. 11)")
+    tau = logs["torque_command"].data().T
+    applied = logs["applied_torque"].data().T
+    plot_panels(out / "torques.png", t, [
+        Panel("Commanded torque tau", "N m", [(j, tau[:, i]) for i, j in enumerate(JOINTS)]),
+        Panel("Torque after the deadzone D(tau)", "N m", [(j, applied[:, i]) for i, j in
+                                                           enumerate(JOINTS)]),
+        Panel(f"Motor current (tau / {TORQUE_PER_AMP_NM} N m/A)", "A",
+              [(j, tau[:, i] / TORQUE_PER_AMP_NM) for i, j in enumerate(JOINTS)]),
+    ], "Motor torques and currents (analogue of Fig. 12)")
+    z2 = logs["z2_estimate"].data().T
+    plot_panels(out / "z2_estimate.png", t, [
+        Panel("Observer-based estimate of z2", "rad/s", [(j, z2[:, i]) for i, j in
+                                                          enumerate(JOINTS)])],
+        "Estimated state z2 (analogue of Fig. 13)")
+    write_diagram_svg(built.diagram, out / "diagram.svg")
+    if meshcat is not None:
+        write_recording(built.systems["visualizer"], meshcat, out / "recording.html")
+    print(f"{result.status}: RMS error (last 5 s) shoulder {m['rms_error_last5s_rad'][0]:.3f}, "
+          f"elbow {m['rms_error_last5s_rad'][1]:.3f} rad; realtime factor "
+          f"{m['realtime_factor']:.2f}; wrote {out}")
+    if not result.ok:
+        raise RuntimeError(f"simulation {result.status}: {result.message} "
+                           f"(metrics written to {out / 'metrics.json'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))
