@@ -15,6 +15,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/python diagrams/muscle_chain.py --out results/muscle_chain
 	$(BIN)/python diagrams/upper_limb.py --out results/upper_limb
+	$(BIN)/python diagrams/lower_limb.py --out results/lower_limb
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -34,7 +34,7 @@ def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
     for ax, panel in zip(axes[:, 0], panels):
         for k, (label, y) in enumerate(panel.series):
             style = panel.styles[k] if k < len(panel.styles) else {}
-            ax.plot(t, np.asarray(y), label=label, linewidth=1.2, **style)
+            ax.plot(t, np.asarray(y), label=label, **{"linewidth": 1.2, **style})
         if panel.shade is not None:
             ax.axvspan(*panel.shade, color="0.9", zorder=0, label="co-contraction")
         ax.set_title(panel.title, fontsize=10, loc="left")

@@ -111,6 +111,7 @@ def write_diagram_svg(diagram, path: str | Path, max_depth: int = 1) -> Path:
     import pydot
 
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     dot = diagram.GetGraphvizString(max_depth=max_depth)
     try:
         (graph,) = pydot.graph_from_dot_data(dot)

@@ -1,0 +1,25 @@
+# Zhang et al. 2022 Section 4: the shared conditions of the four-controller comparison
+# (the defaults of exo_drake.lower_limb.LowerLimbScenario). Unknown keys are rejected.
+cycles: 2
+cycle_s: 3.5                      # Section 5.2
+speed: Free                       # Schwartz 2008: VerySlow, Slow, Free, Fast, VeryFast
+k_imp: 17.0                       # eqs (7)-(8)
+model_mass_scale: [0.8, 0.8]      # every controller's model: 20 % light
+model_inertia_scale: [0.8, 0.8]
+friction_Nms: [1.0, 0.5]          # unmodelled viscous friction in the plant
+disturbance_amplitude_Nm: 1.0
+controller:
+  tf_kp: 1.5                      # Table II, torque feedback
+  tf_ki: 0.0
+  tf_kd: 3.0
+  imp_M: 2.0                      # Table II, impedance
+  imp_B: 0.5
+  imp_K: 100.0
+  fvi_M0: 2.0                     # Table II, FVI
+  fvi_B0: 0.2
+  fvi_K0: 100.0
+  dM_max: 5.0
+  dB_max: 0.5
+  dK_max: 150.0
+  learning_rate: 0.8              # Section 3.3.2
+  momentum: 0.5

@@ -1,0 +1,131 @@
+"""Fuzzy inference for Zhang et al. 2022: seven sets NB..PB, rule tables, vectorised Mamdani.
+
+Inputs e (position error) and ec (its rate) are each covered by seven triangular sets NB, NM, NS,
+ZO, PS, PM, PB evenly spaced over their range (Table II: e in (-1.5, 1.5) rad, ec in (-0.5, 0.5)
+rad/s; inputs beyond the range saturate at its ends, where the outer sets are shouldered). Each
+output has seven triangular sets on [-1, 1] (normalised; a controller scales it to its range).
+Inference: rule strength = min of the two memberships, aggregation = max of the clipped output sets,
+defuzzification = centroid over ``resolution`` points of the output universe (Mamdani).
+
+Rule tables are indexed [ec][e] (rows: the rate of error, columns: the error), as Table I prints.
+
+Table I (K_p) reconstruction: the OCR kept six of the seven entries of every row; the column lost
+is the first (e = NB). The six surviving entries of rows NB, NM, NS and PS are exactly the standard
+fuzzy-PID adjustment table of the Chinese control textbooks (e.g. Liu Jinkun, *Advanced PID
+Control and MATLAB Simulation*), whose first column is NB, NB, NB, NM, NM, ZO, ZO; that column is
+restored, and every row of the result is non-decreasing in e. K_i and K_d are not given; the
+tables below are designed and documented here:
+- K_i: integral action only near the target (|e| small), none far from it, so the integral does
+  not wind up during large excursions (ZO ... PB with the peak at e = ZO, ec = ZO).
+- K_d: the standard table's pattern: more damping when e and ec have the same sign (the error is
+  growing), less when they have opposite signs (it is already shrinking).
+The variable-impedance adjustments reuse these patterns: Delta K follows K_p (stiffer when the
+error is large), Delta B follows K_d, Delta M follows K_i (documented choice; the paper gives none).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from exo_drake.params import check_positive, check_range
+
+LABELS = ("NB", "NM", "NS", "ZO", "PS", "PM", "PB")
+_I = {name: i for i, name in enumerate(LABELS)}
+
+
+def _table(rows: str) -> np.ndarray:
+    t = np.array([[_I[x] for x in row.split()] for row in rows.strip().splitlines()])
+    assert t.shape == (7, 7)
+    return t
+
+
+KP_RULES = _table("""
+    NB NB NM NM NS ZO ZO
+    NB NB NM NS NS ZO ZO
+    NB NM NS NS ZO PS PS
+    NM NM NS ZO PS PS PM
+    NM NS ZO PS PS PM PB
+    ZO ZO ZO PS PM PB PB
+    ZO ZO ZO PS PM PB PB
+""")
+"""Table I with the lost e = NB column restored (module docstring)."""
+
+KI_RULES = _table("""
+    ZO ZO ZO ZO ZO ZO ZO
+    ZO ZO PS PS PS ZO ZO
+    ZO PS PM PM PM PS ZO
+    ZO PS PM PB PM PS ZO
+    ZO PS PM PM PM PS ZO
+    ZO ZO PS PS PS ZO ZO
+    ZO ZO ZO ZO ZO ZO ZO
+""")
+"""Designed: integral gain peaks at zero error and zero rate (no wind-up far from target)."""
+
+KD_RULES = _table("""
+    PB PM PS ZO NS NM NB
+    PM PM PS ZO NS NM NM
+    PS PS PS ZO NS NS NS
+    ZO ZO ZO ZO ZO ZO ZO
+    NS NS NS ZO PS PS PS
+    NM NM NS ZO PS PM PM
+    NB NM NS ZO PS PM PB
+""")
+"""Designed: damping up when e and ec share a sign (error growing), down when they oppose."""
+
+
+def triangle_sets(low: float, high: float, n: int = 7):
+    """Centres and half-width of n evenly spaced triangular sets covering [low, high]."""
+    if not high > low:
+        raise ValueError(f"range ({low}, {high}) must have low < high")
+    centres = np.linspace(low, high, n)
+    return centres, centres[1] - centres[0]
+
+
+def memberships(x, low: float, high: float):
+    """Membership of x (k,) in the seven sets over [low, high], shouldered at the ends: (k, 7)."""
+    centres, half = triangle_sets(low, high)
+    x = np.clip(np.asarray(x, dtype=float), low, high)
+    return np.maximum(0.0, 1.0 - np.abs(x[:, None] - centres[None, :]) / half)
+
+
+class FuzzyInference:
+    """Mamdani inference of several rule tables that share the inputs (e, ec).
+
+    ``tables``: list of 7 x 7 index arrays (rows ec, columns e) into the output sets. Calling it
+    with e, ec of shape (k,) returns (k, n_tables) outputs in [-1, 1]. All tables and samples are
+    evaluated with a handful of array operations (no Python loop over rules or samples).
+    """
+
+    def __init__(self, tables, e_range=(-1.5, 1.5), ec_range=(-0.5, 0.5), resolution: int = 201):
+        check_range("resolution", resolution, 11)
+        self.e_range, self.ec_range = tuple(e_range), tuple(ec_range)
+        triangle_sets(*self.e_range)
+        triangle_sets(*self.ec_range)
+        self.tables = np.asarray(tables)
+        if self.tables.ndim != 3 or self.tables.shape[1:] != (7, 7):
+            raise ValueError(f"tables must be a list of 7 x 7 rule tables, got shape "
+                             f"{self.tables.shape}")
+        self.universe = np.linspace(-1.0, 1.0, resolution)
+        self.output_mf = memberships(self.universe, -1.0, 1.0).T           # (7, R)
+        # one_hot[t, r, s] = 1 when rule r (flattened ec-major) of table t concludes set s
+        flat = self.tables.reshape(len(self.tables), 49)
+        self._one_hot = (flat[:, :, None] == np.arange(7)[None, None, :]).astype(float)
+
+    def __call__(self, e, ec) -> np.ndarray:
+        e, ec = np.atleast_1d(np.asarray(e, float)), np.atleast_1d(np.asarray(ec, float))
+        mu_e = memberships(e, *self.e_range)                                # (k, 7)
+        mu_ec = memberships(ec, *self.ec_range)                             # (k, 7)
+        firing = np.minimum(mu_ec[:, :, None], mu_e[:, None, :]).reshape(len(e), 49)
+        # strongest rule concluding each output set, per table: (k, T, 7)
+        strength = np.max(firing[:, None, :, None] * self._one_hot[None], axis=2)
+        clipped = np.minimum(strength[..., None], self.output_mf[None, None])   # (k, T, 7, R)
+        aggregate = clipped.max(axis=2)                                    # (k, T, R)
+        total = aggregate.sum(axis=-1)
+        centroid = (aggregate * self.universe).sum(axis=-1) / np.where(total > 0, total, 1.0)
+        return centroid
+
+
+def scaled(output, low: float, high: float):
+    """Maps a normalised output in [-1, 1] onto [low, high]."""
+    check_positive("high - low", high - low)
+    return low + (np.asarray(output) + 1.0) * 0.5 * (high - low)

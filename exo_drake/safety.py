@@ -1,0 +1,133 @@
+"""Hardware safety rules of Zhang et al. 2022 Section 5, usable in front of any controller.
+
+- Range of motion (Section 5.1): "the exoskeleton will be forced to stop moving by software" when
+  a joint angle passes its allowed range.
+- Current threshold (Section 5.2, eq (37)): the joint stops when its current exceeds 4 A, which
+  the paper measured at about 200 N m; the current is read as |tau| / (50 N m/A).
+- An emergency switch (Section 5.1): input ``estop`` > 0.5 stops every joint.
+
+A breach latches the joint: from then on it receives a braking torque -c_brake * velocity (the
+joint is brought to rest and held by damping, not released) instead of the command. The checks run
+at the control rate on the inputs sampled at t_k, and the output switches in the same sample (the
+output reads the latch flag updated at t_k together with the inputs), i.e. within one control
+period. The discrete state records, per joint, [latched, latch time, cause], cause 1 = range,
+2 = current, 3 = emergency stop; ``events(context)`` lists them.
+
+Reading of the range (Section 5.1 prints "20 deg flexion and 40 deg extension for the hip joint,
+and 70 deg flexion and 0 deg extension for the knee"): taken literally the hip could not flex past
+20 deg, yet normal gait flexes it to 36.7 deg (Schwartz 2008, free speed) and the paper's own
+subject walks through full cycles; the hip figures are read swapped: 40 deg flexion, 20 deg
+extension. The knee is as printed (0 to 70 deg flexion). In ``exo_drake.plants`` coordinates the
+limits are theta1 in [-20, 40] deg and theta2 = -knee in [-70, 0] deg; a margin (default 2 deg)
+is added outside each so that a joint tracking a gait at the edge is not stopped by noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from exo_drake.params import check_positive, check_range
+
+CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop"}
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyParams:
+    """Section 5's limits in plant coordinates (rad, N m)."""
+
+    lower_rad: list[float] = dataclasses.field(
+        default_factory=lambda: [float(np.deg2rad(-20.0)), float(np.deg2rad(-70.0))])
+    upper_rad: list[float] = dataclasses.field(
+        default_factory=lambda: [float(np.deg2rad(40.0)), 0.0])
+    margin_rad: float = float(np.deg2rad(2.0))
+    current_limit_A: float = 4.0
+    torque_per_amp_Nm: float = 50.0
+    """200 N m at 4 A (Section 5.2)."""
+    brake_damping_Nms: float = 30.0
+    period_s: float = 1e-3
+
+    def __post_init__(self):
+        if len(self.lower_rad) != len(self.upper_rad):
+            raise ValueError(f"lower_rad={self.lower_rad!r} and upper_rad={self.upper_rad!r} "
+                             f"must have one entry per joint")
+        if np.any(np.asarray(self.lower_rad) >= np.asarray(self.upper_rad)):
+            raise ValueError(f"lower_rad={self.lower_rad!r} must be below upper_rad="
+                             f"{self.upper_rad!r}")
+        check_range("margin_rad", self.margin_rad, 0.0)
+        check_positive("current_limit_A", self.current_limit_A)
+        check_positive("torque_per_amp_Nm", self.torque_per_amp_Nm)
+        check_range("brake_damping_Nms", self.brake_damping_Nms, 0.0)
+        check_positive("period_s", self.period_s)
+
+    @property
+    def torque_limit_Nm(self) -> float:
+        return self.current_limit_A * self.torque_per_amp_Nm
+
+
+class SafetySupervisor(LeafSystem):
+    """Section 5's range, current and emergency-stop rules in front of any torque controller.
+
+    Inputs: ``torque_command`` (n, N m), ``joint_state`` (2n: angles rad, velocities rad/s),
+    ``estop`` (1; > 0.5 = pressed). Outputs: ``safe_torque`` (n, N m), ``motor_current`` (n, A),
+    ``latched`` (n; 1 = stopped). The rules and readings are in the module docstring.
+    """
+
+    def __init__(self, params: SafetyParams = SafetyParams()):
+        super().__init__()
+        self.params = p = params
+        n = len(p.lower_rad)
+        self._n = n
+        self._tau = self.DeclareVectorInputPort("torque_command", n)
+        self._x = self.DeclareVectorInputPort("joint_state", 2 * n)
+        self._stop = self.DeclareVectorInputPort("estop", 1)
+        self._state = self.DeclareDiscreteState(3 * n)
+        self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("safe_torque", n, self._calc_torque)
+        self.DeclareVectorOutputPort("motor_current", n, lambda c, o: o.SetFromVector(
+            np.abs(self._tau.Eval(c)) / p.torque_per_amp_Nm),
+            prerequisites_of_calc={self._tau.ticket()})
+        self.DeclareVectorOutputPort("latched", n, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).get_value()[:n]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+
+    def breaches(self, tau, x, estop) -> np.ndarray:
+        """Cause code per joint (0 = none) for one sample of the inputs."""
+        p, n = self.params, self._n
+        q = x[:n]
+        cause = np.zeros(n)
+        out_of_range = (q < np.asarray(p.lower_rad) - p.margin_rad) | (
+            q > np.asarray(p.upper_rad) + p.margin_rad)
+        cause[out_of_range] = 1
+        cause[(cause == 0) & (np.abs(tau) > p.torque_limit_Nm)] = 2
+        if estop[0] > 0.5:
+            cause[cause == 0] = 3
+        return cause
+
+    def _update(self, context, discrete_state):
+        n = self._n
+        s = context.get_discrete_state(self._state).get_value().copy()
+        cause = self.breaches(self._tau.Eval(context), self._x.Eval(context),
+                              self._stop.Eval(context))
+        new = (s[:n] == 0) & (cause > 0)
+        s[:n][new] = 1.0
+        s[n:2 * n][new] = context.get_time()
+        s[2 * n:][new] = cause[new]
+        discrete_state.set_value(self._state, s)
+
+    def _calc_torque(self, context, output):
+        n = self._n
+        latched = context.get_discrete_state(self._state).get_value()[:n] > 0
+        tau = self._tau.Eval(context)
+        v = self._x.Eval(context)[n:]
+        output.SetFromVector(np.where(latched, -self.params.brake_damping_Nms * v, tau))
+
+    def events(self, root_context) -> list[dict]:
+        """The latched stops recorded in the diagram's root context: time, joint, cause."""
+        context = self.GetMyContextFromRoot(root_context)
+        n = self._n
+        s = context.get_discrete_state(self._state).get_value()
+        return [{"time_s": float(s[n + j]), "joint": j, "cause": CAUSES[int(s[2 * n + j])]}
+                for j in range(n) if s[j] > 0]

@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from exo_drake.safety import SafetyParams, SafetySupervisor
+
+
+def rig(tau, state, estop=0.0):
+    builder = DiagramBuilder()
+    sup = builder.AddSystem(SafetySupervisor())
+    srcs = [builder.AddSystem(ConstantVectorSource(np.asarray(v, float)))
+            for v in (tau, state, [estop])]
+    for src, name in zip(srcs, ("torque_command", "joint_state", "estop")):
+        builder.Connect(src.get_output_port(), sup.GetInputPort(name))
+    diagram = builder.Build()
+    return diagram, sup, srcs
+
+
+
+
+def test_passes_commands_inside_limits():
+    diagram, sup, _ = rig([50.0, -30.0], [0.2, -0.5, 1.0, 2.0])
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.0105)
+    ctx = sup.GetMyContextFromRoot(sim.get_context())
+    np.testing.assert_allclose(sup.GetOutputPort("safe_torque").Eval(ctx), [50.0, -30.0])
+    np.testing.assert_allclose(sup.GetOutputPort("motor_current").Eval(ctx), [1.0, 0.6])
+    assert sup.events(sim.get_context()) == []
+
+
+@pytest.mark.parametrize("tau, state, estop, cause, joints", [
+    ([10.0, 10.0], [np.deg2rad(45.0), -0.5, 1.0, 2.0], 0.0, "joint range", [0]),
+    ([10.0, 10.0], [0.2, np.deg2rad(3.0), 1.0, 2.0], 0.0, "joint range", [1]),
+    ([250.0, 10.0], [0.2, -0.5, 1.0, 2.0], 0.0, "current threshold", [0]),
+    ([10.0, 10.0], [0.2, -0.5, 1.0, 2.0], 1.0, "emergency stop", [0, 1]),
+])
+def test_stops_within_one_period_and_logs(tau, state, estop, cause, joints):
+    diagram, sup, srcs = rig([10.0, 10.0], [0.2, -0.5, 1.0, 2.0])
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.0505)
+    root = sim.get_context()
+    for src, value in zip(srcs, (tau, state, [estop])):
+        src.get_mutable_source_value(src.GetMyContextFromRoot(root)).SetFromVector(value)
+    sim.AdvanceTo(0.0515)     # the first sample after the breach is at t = 0.051
+    ctx = sup.GetMyContextFromRoot(root)
+    safe = sup.GetOutputPort("safe_torque").Eval(ctx)
+    for j in joints:
+        assert safe[j] == pytest.approx(-30.0 * state[2 + j])   # braking, not the command
+    events = sup.events(root)
+    assert [e["joint"] for e in events] == joints
+    assert all(e["cause"] == cause and e["time_s"] == pytest.approx(0.051) for e in events)
+    # Latched: removing the cause does not release the joint.
+    for src, value in zip(srcs, ([10.0, 10.0], [0.2, -0.5, 1.0, 2.0], [0.0])):
+        src.get_mutable_source_value(src.GetMyContextFromRoot(root)).SetFromVector(value)
+    sim.AdvanceTo(0.06)
+    assert sup.GetOutputPort("latched").Eval(ctx)[joints[0]] == 1.0
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="lower_rad"):
+        SafetyParams(lower_rad=[0.5, 0.0], upper_rad=[0.1, 0.2])
+    with pytest.raises(ValueError, match="current_limit_A"):
+        SafetyParams(current_limit_A=0.0)
