@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplexer,
                                         LogVectorOutput, MatrixGain, Multiplexer, Sine)
 
+from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
 from exo_drake.gait import SPEEDS, gait_source
 from exo_drake.params import check_choice, check_positive, check_range
 from exo_drake.plants import add_plant, lower_limb_params
@@ -63,9 +64,17 @@ class LowerLimbScenario:
 
 
 def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
-                     log_period_s: float = 0.005) -> Built:
-    """The closed loop with controller ``kind`` (one of ``CONTROLLERS``)."""
+                     log_period_s: float = 0.005, fault: Fault = Fault(),
+                     desired_posture=None, with_safety: bool = True) -> Built:
+    """The closed loop with controller ``kind`` (one of ``CONTROLLERS``).
+
+    ``fault``: a joint-sensor or actuator fault (``exo_drake.faults``). ``desired_posture``: hold
+    the human at this posture instead of walking. ``with_safety=False`` leaves the supervisor out
+    (it is double only; for linearisation).
+    """
     check_choice("kind", kind, set(CONTROLLERS))
+    if fault.kind in SEMG_FAULTS:
+        raise ValueError(f"fault kind={fault.kind!r}: the lower-limb scenario has no sEMG")
     builder = DiagramBuilder()
     plant_params = lower_limb_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
     plant, scene_graph = add_plant(builder, plant_params)
@@ -74,7 +83,11 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     state_split = builder.AddNamedSystem("state_split", Demultiplexer([n, n]))
     builder.Connect(plant.get_state_output_port(), state_split.get_input_port())
 
-    gait = builder.AddSystem(gait_source(s.speed, s.cycle_s, s.cycles))
+    if desired_posture is None:
+        gait = builder.AddSystem(gait_source(s.speed, s.cycle_s, s.cycles))
+    else:
+        gait = builder.AddNamedSystem("desired_gait", ConstantVectorSource(
+            np.concatenate([np.asarray(desired_posture, float), np.zeros(2 * n)])))
     gait_split = builder.AddNamedSystem("gait_split", Demultiplexer([n, 2 * n]))
     builder.Connect(gait.get_output_port(), gait_split.get_input_port())
 
@@ -87,24 +100,38 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         np.hstack([s.k_imp * eye, -s.k_imp * eye])))
     builder.Connect(coupling_in.get_output_port(), coupling.get_input_port())
 
+    measured = plant.get_state_output_port()
+    if fault.kind in SENSOR_FAULTS:
+        sensor = builder.AddNamedSystem("joint_sensor_fault", SignalFault(2 * n, fault,
+                                                                           s.duration_s))
+        builder.Connect(measured, sensor.get_input_port())
+        measured = sensor.get_output_port()
     params = dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp)
     ctrl = builder.AddNamedSystem("controller", LegController(params, model))
-    builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("joint_state"))
+    builder.Connect(measured, ctrl.GetInputPort("joint_state"))
     builder.Connect(gait.get_output_port(), ctrl.GetInputPort("desired_state"))
     builder.Connect(coupling.get_output_port(), ctrl.GetInputPort("interaction_torque"))
 
-    safety = builder.AddNamedSystem("safety", SafetySupervisor(s.safety))
-    estop = builder.AddNamedSystem("estop_switch", ConstantVectorSource([0.0]))
-    builder.Connect(ctrl.GetOutputPort("torque_command"), safety.GetInputPort("torque_command"))
-    builder.Connect(plant.get_state_output_port(), safety.GetInputPort("joint_state"))
-    builder.Connect(estop.get_output_port(), safety.GetInputPort("estop"))
+    applied = ctrl.GetOutputPort("torque_command")
+    safety = estop = None
+    if with_safety:
+        safety = builder.AddNamedSystem("safety", SafetySupervisor(s.safety))
+        estop = builder.AddNamedSystem("estop_switch", ConstantVectorSource([0.0]))
+        builder.Connect(applied, safety.GetInputPort("torque_command"))
+        builder.Connect(measured, safety.GetInputPort("joint_state"))
+        builder.Connect(estop.get_output_port(), safety.GetInputPort("estop"))
+        applied = safety.GetOutputPort("safe_torque")
+    if fault.kind == "actuator_loss":
+        actuator = builder.AddNamedSystem("actuator_fault", SignalFault(n, fault, s.duration_s))
+        builder.Connect(applied, actuator.get_input_port())
+        applied = actuator.get_output_port()
 
     friction = builder.AddNamedSystem("joint_friction", MatrixGain(-np.diag(s.friction_Nms)))
     builder.Connect(state_split.get_output_port(1), friction.get_input_port())
     disturbance = builder.AddNamedSystem("disturbance", Sine(
         [s.disturbance_amplitude_Nm] * n, [s.disturbance_frequency_rad_s] * n, [0.0, 1.0], True))
     total = builder.AddNamedSystem("joint_torque_sum", Adder(4, n))
-    builder.Connect(safety.GetOutputPort("safe_torque"), total.get_input_port(0))
+    builder.Connect(applied, total.get_input_port(0))
     builder.Connect(coupling.get_output_port(), total.get_input_port(1))
     builder.Connect(friction.get_output_port(), total.get_input_port(2))
     builder.Connect(disturbance.get_output_port(0), total.get_input_port(3))
@@ -120,10 +147,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         "state": LogVectorOutput(plant.get_state_output_port(), builder, log_period_s),
         "desired": LogVectorOutput(gait.get_output_port(), builder, log_period_s),
         "interaction_torque": LogVectorOutput(coupling.get_output_port(), builder, log_period_s),
-        "exo_torque": LogVectorOutput(safety.GetOutputPort("safe_torque"), builder,
-                                      log_period_s),
-        "motor_current": LogVectorOutput(safety.GetOutputPort("motor_current"), builder,
-                                         log_period_s),
+        "exo_torque": LogVectorOutput(applied, builder, log_period_s),
     }
     diagram = builder.Build()
     diagram.set_name(f"lower_limb_{kind}")
@@ -147,6 +171,8 @@ def metrics(built: Built, result) -> dict:
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
     e = np.rad2deg(logs["state"].data()[:2] - logs["desired"].data()[:2]).T
     tau_int = logs["interaction_torque"].data().T
+    safety = built.systems["safety"]
+    events = safety.events(result.context) if safety is not None else []
     return {
         "status": result.status,
         "message": result.message,
@@ -154,8 +180,8 @@ def metrics(built: Built, result) -> dict:
         "rms_error_deg": np.sqrt(np.mean(e ** 2, axis=0)),
         "mean_abs_interaction_torque_Nm": np.mean(np.abs(tau_int), axis=0),
         "max_abs_exo_torque_Nm": np.max(np.abs(logs["exo_torque"].data()), axis=1),
-        "safety_stops": len(built.systems["safety"].events(result.context)),
-        "safety_events": built.systems["safety"].events(result.context),
+        "safety_stops": len(events),
+        "safety_events": events,
         "wall_time_s": result.wall_time_s,
         "realtime_factor": result.realtime_factor,
     }

@@ -21,7 +21,8 @@ from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplex
 
 from exo_drake.actuators import Deadzone, DeadzoneParams
 from exo_drake.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
-from exo_drake.human_arm import HumanArmParams, add_human_arm
+from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
+from exo_drake.human_arm import HumanArmParams, add_human_arm, synthetic_recording
 from exo_drake.observers import HighGainObserver, HighGainObserverParams
 from exo_drake.params import check_positive, check_range
 from exo_drake.plants import TwoLinkParams, add_plant, upper_limb_params
@@ -64,21 +65,29 @@ class UpperLimbScenario:
 
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
-                     log_period_s: float = 0.01, human_source=None) -> Built:
+                     log_period_s: float = 0.01, human_source=None, desired_posture=None,
+                     fault: Fault = Fault()) -> Built:
     """Builds the closed loop; returns the diagram, named systems and loggers.
 
     ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualise the arm on. ``human_source``:
-    ``"constant"`` replaces the sEMG chain by its constant outputs at the relaxed level (for
-    linearisation, where a sampled sEMG chain is not wanted); default: the full chain.
+    ``"constant"`` replaces the sEMG chain by constant stiffness [8, 10] N m/rad, viscosity
+    2 sqrt(K) and zero torque (the relaxed level; for linearisation, where the sampled sEMG chain
+    is not wanted); default: the full chain. ``desired_posture``: hold q_d at this posture
+    instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
     """
     builder = DiagramBuilder()
     plant, scene_graph = add_plant(builder, s.plant_params())
     n = 2
     state_split = builder.AddNamedSystem("state_split", Demultiplexer([n, n]))
     builder.Connect(plant.get_state_output_port(), state_split.get_input_port())
-    q_port = state_split.get_output_port(0)
-
+    q_true = state_split.get_output_port(0)
+    q_port = q_true
     systems = {"plant": plant, "scene_graph": scene_graph}
+    if fault.kind in SENSOR_FAULTS:
+        sensor = builder.AddNamedSystem("joint_sensor_fault", SignalFault(n, fault, s.duration_s))
+        builder.Connect(q_true, sensor.get_input_port())
+        q_port = sensor.get_output_port()
+        systems["sensor_fault"] = sensor
     if human_source == "constant":
         k = builder.AddNamedSystem("human_stiffness", ConstantVectorSource([8.0, 10.0]))
         c = builder.AddNamedSystem("human_viscosity", ConstantVectorSource(
@@ -86,18 +95,24 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         t = builder.AddNamedSystem("human_torque", ConstantVectorSource([0.0, 0.0]))
         human_ports = (k.get_output_port(), c.get_output_port(), t.get_output_port())
     else:
-        human = add_human_arm(builder, s.human, s.duration_s)
-        builder.Connect(q_port, human["muscles"].GetInputPort("joint_angle"))
+        raw, _, mvc = synthetic_recording(s.human, s.duration_s)
+        human = add_human_arm(builder, s.human, s.duration_s,
+                              raw=apply_semg_fault(raw, s.human.fs, fault), mvc=mvc)
+        builder.Connect(q_true, human["muscles"].GetInputPort("joint_angle"))
         imp = human["joint_impedance"]
         human_ports = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"),
                        imp.GetOutputPort("joint_torque"))
         systems.update(human)
 
-    desired = builder.AddNamedSystem("desired_trajectory", Sine(
-        s.desired_amplitude_rad, s.desired_frequency_rad_s, 0.0, n))
-    desired_state = builder.AddNamedSystem("desired_state", Multiplexer([n, n, n]))
-    for i in range(3):
-        builder.Connect(desired.get_output_port(i), desired_state.get_input_port(i))
+    if desired_posture is None:
+        desired = builder.AddNamedSystem("desired_trajectory", Sine(
+            s.desired_amplitude_rad, s.desired_frequency_rad_s, 0.0, n))
+        desired_state = builder.AddNamedSystem("desired_state", Multiplexer([n, n, n]))
+        for i in range(3):
+            builder.Connect(desired.get_output_port(i), desired_state.get_input_port(i))
+    else:
+        desired_state = builder.AddNamedSystem("desired_state", ConstantVectorSource(
+            np.concatenate([np.asarray(desired_posture, float), np.zeros(2 * n)])))
 
     observer = builder.AddSystem(HighGainObserver(s.observer))
     builder.Connect(q_port, observer.get_input_port())
@@ -125,6 +140,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         systems["deadzone"] = dz
     else:
         applied = ctrl.GetOutputPort("torque_command")
+    if fault.kind == "actuator_loss":
+        actuator = builder.AddNamedSystem("actuator_fault", SignalFault(n, fault, s.duration_s))
+        builder.Connect(applied, actuator.get_input_port())
+        applied = actuator.get_output_port()
     builder.Connect(applied, total.get_input_port(0))
     builder.Connect(disturbance.get_output_port(0), total.get_input_port(1))
     builder.Connect(total.get_output_port(), plant.get_actuation_input_port())
@@ -160,6 +179,11 @@ TORQUE_PER_AMP_NM = 3.69
 through the assumed 100:1 gear of ``exo_drake.plants.upper_limb_params``."""
 
 
+def _mean(rows):
+    """Column means, or None for an empty selection (a run shorter than the phase)."""
+    return rows.mean(axis=0) if len(rows) else None
+
+
 def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     """The experiment's figures of merit from a finished (or stopped) run."""
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
@@ -180,8 +204,8 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
         "rms_error_last5s_rad": np.sqrt(np.mean(e[last] ** 2, axis=0)),
         "max_abs_torque_Nm": np.max(np.abs(tau), axis=0),
         "bounded": bool(result.ok and finite and np.max(np.abs(e)) < 1.5),
-        "stiffness_mean_tight_Nm_per_rad": k[tight].mean(axis=0) if tight.any() else None,
-        "stiffness_mean_relaxed_Nm_per_rad": k[~tight & settled].mean(axis=0),
+        "stiffness_mean_tight_Nm_per_rad": _mean(k[tight]),
+        "stiffness_mean_relaxed_Nm_per_rad": _mean(k[~tight & settled]),
         "wall_time_s": result.wall_time_s,
         "realtime_factor": result.realtime_factor,
     }
