@@ -18,8 +18,12 @@ Robust term (``robust_form``): printed as "+ f_bar", a constant push of 2 N m in
 every joint, which the proof bounds by z2^T(f_bar - f_dis) <= ... but which does not oppose the
 disturbance. Default ``"signed"``: -f_bar tanh(z2_hat / delta), the boundary-layer version of the
 -f_bar sgn(z2) that makes z2^T(robust - f_dis) <= 0 outside the layer. ``"printed"`` keeps +f_bar.
-The paper does not give the RBF width; the default 1.0 puts the nodes' overlap at the origin at
-exp(-1) for Z_hat.
+The boundary layer delta is not in the paper: with delta = 0.05 the robust term's slope
+f_bar/delta = 40 N m s/rad makes Section V's rest point locally unstable (spectral radius 1.0093 of
+the 1 kHz loop, a 14 Hz oscillation that the tanh bounds; ``exo_drake.stability``), delta = 0.1
+gives 1.0014, delta = 0.2 gives 0.9984: the default is 0.2, the smallest of these that is locally
+stable. The paper does not give the RBF width either; the default 1.0 puts the nodes' overlap at
+the origin at exp(-1) for Z_hat.
 """
 
 from __future__ import annotations
@@ -46,12 +50,14 @@ class AdaptiveControllerParams:
     theta_tau: list[float] = dataclasses.field(default_factory=lambda: [0.1, 0.1])
     f_bar: list[float] = dataclasses.field(default_factory=lambda: [2.0, 2.0])
     robust_form: str = "signed"
-    boundary_layer: float = 0.05
+    boundary_layer: float = 0.2
     rbf_width: float = 1.0
     centre_value: float = 0.5
     period_s: float = 1e-3
     use_nn: bool = True
     use_deadzone_compensation: bool = True
+    learning: bool = True
+    """False freezes the weights at their current values (linearisation with frozen weights)."""
 
     def __post_init__(self):
         n = len(self.K2)
@@ -93,13 +99,15 @@ def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basi
     if p.use_nn:
         s = basis(np.concatenate([x1, x2_hat, qr_dot, qr_ddot]))
         tau = tau + W.T @ s
-        W_next = W - p.period_s * np.asarray(p.gamma) * (np.outer(s, z2_hat)
-                                                         + np.asarray(p.theta) * W)
+        if p.learning:
+            W_next = W - p.period_s * np.asarray(p.gamma) * (np.outer(s, z2_hat)
+                                                             + np.asarray(p.theta) * W)
     if p.use_deadzone_compensation:
         s_tau = basis_tau(np.concatenate([tau_prev, x1, x2_hat]))
         tau = tau + W_tau.T @ s_tau
-        W_tau_next = W_tau - p.period_s * np.asarray(p.gamma_tau) * (
-            np.outer(s_tau, z2_hat) + np.asarray(p.theta_tau) * W_tau)
+        if p.learning:
+            W_tau_next = W_tau - p.period_s * np.asarray(p.gamma_tau) * (
+                np.outer(s_tau, z2_hat) + np.asarray(p.theta_tau) * W_tau)
     return tau, W_next, W_tau_next
 
 
@@ -153,8 +161,9 @@ def AdaptiveNeuralController_(T):
 
         def _calc_norms(self, context, output):
             _, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
-            output.SetFromVector(np.array([np.sqrt(np.sum(W * W)),
-                                           np.sqrt(np.sum(W_tau * W_tau))]))
+            # + tiny: the derivative of sqrt at 0 is infinite; the norm is a diagnostic only
+            output.SetFromVector(np.array([np.sqrt(np.sum(W * W) + 1e-300),
+                                           np.sqrt(np.sum(W_tau * W_tau) + 1e-300)]))
 
     return Impl
 

@@ -35,7 +35,7 @@ def test_one_step_matches_eqs_45_to_47():
     St = np.array([np.exp(-np.sum((np.concatenate([tau_prev, x1, x2]) - c) ** 2) / 2)
                    for c in ctrl.basis_tau.centres])
     expected_tau = (-z1 - np.array([2.514, 2.54]) * z2 + Wt0.T @ St + W0.T @ S
-                    - 2.0 * np.tanh(z2 / 0.05))
+                    - 2.0 * np.tanh(z2 / 0.2))
     np.testing.assert_allclose(tau, expected_tau, rtol=1e-12)
     np.testing.assert_allclose(W1, W0 - 1e-3 * 0.001 * (np.outer(S, z2) + 0.2 * W0), rtol=1e-12)
     np.testing.assert_allclose(Wt1, Wt0 - 1e-3 * 0.001 * (np.outer(St, z2) + 0.1 * Wt0),

@@ -1,0 +1,109 @@
+import dataclasses
+import subprocess
+import sys
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from exo_drake.stability import (full_state, local_stability, lower_limb_point,
+                                 one_period_map, set_full_state, state_indices_of,
+                                 upper_limb_point)
+from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*Assumption 3")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def rest_loop(**kw):
+    s = UpperLimbScenario(duration_s=2.0, use_deadzone=False, disturbance_amplitude_Nm=0.0, **kw)
+    s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, learning=False))
+    return s, build_upper_limb(s, human_source="constant", desired_posture=[0.0, 0.0])
+
+
+def test_one_period_jacobian_matches_finite_differences():
+    s, built = rest_loop()
+    d = built.diagram
+    ctx = d.CreateDefaultContext()
+    x0 = full_state(ctx)
+    x0[:4] = [0.01, -0.02, 0.05, 0.03]
+    set_full_state(ctx, x0)
+    keep = np.arange(12)
+    _, J = one_period_map(d, ctx, 1e-3, 8, keep)
+    from pydrake.systems.analysis import ResetIntegratorFromFlags
+
+    def F(x):
+        c = d.CreateDefaultContext()
+        set_full_state(c, x)
+        sim = Simulator(d, c)
+        ResetIntegratorFromFlags(sim, "runge_kutta3", 1e-3 / 8).set_fixed_step_mode(True)
+        sim.AdvanceTo(1e-3)
+        return full_state(sim.get_context())
+    h = 1e-7
+    for i in (0, 3, 5, 10):
+        e = np.zeros(x0.size)
+        e[i] = h
+        fd = (F(x0 + e) - F(x0 - e)) / (2 * h)
+        np.testing.assert_allclose(J[:, i], fd, rtol=1e-4, atol=1e-4 * max(1, np.abs(fd).max()))
+
+
+def perturbation_growth(built, start=0.05, end=0.15):
+    """Growth of a 1e-9 rad perturbation of the nonlinear loop from ``start`` to ``end`` (s),
+    small enough that the loop stays in its linear range."""
+    d = built.diagram
+    ctx = d.CreateDefaultContext()
+    x = full_state(ctx)
+    x[0] = 1e-9
+    set_full_state(ctx, x)
+    sim = Simulator(d, ctx)
+    sim.AdvanceTo(start)
+    early = np.abs(full_state(sim.get_context())[:4]).max()
+    sim.AdvanceTo(end)
+    late = np.abs(full_state(sim.get_context())[:4]).max()
+    assert late < 1e-3   # still linear
+    return late / early
+
+
+def test_paper_loop_is_classified_stable_and_a_perturbation_decays():
+    r = upper_limb_point(UpperLimbScenario())
+    assert r.stable and r.spectral_radius < 1.0 and r.equilibrium_residual == 0.0
+    _, built = rest_loop()
+    assert perturbation_growth(built) < 1.0
+
+
+def test_loop_without_motor_inertia_is_classified_unstable_and_a_perturbation_grows():
+    r = upper_limb_point(UpperLimbScenario(rotor_inertia_scale=0.0))
+    assert not r.stable and r.spectral_radius > 1.001
+    _, built = rest_loop(rotor_inertia_scale=0.0)
+    growth = perturbation_growth(built)
+    expected = r.spectral_radius ** 100   # 0.1 s of 1 kHz samples
+    assert growth > 10.0 and expected / 3 < growth < expected * 3
+
+
+def test_weights_as_state_and_lower_limb_points():
+    r = upper_limb_point(UpperLimbScenario(), weights="state")
+    assert r.n_states == 652 and r.stable
+    # The slowest mode is W_tau's leakage: 1 - T Gamma_tau theta_tau = 1 - 1e-7.
+    assert r.spectral_radius == pytest.approx(1 - 1e-3 * 1e-3 * 0.1, abs=1e-10)
+    for kind in ("torque_feedback", "impedance"):
+        p = lower_limb_point(kind)
+        assert p.stable and p.accumulators > 0
+
+
+def test_script_writes_maps_and_theorem1(tmp_path):
+    cfg = tmp_path / "study.yaml"
+    cfg.write_text("points: 2\nrotor_scale_values: [0.0, 1.0]\nsettle_s: 0.5\n")
+    subprocess.run([sys.executable, str(ROOT / "analysis/stability.py"), "--out",
+                    str(tmp_path), "--config", str(cfg)], check=True, capture_output=True,
+                   timeout=300)
+    data = json.loads((tmp_path / "stability.json").read_text())
+    t1 = data["theorem1"]
+    assert t1["satisfied"] is False
+    assert t1["conditions"]["K2 - 7/2 I > 0"]["margin"] == pytest.approx(-0.986)
+    sweep = data["sweep_rotor_inertia_epsilon"]
+    assert np.array(sweep["stable"]).shape == (2, 2)
+    assert data["operating_points"]["upper_limb_rest_frozen_weights"]["stable"]
+    for name in ("stability_K2_epsilon.png", "stability_inertia_epsilon.png"):
+        assert (tmp_path / name).stat().st_size > 0
