@@ -13,10 +13,10 @@ from pydrake.systems.framework import DiagramBuilder
 
 from exo_drake.impedance import JointImpedance, JointImpedanceParams
 from exo_drake.muscle import HillMuscles, MuscleSetParams
-from exo_drake.params import check_positive, check_range
+from exo_drake.params import check_choice, check_positive, check_range
 from exo_drake.semg import (ActivationParams, MuscleActivation, SemgFilterParams, SemgProcessing,
                             SyntheticSemgParams, cocontraction_profile, estimate_mvc,
-                            semg_playback_source, synthetic_semg)
+                            semg_envelope, semg_playback_source, synthetic_semg)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,6 +25,11 @@ class HumanArmParams:
 
     ``tight_s``, ``relaxed_level``, ``tight_level``: the co-contraction profile of Section II-E.
     ``mvc_error``: relative error of the MVC normaliser per channel (0 = exact calibration).
+    ``semg_mode``: ``"online"`` runs the processing chain in the diagram (``SemgProcessing``, at
+    ``fs``); ``"precomputed"`` (default) processes the recording with ``semg_envelope`` first and
+    plays the envelope back. The sEMG chain is open loop (nothing in the loop feeds it) and the
+    offline function equals the online chain sample for sample (tests), so the loop sees the same
+    signal; precomputing removes the ``fs``-rate events from the simulation (2x faster).
     """
 
     fs: float = 1024.0
@@ -33,6 +38,7 @@ class HumanArmParams:
     relaxed_level: float = 0.08
     tight_level: float = 0.5
     mvc_error: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    semg_mode: str = "precomputed"
     synthetic: SyntheticSemgParams = SyntheticSemgParams()
     filters: SemgFilterParams = SemgFilterParams()
     activation: ActivationParams = ActivationParams()
@@ -44,6 +50,7 @@ class HumanArmParams:
         check_range("relaxed_level", self.relaxed_level, 0.0, 1.0)
         check_range("tight_level", self.tight_level, 0.0, 1.0)
         check_range("mvc_error", self.mvc_error, -0.9, 10.0)
+        check_choice("semg_mode", self.semg_mode, {"online", "precomputed"})
 
 
 def synthetic_recording(params: HumanArmParams, duration_s: float):
@@ -73,12 +80,17 @@ def add_human_arm(builder: DiagramBuilder, params: HumanArmParams, duration_s: f
         raw, _, mvc_synth = synthetic_recording(params, duration_s)
         mvc = mvc_synth if mvc is None else mvc
     source = builder.AddSystem(semg_playback_source(raw, params.fs))
-    processing = builder.AddSystem(SemgProcessing(params.fs, 4, mvc, params.filters))
+    if params.semg_mode == "online":
+        processing = builder.AddSystem(SemgProcessing(params.fs, 4, mvc, params.filters))
+        builder.Connect(source.get_output_port(), processing.get_input_port())
+    else:
+        processing = builder.AddSystem(semg_playback_source(
+            semg_envelope(raw, params.fs, mvc, params.filters), params.fs))
+        processing.set_name("semg_envelope_playback")
     act = builder.AddNamedSystem("activation", MuscleActivation(params.activation))
     muscles = builder.AddNamedSystem("muscles", HillMuscles(params.muscles))
     imp = builder.AddNamedSystem("joint_impedance", JointImpedance(params.muscles,
                                                                    params.impedance))
-    builder.Connect(source.get_output_port(), processing.get_input_port())
     builder.Connect(processing.get_output_port(), act.get_input_port())
     builder.Connect(act.get_output_port(), muscles.GetInputPort("activation"))
     builder.Connect(muscles.GetOutputPort("muscle_torque"), imp.get_input_port())

@@ -72,7 +72,8 @@ def JointImpedance_(T):
         """Net torque, STI, stiffness and viscosity of each joint, Li et al. 2017 eqs (9)-(12).
 
         Input ``muscle_torque`` (n_muscles, N m). Outputs (n_joints each): ``joint_torque`` (N m),
-        ``sti`` (N m), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l (N m s/rad).
+        ``sti`` (N m), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l (N m s/rad); all four are
+        slices of ``impedance_all``, computed once per input change.
         """
 
         def _construct(self, muscles: MuscleSetParams | None = None,
@@ -86,18 +87,24 @@ def JointImpedance_(T):
                                  f"joint ({nj})")
             self._ago, self._anta = pair_matrices(self.muscles)
             self._tau = self.DeclareVectorInputPort("muscle_torque", len(self.muscles.names))
-            deps = {self._tau.ticket()}
+            self._all = self.DeclareVectorOutputPort(
+                "impedance_all", 4 * nj, self._calc_all,
+                prerequisites_of_calc={self._tau.ticket()})
+            deps = {self._all.cache_entry().ticket()}
             for k, name in enumerate(("joint_torque", "sti", "stiffness", "viscosity")):
-                self.DeclareVectorOutputPort(name, nj, self._make_calc(k),
+                self.DeclareVectorOutputPort(name, nj, self._make_slice(k, nj),
                                              prerequisites_of_calc=deps)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.muscles, other.params, converter=converter)
 
-        def _make_calc(self, k):
+        def _calc_all(self, context, output):
+            output.SetFromVector(np.concatenate(joint_impedance(
+                self._tau.Eval(context), self._ago, self._anta, self.params)))
+
+        def _make_slice(self, k, nj):
             def calc(context, output):
-                out = joint_impedance(self._tau.Eval(context), self._ago, self._anta, self.params)
-                output.SetFromVector(out[k])
+                output.SetFromVector(self._all.Eval(context)[k * nj:(k + 1) * nj])
             return calc
 
     return Impl

@@ -41,7 +41,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import check_choice, check_positive_definite
+from exo_drake.params import check_choice, check_positive_definite, check_range
 from exo_drake.scalar import positive_part, quiet_for_objects
 
 
@@ -51,6 +51,8 @@ class ReferenceModelParams:
 
     M_r: list[list[float]] = dataclasses.field(
         default_factory=lambda: [[0.47, 0.0], [0.0, 0.50]])
+    period_s: float = 1e-3
+    """Sample period of eta_l (the controller's rate); 0 integrates (27) in continuous time."""
     lambda_root: str = "larger"
     eta_form: str = "tracking"
     virtual_torque_sign: float = -1.0
@@ -63,6 +65,7 @@ class ReferenceModelParams:
         check_choice("lambda_root", self.lambda_root, {"larger", "smaller"})
         check_choice("eta_form", self.eta_form, {"printed", "interaction", "tracking"})
         check_choice("virtual_torque_sign", self.virtual_torque_sign, {-1.0, 1.0})
+        check_range("period_s", self.period_s, 0.0)
 
     @property
     def mass_diagonal(self) -> np.ndarray:
@@ -87,7 +90,9 @@ def ReferenceImpedanceModel_(T):
         Inputs (n each): ``joint_angle`` x1 (rad), ``velocity_estimate`` x2_hat (rad/s),
         ``desired_state`` [q_d, q_d', q_d''] (3n), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l
         (N m s/rad), ``joint_torque`` tau_joint (N m).
-        State: eta_l (n), continuous, eta_l(0) = 0.
+        State: eta_l (n), eta_l(0) = 0; sampled at ``period_s`` (default 1 kHz, the controller's
+        rate: the model is part of the 1 kHz controller and only the controller reads it) with the
+        exact zero-order-hold solution of (27) over a period, or continuous when period_s = 0.
         Outputs (n each): ``qr_dot`` q_r', ``qr_ddot`` q_r'', ``z1`` = e, ``z2_estimate``
         x2_hat - q_r', ``lambda`` Lambda. Readings: module docstring.
         """
@@ -104,11 +109,17 @@ def ReferenceImpedanceModel_(T):
             self._k = self.DeclareVectorInputPort("stiffness", n)
             self._c = self.DeclareVectorInputPort("viscosity", n)
             self._f = self.DeclareVectorInputPort("joint_torque", n)
-            self.DeclareContinuousState(n)
+            if params.period_s > 0:
+                self._eta = self.DeclareDiscreteState(n)
+                self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
+                state_ticket = self.discrete_state_ticket(self._eta)
+            else:
+                self._eta = None
+                self.DeclareContinuousState(n)
+                state_ticket = self.all_state_ticket()
             self._quantities = self.DeclareVectorOutputPort(
-                "all", 6 * n, self._calc_all,
-                prerequisites_of_calc={self.all_input_ports_ticket(),
-                                       self.all_state_ticket()})
+                "matching_quantities", 6 * n, self._calc_all,
+                prerequisites_of_calc={self.all_input_ports_ticket(), state_ticket})
             deps = {self._quantities.cache_entry().ticket()}
             for k, name in enumerate(("qr_dot", "qr_ddot", "z1", "z2_estimate", "lambda")):
                 self.DeclareVectorOutputPort(name, n, self._slice(k), prerequisites_of_calc=deps)
@@ -132,7 +143,7 @@ def ReferenceImpedanceModel_(T):
             qd, qd_dot, qd_ddot = d[:n], d[n:2 * n], d[2 * n:]
             k, c = self._k.Eval(context), self._c.Eval(context)
             f_r = p.virtual_torque_sign * self._f.Eval(context)
-            eta_l = context.get_continuous_state_vector().CopyToVector()
+            eta_l = self.eta_l(context)
             lam, gam = factorise(c, k, m, p.lambda_root)
             if p.eta_form == "printed":
                 eta = f_r + m * qd_ddot + c * qd_dot + k * qd
@@ -147,7 +158,26 @@ def ReferenceImpedanceModel_(T):
             output.SetFromVector(np.concatenate([qr_dot, qr_ddot, e, v - qr_dot, lam,
                                                  eta_l_dot]))
 
+        def eta_l(self, context):
+            if self._eta is None:
+                return context.get_continuous_state_vector().CopyToVector()
+            return context.get_discrete_state(self._eta).CopyToVector()
+
+        def _update(self, context, discrete_state):
+            """Exact ZOH step of (27): eta_l' = -Gamma eta_l + u, u = eta / M_r held."""
+            n, T = self._n, self.params.period_s
+            quantities = self._quantities.Eval(context)
+            eta_l = self.eta_l(context)
+            gam = factorise(self._c.Eval(context), self._k.Eval(context),
+                            self.params.mass_diagonal, self.params.lambda_root)[1]
+            u = quantities[5 * n:6 * n] + gam * eta_l
+            decay = np.exp(-gam * T)
+            gain = (1.0 - decay) / gam
+            discrete_state.set_value(self._eta, decay * eta_l + gain * u)
+
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._eta is not None:
+                return
             n = self._n
             derivatives.get_mutable_vector().SetFromVector(
                 self._quantities.Eval(context)[5 * n:6 * n])

@@ -24,8 +24,10 @@ def build_muscle_chain(params: HumanArmParams = HumanArmParams(), duration_s: fl
     """Paper 1's Fig. 1 chain under a prescribed joint motion q = amplitude sin(frequency t).
 
     Logs the raw sEMG, envelopes, activations, muscle forces, net joint torque, STI, stiffness and
-    viscosity (the analogues of the paper's Figs. 1, 7 and 8).
+    viscosity (the analogues of the paper's Figs. 1, 7 and 8). The sEMG processing runs online in
+    the diagram here (``semg_mode="online"``), whatever ``params`` says: this is its showcase.
     """
+    params = dataclasses.replace(params, semg_mode="online")
     builder = DiagramBuilder()
     s = add_human_arm(builder, params, duration_s)
     motion = builder.AddNamedSystem("joint_motion", Sine(amplitude_rad, frequency_rad_s, 0.0, 2))

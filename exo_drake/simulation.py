@@ -43,11 +43,13 @@ def _state_vector(context) -> np.ndarray:
 
 def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1e6,
              max_step_s: float | None = None, accuracy: float | None = None,
-             integrator: str = "runge_kutta3", progress: bool = False) -> RunResult:
+             integrator: str = "runge_kutta3", progress: bool = False,
+             check_every: int = 10) -> RunResult:
     """Simulates ``diagram`` for ``duration_s`` seconds with a monitor.
 
-    The monitor stops the run (status ``"diverged"``) when any state is NaN, inf or larger than
-    ``state_bound`` in magnitude; an exception from a system ends it with status ``"error"``.
+    Every ``check_every`` steps the monitor stops the run (status ``"diverged"``) when any state is
+    NaN, inf or larger than ``state_bound`` in magnitude; an exception from a system ends it with
+    status ``"error"``.
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
@@ -60,7 +62,12 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     reason = {}
     next_report = [0.0]
 
+    calls = [0]
+
     def monitor(root_context):
+        calls[0] += 1
+        if calls[0] % check_every:
+            return EventStatus.Succeeded()
         x = _state_vector(root_context)
         if not np.all(np.isfinite(x)):
             reason["diverged"] = f"non-finite state at t={root_context.get_time():.4f} s"

@@ -51,8 +51,11 @@ def test_bad_input():
 
 def test_scalar_conversion(scalar_conversion):
     tau = np.array([-6.0, 2.0, -3.0, 1.0])
-    values, grads = scalar_conversion(JointImpedance(), [tau])
+    system = JointImpedance()
+    values, grads = scalar_conversion(system, [tau])
+    sti = int(system.GetOutputPort("sti").get_index())
+    k = int(system.GetOutputPort("stiffness").get_index())
     # d STI / d tau_BILH = sign(sum of elbow agonists) = -1 (joint 1)
-    assert grads[1][1, 0] == pytest.approx(-1.0)
+    assert grads[sti][1, 0] == pytest.approx(-1.0)
     # d K / d tau = alpha * d STI / d tau
-    np.testing.assert_allclose(grads[2], grads[1] * 1.0)
+    np.testing.assert_allclose(grads[k], grads[sti] * 1.0)

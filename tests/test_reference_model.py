@@ -1,5 +1,8 @@
+import dataclasses
+
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
 from exo_drake.reference_model import (ReferenceImpedanceModel, ReferenceModelParams, factorise)
 
@@ -18,6 +21,7 @@ def test_factorisation_satisfies_lambda_plus_gamma_and_product():
 
 
 def eval_model(params, q, v, desired, k, c, tau, eta_l):
+    params = dataclasses.replace(params, period_s=0.0)   # continuous form: derivatives
     sys = ReferenceImpedanceModel(params)
     ctx = sys.CreateDefaultContext()
     for name, val in [("joint_angle", q), ("velocity_estimate", v), ("desired_state", desired),
@@ -73,3 +77,21 @@ def test_scalar_conversion(scalar_conversion):
     values, grads = scalar_conversion(sys, inputs)
     # d z1 / d q = I
     np.testing.assert_allclose(grads[int(sys.GetOutputPort("z1").get_index())][:, :2], np.eye(2))
+
+
+def test_sampled_eta_l_is_the_exact_zoh_step_of_eq27():
+    p = ReferenceModelParams(eta_form="interaction", virtual_torque_sign=1.0, period_s=0.01)
+    sys = ReferenceImpedanceModel(p)
+    ctx = sys.CreateDefaultContext()
+    for name, val in [("joint_angle", ARGS["q"]), ("velocity_estimate", ARGS["v"]),
+                      ("desired_state", ARGS["desired"]), ("stiffness", ARGS["k"]),
+                      ("viscosity", ARGS["c"]), ("joint_torque", ARGS["tau"])]:
+        sys.GetInputPort(name).FixValue(ctx, val)
+    ctx.SetDiscreteState(ARGS["eta_l"])
+    nxt = sys.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+    m = np.array([0.47, 0.5])
+    _, gam = factorise(ARGS["c"], ARGS["k"], m)
+    for j in range(2):   # augmented [eta_l; u] with u held: exact via the matrix exponential
+        A = np.array([[-gam[j], 1.0], [0.0, 0.0]])
+        x = expm(A * 0.01) @ [ARGS["eta_l"][j], ARGS["tau"][j] / m[j]]
+        assert nxt[j] == pytest.approx(x[0], rel=1e-12)
