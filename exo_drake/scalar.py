@@ -92,8 +92,9 @@ def quiet_for_objects(fn):
     """
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        if any(isinstance(a, np.ndarray) and a.dtype == object for a in args):
-            with np.errstate(all="ignore"):
-                return fn(*args, **kwargs)
+        for a in args:
+            if type(a) is np.ndarray and a.dtype == object:
+                with np.errstate(all="ignore"):
+                    return fn(*args, **kwargs)
         return fn(*args, **kwargs)
     return wrapper

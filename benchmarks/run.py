@@ -1,0 +1,170 @@
+"""Speed of the experiment diagrams against hand-written NumPy loops, and Monte Carlo throughput.
+
+    python benchmarks/run.py --out DIR [--repeats 3] [--mc-runs 6] [--quick]
+
+Every figure is the median of ``--repeats`` runs in this process, on this machine; speeds are
+real-time factors (simulated s per wall s) and the ratios diagram / NumPy are taken in the same run.
+Before timing, each diagram's joint trajectory is checked against its NumPy loop (same equations,
+same parameters): the maximum difference is reported and must stay below 1e-6 rad.
+Writes DIR/benchmarks.json and DIR/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pydrake
+from pydrake.common.schema import Deterministic
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from baselines import lower_limb_numpy, upper_limb_numpy  # noqa: E402
+
+from exo_drake.cli_support import run_main  # noqa: E402
+from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context  # noqa
+from exo_drake.montecarlo import MonteCarloSpec, read_rows, run_study  # noqa: E402
+from exo_drake.simulation import simulate, write_json  # noqa: E402
+from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb  # noqa: E402
+from exo_drake.variable_impedance import CONTROLLERS  # noqa: E402
+
+AGREEMENT_RAD = 1e-6
+
+
+def _diagram_run(build, duration, context_fn=None):
+    built = build()
+    ctx = context_fn(built) if context_fn else None
+    result = simulate(built.diagram, duration, context=ctx)
+    if not result.ok:
+        raise RuntimeError(f"benchmark run {result.status}: {result.message}")
+    log = built.loggers["state"].FindLog(result.context)
+    return result.wall_time_s, log.sample_times(), log.data()[:2].T
+
+
+def _compare(name, duration, build, numpy_fn, context_fn, repeats):
+    """Timed runs use the experiment's own logging (every 10 ms / 5 ms); a separate run logs the
+    joint angles at every 1 ms sample for the agreement check."""
+    _, t_diagram, q_diagram = _diagram_run(lambda: build(1e-3), duration, context_fn)
+    walls = [_diagram_run(lambda: build(None), duration, context_fn)[0] for _ in range(repeats)]
+    numpy_walls = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        t_np, q_np = numpy_fn()
+        numpy_walls.append(time.perf_counter() - start)
+    k = np.searchsorted(t_np, t_diagram[:-1] - 1e-9)
+    diff = float(np.max(np.abs(q_diagram[:-1] - q_np[k])))
+    if diff > AGREEMENT_RAD:
+        raise RuntimeError(f"{name}: diagram and NumPy loop differ by {diff:.3g} rad")
+    rtf_d = duration / statistics.median(walls)
+    rtf_n = duration / statistics.median(numpy_walls)
+    row = {"simulated_s": duration, "diagram_realtime_factor": rtf_d,
+           "numpy_realtime_factor": rtf_n, "ratio_diagram_over_numpy": rtf_d / rtf_n,
+           "max_trajectory_difference_rad": diff, "repeats": repeats}
+    print(f"  {name}: diagram {rtf_d:.2f}x real time, NumPy {rtf_n:.2f}x, ratio "
+          f"{rtf_d / rtf_n:.2f}, trajectories within {diff:.1e} rad")
+    return row
+
+
+def _throughput(runs, duration, workers, scheduler=None):
+    spec = MonteCarloSpec(parameters={"duration_s": Deterministic(duration)})
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        db = run_study(spec, "upper_limb", runs, tmp, workers=workers, scheduler=scheduler,
+                       progress=False)
+        wall = time.perf_counter() - start
+        ok = sum(r["status"] == "ok" for r in read_rows(db))
+    if ok != runs:
+        raise RuntimeError(f"throughput study: {runs - ok} of {runs} runs failed")
+    return runs / wall * 60.0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--mc-runs", type=int, default=10)
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny durations: checks that the benchmark runs, not speed")
+    args = parser.parse_args(argv)
+    warnings.filterwarnings("ignore", message=".*Assumption 3")
+    upper_s = 0.5 if args.quick else 20.0
+    cycles = 1 if args.quick else 2
+    mc_duration = 0.3 if args.quick else 20.0
+    repeats = 1 if args.quick else args.repeats
+    results = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                           "cpus": os.cpu_count(), "python": platform.python_version(),
+                           "drake": getattr(pydrake, "__version__", "unknown")},
+               "note": "medians of repeated runs; realtime factor = simulated s / wall s"}
+    print("closed loops: diagram against hand-written NumPy loop")
+    s = UpperLimbScenario(duration_s=upper_s)
+    results["upper_limb_section_v"] = _compare(
+        "upper limb (Section V)", upper_s,
+        lambda period: build_upper_limb(s, **({"log_period_s": period} if period else {})),
+        lambda: upper_limb_numpy(s), None, repeats)
+    L = LowerLimbScenario(cycles=cycles)
+    for kind in CONTROLLERS:
+        results[f"lower_limb_{kind}"] = _compare(
+            f"lower limb, {kind}", L.duration_s,
+            lambda period, kind=kind: build_lower_limb(
+                L, kind, **({"log_period_s": period} if period else {})),
+            lambda kind=kind: lower_limb_numpy(L, kind),
+            lambda built: initial_context(built, L), repeats)
+    print(f"Monte Carlo throughput: {args.mc_runs} runs of the {mc_duration:g} s upper-limb loop")
+    mc = {"runs": args.mc_runs, "simulated_s_per_run": mc_duration}
+    for workers in (1, 2):
+        mc[f"processes_{workers}_runs_per_min"] = _throughput(args.mc_runs, mc_duration, workers)
+        print(f"  {workers} local process(es): {mc[f'processes_{workers}_runs_per_min']:.1f} "
+              f"runs/min")
+    try:
+        from dask.distributed import LocalCluster
+        for workers in (1, 2):
+            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster:
+                rate = _throughput(args.mc_runs, mc_duration, 1, cluster.scheduler_address)
+            mc[f"dask_{workers}_runs_per_min"] = rate
+            print(f"  Dask LocalCluster, {workers} worker(s): {rate:.1f} runs/min")
+    except ImportError:
+        mc["dask"] = "dask.distributed not installed"
+    mc["speedup_2_over_1_processes"] = (mc["processes_2_runs_per_min"]
+                                        / mc["processes_1_runs_per_min"])
+    if "dask_1_runs_per_min" in mc:
+        mc["speedup_2_over_1_dask"] = mc["dask_2_runs_per_min"] / mc["dask_1_runs_per_min"]
+    best = max(v for k, v in mc.items() if k.endswith("_runs_per_min"))
+    mc["projected_minutes_for_1000_runs_of_20s"] = 1000 / best * (20.0 / mc_duration)
+    results["monte_carlo_upper_limb"] = mc
+    out = args.out
+    write_json(out / "benchmarks.json", results)
+    (out / "benchmarks.md").write_text(markdown(results))
+    print(f"wrote {out / 'benchmarks.json'}")
+    return 0
+
+
+def markdown(r: dict) -> str:
+    lines = [f"Machine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, Python "
+             f"{r['machine']['python']}. Medians of repeated runs.", "",
+             "| closed loop | simulated | diagram (x real time) | NumPy loop (x real time) | "
+             "ratio | trajectories agree within |", "| --- | --- | --- | --- | --- | --- |"]
+    for key, value in r.items():
+        if isinstance(value, dict) and "diagram_realtime_factor" in value:
+            lines.append(f"| {key} | {value['simulated_s']:g} s | "
+                         f"{value['diagram_realtime_factor']:.2f} | "
+                         f"{value['numpy_realtime_factor']:.2f} | "
+                         f"{value['ratio_diagram_over_numpy']:.2f} | "
+                         f"{value['max_trajectory_difference_rad']:.1e} rad |")
+    mc = r["monte_carlo_upper_limb"]
+    lines += ["", f"Monte Carlo, upper limb, {mc['runs']} runs of {mc['simulated_s_per_run']:g} s:",
+              ""] + [f"- {k.replace('_', ' ')}: {v:.2f}" for k, v in mc.items()
+                     if isinstance(v, float)]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

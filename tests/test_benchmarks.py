@@ -1,0 +1,19 @@
+"""Smoke test: the benchmark command runs and checks agreement (no speed is asserted)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_benchmark_quick_run(tmp_path):
+    subprocess.run([sys.executable, str(ROOT / "benchmarks/run.py"), "--out", str(tmp_path),
+                    "--quick", "--mc-runs", "2"], check=True, capture_output=True, timeout=600)
+    data = json.loads((tmp_path / "benchmarks.json").read_text())
+    for key in ("upper_limb_section_v", "lower_limb_torque_feedback", "lower_limb_rbf_fvi"):
+        assert data[key]["max_trajectory_difference_rad"] < 1e-6
+        assert data[key]["ratio_diagram_over_numpy"] > 0
+    assert data["monte_carlo_upper_limb"]["processes_2_runs_per_min"] > 0
+    assert (tmp_path / "benchmarks.md").read_text().startswith("Machine:")
