@@ -220,6 +220,11 @@ def _plain(x):
     return x
 
 
+def _wall_budget(duration_s: float) -> float:
+    """Wall time after which a run counts as stalled: 20x a normal run, at least a minute."""
+    return max(60.0, 20.0 * duration_s)
+
+
 def run_one(task: dict) -> dict:
     """One run: build inside the worker, simulate, return plain numbers. Never raises."""
     start = time.perf_counter()
@@ -234,12 +239,13 @@ def run_one(task: dict) -> dict:
         if task["scenario"] == "upper_limb":
             from exo_drake.upper_limb import build_upper_limb, metrics
             built = build_upper_limb(s, fault=fault)
-            result = simulate(built.diagram, s.duration_s)
+            result = simulate(built.diagram, s.duration_s, max_wall_s=_wall_budget(s.duration_s))
             m = metrics(built, result, s)
         else:
             from exo_drake.lower_limb import build_lower_limb, initial_context, metrics
             built = build_lower_limb(s, task["controller"], fault=fault)
-            result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+            result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
+                              max_wall_s=_wall_budget(s.duration_s))
             m = metrics(built, result)
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})
         if result.ok:

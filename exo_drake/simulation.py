@@ -44,12 +44,13 @@ def _state_vector(context) -> np.ndarray:
 def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1e6,
              max_step_s: float | None = None, accuracy: float | None = None,
              integrator: str = "runge_kutta3", progress: bool = False,
-             check_every: int = 10) -> RunResult:
+             check_every: int = 10, max_wall_s: float | None = None) -> RunResult:
     """Simulates ``diagram`` for ``duration_s`` seconds with a monitor.
 
     Every ``check_every`` steps the monitor stops the run (status ``"diverged"``) when any state is
-    NaN, inf or larger than ``state_bound`` in magnitude; an exception from a system ends it with
-    status ``"error"``.
+    NaN, inf or larger than ``state_bound`` in magnitude, and (status ``"stalled"``) when the run
+    has taken more than ``max_wall_s`` seconds of wall time, e.g. an integrator creeping on tiny
+    steps; an exception from a system ends it with status ``"error"``.
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
@@ -68,6 +69,10 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
         calls[0] += 1
         if calls[0] % check_every:
             return EventStatus.Succeeded()
+        if max_wall_s is not None and time.perf_counter() - start > max_wall_s:
+            reason["stalled"] = (f"wall time exceeded {max_wall_s:g} s at simulated "
+                                 f"t={root_context.get_time():.4f} s")
+            return EventStatus.ReachedTermination(diagram, reason["stalled"])
         x = _state_vector(root_context)
         if not np.all(np.isfinite(x)):
             reason["diverged"] = f"non-finite state at t={root_context.get_time():.4f} s"
@@ -81,17 +86,18 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
             next_report[0] += max(duration_s / 10.0, 1e-9)
         return EventStatus.Succeeded()
 
+    start = time.perf_counter()
     simulator.set_monitor(monitor)
     simulator.Initialize()
-    start = time.perf_counter()
     status, message = "ok", ""
     try:
         simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
         status, message = "error", str(err).splitlines()[0]
     wall = time.perf_counter() - start
-    if "diverged" in reason:
-        status, message = "diverged", reason["diverged"]
+    for key in ("diverged", "stalled"):
+        if key in reason:
+            status, message = key, reason[key]
     ctx = simulator.get_context()
     return RunResult(ctx.get_time(), status, message, wall, ctx)
 
@@ -111,20 +117,21 @@ def write_json(path: str | Path, data) -> Path:
 
 
 def write_diagram_svg(diagram, path: str | Path, max_depth: int = 1) -> Path:
-    """Renders the block diagram with graphviz (pydot) to SVG; falls back to the .dot text.
+    """Renders the block diagram with Graphviz's ``dot`` to SVG; falls back to the .dot text.
 
-    Returns the written path (``.svg``, or ``.dot`` when the graphviz ``dot`` program is missing).
+    Returns the written path (``.svg``, or ``.dot`` when the ``dot`` program is not installed).
     """
-    import pydot
+    import shutil
+    import subprocess
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     dot = diagram.GetGraphvizString(max_depth=max_depth)
-    try:
-        (graph,) = pydot.graph_from_dot_data(dot)
-        path.write_bytes(graph.create_svg())
-        return path
-    except (FileNotFoundError, OSError, AssertionError):
+    if shutil.which("dot") is None:
         fallback = path.with_suffix(".dot")
         fallback.write_text(dot)
         return fallback
+    svg = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True, check=True,
+                         timeout=120).stdout
+    path.write_bytes(svg)
+    return path

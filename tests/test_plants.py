@@ -61,3 +61,19 @@ def test_plant_converts_scalar_type():
     plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
     plant.ToAutoDiffXd()
     plant.ToSymbolic()
+
+
+def test_planar_jacobian_of_eq18_is_the_plants_endpoint_jacobian():
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from exo_drake.stiffness_transfer import planar_two_link_jacobian
+    p = upper_limb_params()
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, p, with_scene_graph=False)
+    ctx = plant.CreateDefaultContext()
+    q = np.array([0.4, 0.9])
+    plant.SetPositions(ctx, q)
+    J = plant.CalcJacobianTranslationalVelocity(
+        ctx, JacobianWrtVariable.kV, plant.GetBodyByName("link2").body_frame(),
+        [0.0, 0.0, -p.length[1]], plant.world_frame(), plant.world_frame())
+    np.testing.assert_allclose(J, planar_two_link_jacobian(q, *p.length), atol=1e-12)

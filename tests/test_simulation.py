@@ -1,0 +1,37 @@
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LinearSystem
+
+from exo_drake.simulation import simulate, write_diagram_svg, write_json
+
+
+def unstable_system():
+    builder = DiagramBuilder()
+    builder.AddSystem(LinearSystem([[5.0]], np.zeros((1, 0)), np.zeros((0, 1)),
+                                   np.zeros((0, 0))))
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    ctx.SetContinuousState([1.0])
+    return diagram, ctx
+
+
+def test_monitor_stops_a_diverging_run_with_a_reason():
+    diagram, ctx = unstable_system()
+    result = simulate(diagram, 100.0, context=ctx, state_bound=1e3, check_every=1)
+    assert result.status == "diverged" and "exceeds" in result.message
+    assert result.final_time_s < 2.0 and not result.ok
+
+
+def test_monitor_stops_a_stalled_run():
+    diagram, ctx = unstable_system()
+    result = simulate(diagram, 1e6, context=ctx, state_bound=1e300, max_wall_s=0.0,
+                      check_every=1)
+    assert result.status == "stalled" and "wall time" in result.message
+
+
+def test_outputs(tmp_path):
+    diagram, _ = unstable_system()
+    svg = write_diagram_svg(diagram, tmp_path / "d" / "diagram.svg")
+    assert svg.suffix == ".svg" and svg.read_text().lstrip().startswith("<?xml")
+    path = write_json(tmp_path / "m.json", {"a": np.array([1.0, 2.0]), "b": np.float64(3)})
+    assert path.read_text().replace(" ", "").replace("\n", "") == '{"a":[1.0,2.0],"b":3.0}'
