@@ -91,7 +91,7 @@ def upper_limb_numpy(s: UpperLimbScenario = UpperLimbScenario(), substeps: int =
         applied = deadzone(tau, s.deadzone) if s.use_deadzone else tau
         h = T / substeps
         for j in range(substeps):
-            x = _rk4(lambda tt, xx: dynamics(tt, xx, applied), t + j * h, x, h)
+            x = _rk4(lambda tt, xx, u=applied: dynamics(tt, xx, u), t + j * h, x, h)
     return times, qs
 
 
@@ -134,7 +134,7 @@ def lower_limb_numpy(s: LowerLimbScenario, kind: str):
         tau, state = law.step(state, q, v, desired, tau_int)
         x_start = x
 
-        def applied_at(xx):
+        def applied_at(xx, latched=latched.copy(), tau=tau):
             return np.where(latched, -s.safety.brake_damping_Nms * xx[2:], tau)
-        x = _rk4(lambda tt, xx: dynamics(tt, xx, applied_at(xx)), t, x_start, T)
+        x = _rk4(lambda tt, xx, f=applied_at: dynamics(tt, xx, f(xx)), t, x_start, T)
     return times, qs

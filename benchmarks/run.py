@@ -12,7 +12,6 @@ Writes DIR/benchmarks.json and DIR/benchmarks.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import platform
 import statistics
@@ -27,14 +26,14 @@ import pydrake
 from pydrake.common.schema import Deterministic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from baselines import lower_limb_numpy, upper_limb_numpy  # noqa: E402
+from baselines import lower_limb_numpy, upper_limb_numpy
 
-from exo_drake.cli_support import run_main  # noqa: E402
-from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context  # noqa
-from exo_drake.montecarlo import MonteCarloSpec, read_rows, run_study  # noqa: E402
-from exo_drake.simulation import simulate, write_json  # noqa: E402
-from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb  # noqa: E402
-from exo_drake.variable_impedance import CONTROLLERS  # noqa: E402
+from exo_drake.cli_support import run_main
+from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
+from exo_drake.montecarlo import MonteCarloSpec, read_rows, run_study
+from exo_drake.simulation import simulate, write_json
+from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb
+from exo_drake.variable_impedance import CONTROLLERS
 
 AGREEMENT_RAD = 1e-6
 

@@ -8,17 +8,14 @@ diagram.svg and (unless --no-html) recording.html (the RBF-FVI run) into DIR.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from exo_drake.cli_support import run_main
+from exo_drake.cli_support import experiment_parser, load_scenario, run_main
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context, metrics
-from exo_drake.params import load_yaml
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
 from exo_drake.variable_impedance import CONTROLLERS
@@ -51,13 +48,10 @@ def comparison_table(results: dict) -> str:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
+    parser = experiment_parser(__doc__, "diagrams/lower_limb.yaml")
     parser.add_argument("--cycles", type=int, help="gait cycles (default: the scenario's)")
-    parser.add_argument("--config", type=Path, help="YAML scenario (see diagrams/lower_limb.yaml)")
-    parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
     args = parser.parse_args(argv)
-    s = load_yaml(LowerLimbScenario, filename=args.config) if args.config else LowerLimbScenario()
+    s = load_scenario(LowerLimbScenario, args.config)
     if args.cycles is not None:
         if args.cycles < 1:
             raise ValueError(f"--cycles={args.cycles} must be at least 1")

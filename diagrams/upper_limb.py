@@ -8,16 +8,11 @@ diagram.svg and (unless --no-html) recording.html into DIR.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
-from pathlib import Path
 
-import numpy as np
-
-from exo_drake.cli_support import run_main
+from exo_drake.cli_support import experiment_parser, load_scenario, run_main
 from exo_drake.figures import Panel, plot_panels
-from exo_drake.params import load_yaml
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
 from exo_drake.upper_limb import TORQUE_PER_AMP_NM, UpperLimbScenario, build_upper_limb, metrics
@@ -26,14 +21,10 @@ JOINTS = ("shoulder", "elbow")
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
+    parser = experiment_parser(__doc__, "diagrams/upper_limb.yaml")
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
-    parser.add_argument("--config", type=Path, help="YAML scenario (see diagrams/upper_limb.yaml)")
-    parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
     args = parser.parse_args(argv)
-    scenario = (load_yaml(UpperLimbScenario, filename=args.config) if args.config
-                else UpperLimbScenario())
+    scenario = load_scenario(UpperLimbScenario, args.config)
     if args.duration is not None:
         if args.duration <= 0:
             raise ValueError(f"--duration={args.duration} must be positive")

@@ -137,7 +137,8 @@ def AdaptiveNeuralController_(T):
             ticket = {self.discrete_state_ticket(self._state)}
             self.DeclareVectorOutputPort(
                 "torque_command", n, lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._state).CopyToVector()[:n]), prerequisites_of_calc=ticket)
+                    c.get_discrete_state(self._state).CopyToVector()[:n]),
+                prerequisites_of_calc=ticket)
             self.DeclareVectorOutputPort("weight_norms", 2, self._calc_norms,
                                          prerequisites_of_calc=ticket)
 

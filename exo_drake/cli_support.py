@@ -13,3 +13,22 @@ def run_main(main, argv=None) -> int:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         print(f"error: {first}", file=sys.stderr)
         return 2
+
+
+def experiment_parser(doc: str, example_config: str):
+    """An argument parser with the options every experiment script shares."""
+    import argparse
+    from pathlib import Path
+
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--config", type=Path, help=f"YAML scenario (see {example_config})")
+    parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
+    return parser
+
+
+def load_scenario(cls, path):
+    """The scenario dataclass from a YAML file, or its defaults when ``path`` is None."""
+    from exo_drake.params import load_yaml
+
+    return load_yaml(cls, filename=path) if path else cls()

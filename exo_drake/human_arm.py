@@ -14,9 +14,18 @@ from pydrake.systems.framework import DiagramBuilder
 from exo_drake.impedance import JointImpedance, JointImpedanceParams
 from exo_drake.muscle import HillMuscles, MuscleSetParams
 from exo_drake.params import check_choice, check_positive, check_range
-from exo_drake.semg import (ActivationParams, MuscleActivation, SemgFilterParams, SemgProcessing,
-                            SyntheticSemgParams, cocontraction_profile, estimate_mvc,
-                            semg_envelope, semg_playback_source, synthetic_semg)
+from exo_drake.semg import (
+    ActivationParams,
+    MuscleActivation,
+    SemgFilterParams,
+    SemgProcessing,
+    SyntheticSemgParams,
+    cocontraction_profile,
+    estimate_mvc,
+    semg_envelope,
+    semg_playback_source,
+    synthetic_semg,
+)
 
 
 @dataclasses.dataclass(frozen=True)

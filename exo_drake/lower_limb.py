@@ -18,8 +18,15 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplexer,
-                                        LogVectorOutput, MatrixGain, Multiplexer, Sine)
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Demultiplexer,
+    LogVectorOutput,
+    MatrixGain,
+    Multiplexer,
+    Sine,
+)
 
 from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
 from exo_drake.gait import SPEEDS, gait_source
@@ -155,7 +162,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
 
 
 def initial_context(built: Built, s: LowerLimbScenario):
-    """A context with the leg starting on the gait (theta(0) = theta_d(0), theta'(0) = theta_d'(0))."""
+    """A context with the leg on the gait at t = 0: theta = theta_d(0), theta' = theta_d'(0)."""
     ctx = built.diagram.CreateDefaultContext()
     d = built.systems["gait"].get_output_port().Eval(built.systems["gait"].GetMyContextFromRoot(
         ctx))

@@ -20,8 +20,8 @@ the tendon is rigid at its slack length, which together with (3) gives l_m in cl
 fibre height of (3) uses the optimal length at maximum activation l_opt' (anatomy does not change
 with activation); (5) only rescales the normalisation. A slack tendon (l_mt < l_s) transmits no
 force (documented saturation: cos(psi) is floored at 0). ``force_length="paper"`` keeps (4)'s
-jumps at l = 0.5 and 1.5; ``"continuous"`` uses max(0, quadratic), whose roots (0.427, 1.541) make it
-continuous, for linearisation near the range ends.
+jumps at l = 0.5 and 1.5; ``"continuous"`` uses max(0, quadratic), whose roots (0.427, 1.541)
+make it continuous, for linearisation near the range ends.
 """
 
 from __future__ import annotations
@@ -33,10 +33,8 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import (check_choice, check_finite, check_positive, check_range,
-                              load_yaml)
-from exo_drake.scalar import (greater_equal, less_equal, positive_part, quiet_for_objects,
-                              select)
+from exo_drake.params import check_choice, check_finite, check_positive, check_range, load_yaml
+from exo_drake.scalar import greater_equal, less_equal, positive_part, quiet_for_objects, select
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 FORCE_LENGTH_Q = (-2.06, 6.16, -3.13)

@@ -86,7 +86,7 @@ class TwoLinkParams:
     def reflected_inertia(self) -> np.ndarray:
         return np.asarray(self.rotor_inertia) * np.asarray(self.gear_ratio) ** 2
 
-    def scaled(self, mass_scale=(1.0, 1.0), inertia_scale=(1.0, 1.0)) -> "TwoLinkParams":
+    def scaled(self, mass_scale=(1.0, 1.0), inertia_scale=(1.0, 1.0)) -> TwoLinkParams:
         """A copy with masses and inertias scaled (model error, Monte Carlo draws)."""
         return dataclasses.replace(
             self, mass=tuple(np.multiply(self.mass, mass_scale).tolist()),

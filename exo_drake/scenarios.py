@@ -1,4 +1,4 @@
-"""Diagram builders for the papers' experiments: each returns the built Diagram and named handles."""
+"""Diagram builders: each returns the built Diagram with named handles to systems and loggers."""
 
 from __future__ import annotations
 

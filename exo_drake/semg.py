@@ -187,7 +187,7 @@ def estimate_mvc(raw_mvc_trial, fs: float, params: SemgFilterParams = SemgFilter
 class SyntheticSemgParams:
     """Synthetic raw sEMG: band-limited Gaussian noise amplitude-modulated by activation.
 
-    raw_i(t) = peak_mv * a_i(t) * n_i(t) + hum_mv * sin(2 pi 50 t + phi_i) + electrode_noise_mv * w_i
+    raw_i(t) = peak_mv a_i(t) n_i(t) + hum_mv sin(2 pi 50 t + phi_i) + electrode_noise_mv w_i
     with n_i unit-variance Gaussian noise band-limited to ``band_hz`` (the physiological sEMG
     spectrum, about 20-450 Hz) and w_i white. Seeded: the same seed gives the same array.
     """

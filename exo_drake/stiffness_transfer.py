@@ -69,8 +69,8 @@ def calibrate(a_ago, a_anta, forces, *, min_r_squared=0.8, max_condition=1e4) ->
     Args:
       a_ago, a_anta: (n_trials, n_pairs) preprocessed sEMG amplitudes of agonists/antagonists.
       forces: (n_trials, 3) measured endpoint forces (N).
-    The fit is reported ``good`` when every axis has R^2 >= ``min_r_squared`` and the design matrix's
-    condition number is at most ``max_condition``; ``problems`` says what failed.
+    The fit is reported ``good`` when every axis has R^2 >= ``min_r_squared`` and the design
+    matrix's condition number is at most ``max_condition``; ``problems`` says what failed.
     """
     a_ago = check_finite("a_ago", a_ago)
     a_anta = check_finite("a_anta", a_anta)

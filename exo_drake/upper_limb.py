@@ -16,8 +16,14 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplexer,
-                                        LogVectorOutput, Multiplexer, Sine)
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Demultiplexer,
+    LogVectorOutput,
+    Multiplexer,
+    Sine,
+)
 
 from exo_drake.actuators import Deadzone, DeadzoneParams
 from exo_drake.adaptive import AdaptiveControllerParams, AdaptiveNeuralController

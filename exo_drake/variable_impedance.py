@@ -14,16 +14,17 @@ leg (M_hat, C_hat, G_hat: ``model``, deliberately not the plant's).
 2. Position-based impedance (eqs (9)-(12), M = 2, B = 0.5, K = 100): the interaction torque drives
    the impedance M theta_ref'' + B theta_ref' + K theta_ref = -tau_int, which corrects the desired
    position theta~_d = theta_d - theta_ref (10); the inner position loop (11)-(12) is
-      tau = ID_hat(theta~_d, theta~_d', theta~_d'') + Kp e + Ki int(e) + Kd e',  e = theta~_d - theta.
+      tau = ID_hat(theta~_d, theta~_d', theta~_d'') + Kp e + Ki int(e) + Kd e',
+      e = theta~_d - theta.
    Table II gives no inner-loop gains for the impedance family: they are set from the controller's
    own model by one rule for all three (impedance, FVI, RBF-FVI): Kp0 = M_hat_jj w^2,
    Kd0 = 2 M_hat_jj w (critically damped), w = 2 pi x 1.5 Hz (the gait's fifth harmonic at a 3.5 s
    cycle), M_hat at the standing posture; Ki0 = 0.
 3. FVI: the impedance controller with M, B, K = M0 + Delta M, B0 + Delta B, K0 + Delta K (Table II:
-   B0 = 0.2, M0 = 2, K0 = 100, |Delta B| < 0.5, |Delta M| < 5, |Delta K| < 150) and a fuzzy PID inner
-   loop: Kp = Kp0 (1 + 0.5 u_p), Kd = Kd0 (1 + 0.5 u_d), Ki = 0.5 Kp0 u_i (1/s), with u the fuzzy
-   outputs (``exo_drake.fuzzy``) on (e, e') per joint. Positivity floors (documented saturation):
-   M >= 0.2 kg m^2, B >= 0.02, K >= 5 N m/rad.
+   B0 = 0.2, M0 = 2, K0 = 100, |Delta B| < 0.5, |Delta M| < 5, |Delta K| < 150) and a fuzzy PID
+   inner loop: Kp = Kp0 (1 + 0.5 u_p), Kd = Kd0 (1 + 0.5 u_d), Ki = 0.5 Kp0 u_i (1/s), with u the
+   fuzzy outputs (``exo_drake.fuzzy``) on (e, e') per joint. Positivity floors (documented
+   saturation): M >= 0.2 kg m^2, B >= 0.02, K >= 5 N m/rad.
 4. RBF-FVI: FVI plus, per joint, the RBF network of Section 3.3.2 (2 inputs, 5 nodes with centres
    [-2 -1 0 1 2] on both inputs, width 0.5) with three outputs [Delta K_rbf, Delta B_rbf, f_hat]:
    f_hat is added to the torque (the model-uncertainty compensation), Delta K_rbf and Delta B_rbf to
@@ -31,8 +32,9 @@ leg (M_hat, C_hat, G_hat: ``model``, deliberately not the plant's).
    in N m] (the units in which the paper reports them; typical values fall within the centres).
    Training, eqs (20)-(22) with eta = 0.8, alpha = 0.5 on centres, widths and weights. The cost
    (19) as printed, 1/2 (y - y_m)^2 = 1/2 f^2, does not depend on the network; the cost trained on
-   is the filtered tracking error to the human's gait, s = (theta_d' - theta') + lam (theta_d - theta),
-   lam = Kp0/Kd0, predicted to first order from the network's outputs:
+   is the filtered tracking error to the human's gait,
+   s = (theta_d' - theta') + lam (theta_d - theta), lam = Kp0/Kd0, predicted to first order from
+   the network's outputs:
       E = 1/2 (s + g . (y - y_now))^2
    with the static sensitivities g = -lam Kp / (Kp + K_imp) [theta_ref/K, theta_ref'/K, 1/Kp] of
    s to Delta K, Delta B and f_hat (derived from the impedance's statics and the inner loop's

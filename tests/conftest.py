@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff, ExtractGradient
-from pydrake.symbolic import Expression, Evaluate, MakeVectorVariable
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.symbolic import Evaluate, Expression, MakeVectorVariable
 
 
 def check_scalar_conversion(system, inputs, outputs_to_check=None, atol=1e-9):

@@ -3,8 +3,14 @@ import warnings
 import numpy as np
 import pytest
 
-from exo_drake.actuators import (Deadzone, DeadzoneParams, check_assumption3, deadzone,
-                                 deadzone_slope, deadzone_slope_range)
+from exo_drake.actuators import (
+    Deadzone,
+    DeadzoneParams,
+    check_assumption3,
+    deadzone,
+    deadzone_slope,
+    deadzone_slope_range,
+)
 
 
 def test_eq20_section_v_values():

@@ -1,8 +1,13 @@
 import numpy as np
 import pytest
 
-from exo_drake.adaptive import (AdaptiveControllerParams, AdaptiveNeuralController,
-                                check_theorem1, control_law, robust_term)
+from exo_drake.adaptive import (
+    AdaptiveControllerParams,
+    AdaptiveNeuralController,
+    check_theorem1,
+    control_law,
+    robust_term,
+)
 
 INPUTS = [np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([0.25, 0.05]),
           np.array([-0.1, 0.2]), np.array([0.05, -0.02])]
@@ -89,7 +94,7 @@ def test_scalar_conversion():
     ad = ctrl.ToAutoDiffXd()
     sym = ctrl.ToSymbolic()
     assert ad.num_input_ports() == 5 and sym.num_output_ports() == 2
-    from pydrake.autodiffutils import InitializeAutoDiff, ExtractGradient
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
     ctx = ad.CreateDefaultContext()
     flat = InitializeAutoDiff(np.concatenate(INPUTS)).reshape(-1)
     for i in range(5):

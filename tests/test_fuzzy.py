@@ -1,8 +1,15 @@
 import numpy as np
 import pytest
 
-from exo_drake.fuzzy import (KD_RULES, KI_RULES, KP_RULES, LABELS, FuzzyInference, memberships,
-                             scaled)
+from exo_drake.fuzzy import (
+    KD_RULES,
+    KI_RULES,
+    KP_RULES,
+    LABELS,
+    FuzzyInference,
+    memberships,
+    scaled,
+)
 
 
 def test_table_i_reconstruction_keeps_the_printed_entries():

@@ -1,8 +1,12 @@
 import numpy as np
 import pytest
 
-from exo_drake.impedance import (JointImpedance, JointImpedanceParams, joint_impedance_checked,
-                                 pair_matrices)
+from exo_drake.impedance import (
+    JointImpedance,
+    JointImpedanceParams,
+    joint_impedance_checked,
+    pair_matrices,
+)
 from exo_drake.muscle import MuscleSetParams
 
 

@@ -5,12 +5,20 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 from pydrake.common.schema import Deterministic, Gaussian, Uniform
 
-from exo_drake.montecarlo import (MonteCarloSpec, draw, load_spec, read_rows, run_seeds,
-                                  run_study, summarise, validate_spec, wilson_interval)
+from exo_drake.montecarlo import (
+    MonteCarloSpec,
+    draw,
+    load_spec,
+    read_rows,
+    run_seeds,
+    run_study,
+    summarise,
+    validate_spec,
+    wilson_interval,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = MonteCarloSpec(

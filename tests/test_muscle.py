@@ -4,8 +4,14 @@ import math
 import numpy as np
 import pytest
 
-from exo_drake.muscle import (HillMuscles, MuscleSetParams, force_length, hill_muscle,
-                              hill_muscle_checked, load_muscle_set)
+from exo_drake.muscle import (
+    HillMuscles,
+    MuscleSetParams,
+    force_length,
+    hill_muscle,
+    hill_muscle_checked,
+    load_muscle_set,
+)
 
 
 def test_yaml_muscle_set_matches_defaults():

@@ -2,8 +2,16 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from exo_drake.plants import (add_plant, coriolis_vector, gravity_torque, lower_limb_params,
-                              mass_matrix, model_path, two_link_urdf, upper_limb_params)
+from exo_drake.plants import (
+    add_plant,
+    coriolis_vector,
+    gravity_torque,
+    lower_limb_params,
+    mass_matrix,
+    model_path,
+    two_link_urdf,
+    upper_limb_params,
+)
 
 PARAMS = [upper_limb_params(), lower_limb_params()]
 

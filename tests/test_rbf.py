@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from pydrake.autodiffutils import InitializeAutoDiff, ExtractGradient
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from exo_drake.rbf import GaussianBasis, corner_centres, grid_centres
 

@@ -5,10 +5,19 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from scipy import signal
 
-from exo_drake.semg import (ActivationParams, MuscleActivation, SemgProcessing, activation,
-                            cocontraction_profile, design_semg_filters, estimate_mvc,
-                            semg_envelope, semg_playback_source, sos_to_state_space,
-                            synthetic_semg)
+from exo_drake.semg import (
+    ActivationParams,
+    MuscleActivation,
+    SemgProcessing,
+    activation,
+    cocontraction_profile,
+    design_semg_filters,
+    estimate_mvc,
+    semg_envelope,
+    semg_playback_source,
+    sos_to_state_space,
+    synthetic_semg,
+)
 
 FS = 1024.0
 

@@ -1,16 +1,20 @@
 import dataclasses
+import json
 import subprocess
 import sys
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from exo_drake.stability import (full_state, local_stability, lower_limb_point,
-                                 one_period_map, set_full_state, state_indices_of,
-                                 upper_limb_point)
+from exo_drake.stability import (
+    full_state,
+    lower_limb_point,
+    one_period_map,
+    set_full_state,
+    upper_limb_point,
+)
 from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*Assumption 3")

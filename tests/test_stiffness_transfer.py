@@ -4,10 +4,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from exo_drake.stiffness_transfer import (EndpointStiffnessEstimator, StiffnessModel, calibrate,
-                                          fit_stiffness_trend, isometric_protocol,
-                                          joint_stiffness_from_endpoint,
-                                          planar_two_link_jacobian, synthetic_trials)
+from exo_drake.stiffness_transfer import (
+    EndpointStiffnessEstimator,
+    StiffnessModel,
+    calibrate,
+    fit_stiffness_trend,
+    isometric_protocol,
+    joint_stiffness_from_endpoint,
+    planar_two_link_jacobian,
+    synthetic_trials,
+)
 
 TRUE = StiffnessModel(alpha=np.array([[30.0, 5.0, 12.0], [8.0, 25.0, -6.0]]),
                       beta=np.array([[20.0, -4.0, 10.0], [6.0, 18.0, 9.0]]),

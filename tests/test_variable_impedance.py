@@ -1,11 +1,16 @@
-import dataclasses
 
 import numpy as np
 import pytest
 
 from exo_drake.plants import inverse_dynamics, lower_limb_params
-from exo_drake.variable_impedance import (LegControlLaw, LegController, LegControllerParams,
-                                          RbfNetwork, inner_gains, rbf_gradients)
+from exo_drake.variable_impedance import (
+    LegControlLaw,
+    LegController,
+    LegControllerParams,
+    RbfNetwork,
+    inner_gains,
+    rbf_gradients,
+)
 
 MODEL = lower_limb_params().scaled((0.8, 0.8), (0.8, 0.8))
 Q, V = np.array([0.3, -0.6]), np.array([0.5, -1.0])
