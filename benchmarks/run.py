@@ -85,6 +85,38 @@ def _throughput(runs, duration, workers, scheduler=None):
     return runs / wall * 60.0
 
 
+def _fuzzy_speed(repeats: int = 20) -> dict:
+    """Seconds per evaluation: scikit-fuzzy's compute() against the vectorised inference."""
+    from exo_drake.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
+    result = {}
+    try:
+        from exo_drake.fuzzy import scikit_fuzzy_equivalent
+        sim = scikit_fuzzy_equivalent([KP_RULES])
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for x in np.linspace(-1.0, 1.0, repeats):
+                sim.input["e"], sim.input["ec"] = x, 0.3 * x
+                sim.compute()
+        result["scikit_fuzzy_s_per_49_rule_evaluation"] = (time.perf_counter() - start) / repeats
+    except ImportError:
+        result["scikit_fuzzy"] = "not installed"
+    one = FuzzyInference([KP_RULES])
+    six = FuzzyInference([KP_RULES, KI_RULES, KD_RULES, KP_RULES, KD_RULES, KI_RULES])
+    for name, f, e, ec in (("ours_s_per_49_rule_evaluation", one, [0.2], [0.05]),
+                           ("ours_s_per_fvi_step_6_tables_2_joints", six, [0.2, -0.1],
+                            [0.05, 0.1])):
+        start = time.perf_counter()
+        for _ in range(100 * repeats):
+            f(e, ec)
+        result[name] = (time.perf_counter() - start) / (100 * repeats)
+    if "scikit_fuzzy_s_per_49_rule_evaluation" in result:
+        result["speedup_ours_over_scikit_fuzzy"] = (
+            result["scikit_fuzzy_s_per_49_rule_evaluation"]
+            / result["ours_s_per_49_rule_evaluation"])
+    return result
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path)
@@ -116,6 +148,9 @@ def main(argv=None):
                 L, kind, **({"log_period_s": period} if period else {})),
             lambda kind=kind: lower_limb_numpy(L, kind),
             lambda built: initial_context(built, L), repeats)
+    results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)
+    print("fuzzy inference: " + ", ".join(f"{k} {v:.3g}" for k, v in fz.items()
+                                         if isinstance(v, float)))
     print(f"Monte Carlo throughput: {args.mc_runs} runs of the {mc_duration:g} s upper-limb loop")
     mc = {"runs": args.mc_runs, "simulated_s_per_run": mc_duration}
     for workers in (1, 2):
@@ -158,6 +193,9 @@ def markdown(r: dict) -> str:
                          f"{value['numpy_realtime_factor']:.2f} | "
                          f"{value['ratio_diagram_over_numpy']:.2f} | "
                          f"{value['max_trajectory_difference_rad']:.1e} rad |")
+    fz = r.get("fuzzy_inference", {})
+    lines += ["", "Fuzzy inference (49 rules, 2 inputs):", ""] + [
+        f"- {k.replace('_', ' ')}: {v:.3g}" for k, v in fz.items() if isinstance(v, float)]
     mc = r["monte_carlo_upper_limb"]
     lines += ["", f"Monte Carlo, upper limb, {mc['runs']} runs of {mc['simulated_s_per_run']:g} s:",
               ""] + [f"- {k.replace('_', ' ')}: {v:.2f}" for k, v in mc.items()

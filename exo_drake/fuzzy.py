@@ -129,3 +129,35 @@ def scaled(output, low: float, high: float):
     """Maps a normalised output in [-1, 1] onto [low, high]."""
     check_positive("high - low", high - low)
     return low + (np.asarray(output) + 1.0) * 0.5 * (high - low)
+
+
+def scikit_fuzzy_equivalent(tables, e_range=(-1.5, 1.5), ec_range=(-0.5, 0.5),
+                            resolution: int = 201):
+    """The same rule base in scikit-fuzzy (an independent implementation, for cross-checks).
+
+    Returns a ``ControlSystemSimulation`` with inputs ``e``, ``ec`` and outputs ``out0``,
+    ``out1``, ... (one per table). Needs the test extra (scikit-fuzzy, networkx). It takes
+    milliseconds per evaluation, against microseconds for ``FuzzyInference`` (benchmarks/run.py).
+    """
+    import skfuzzy
+    from skfuzzy import control
+
+    def sets(var, low, high):
+        centres = np.linspace(low, high, 7)
+        half = centres[1] - centres[0]
+        for k, name in enumerate(LABELS):
+            var[name] = skfuzzy.trimf(var.universe, [centres[k] - half, centres[k],
+                                                     centres[k] + half])
+
+    e = control.Antecedent(np.linspace(*e_range, 301), "e")
+    ec = control.Antecedent(np.linspace(*ec_range, 301), "ec")
+    sets(e, *e_range)
+    sets(ec, *ec_range)
+    rules = []
+    for t, table in enumerate(tables):
+        out = control.Consequent(np.linspace(-1.0, 1.0, resolution), f"out{t}",
+                                 defuzzify_method="centroid")
+        sets(out, -1.0, 1.0)
+        rules += [control.Rule(ec[LABELS[i]] & e[LABELS[j]], out[LABELS[table[i][j]]])
+                  for i in range(7) for j in range(7)]
+    return control.ControlSystemSimulation(control.ControlSystem(rules))

@@ -14,9 +14,11 @@ missing rows, so a study killed at any point (even SIGKILL) ends with exactly N 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
+import os
 import sqlite3
 import time
 import traceback
@@ -347,7 +349,8 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
             for task in tasks:
                 record(run_one(task))
         else:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as ex:
+            with _single_threaded_children(), ProcessPoolExecutor(
+                    max_workers=workers, mp_context=get_context("spawn")) as ex:
                 futures = {ex.submit(run_one, task): task for task in tasks}
                 for fut in as_completed(futures):
                     record(_result_or_failure(fut, futures[fut]))
@@ -356,6 +359,24 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
             bar.close()
         con.close()
     return db_path
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """One BLAS/OpenMP thread in the worker processes started meanwhile: K workers on K cores
+    must not oversubscribe them. The parent's environment is restored afterwards."""
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {n: os.environ.get(n) for n in names}
+    for n in names:
+        os.environ.setdefault(n, "1")
+    try:
+        yield
+    finally:
+        for n, v in saved.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
 
 
 def _result_or_failure(fut, task):

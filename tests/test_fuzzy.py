@@ -9,6 +9,7 @@ from exo_drake.fuzzy import (
     FuzzyInference,
     memberships,
     scaled,
+    scikit_fuzzy_equivalent,
 )
 
 
@@ -35,34 +36,10 @@ def test_memberships_partition_of_unity_and_saturation():
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def test_agrees_with_scikit_fuzzy():
-    skfuzzy = pytest.importorskip("skfuzzy")
-    from skfuzzy import control as ctrl
-
-    e_u = np.linspace(-1.5, 1.5, 301)
-    ec_u = np.linspace(-0.5, 0.5, 301)
-    out_u = np.linspace(-1.0, 1.0, 201)
-    e = ctrl.Antecedent(e_u, "e")
-    ec = ctrl.Antecedent(ec_u, "ec")
-    outputs = {name: ctrl.Consequent(out_u, name, defuzzify_method="centroid")
-               for name in ("kp", "ki", "kd")}
-    for var, (lo, hi) in ((e, (-1.5, 1.5)), (ec, (-0.5, 0.5))):
-        centres = np.linspace(lo, hi, 7)
-        h = centres[1] - centres[0]
-        for k, name in enumerate(LABELS):
-            var[name] = skfuzzy.trimf(var.universe, [centres[k] - h, centres[k], centres[k] + h])
-    for out in outputs.values():
-        centres = np.linspace(-1, 1, 7)
-        h = centres[1] - centres[0]
-        for k, name in enumerate(LABELS):
-            out[name] = skfuzzy.trimf(out.universe, [centres[k] - h, centres[k], centres[k] + h])
-    rules = []
-    for name, table in (("kp", KP_RULES), ("ki", KI_RULES), ("kd", KD_RULES)):
-        for i in range(7):
-            for j in range(7):
-                rules.append(ctrl.Rule(ec[LABELS[i]] & e[LABELS[j]],
-                                       outputs[name][LABELS[table[i, j]]]))
-    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
-    ours = FuzzyInference([KP_RULES, KI_RULES, KD_RULES])
+    pytest.importorskip("skfuzzy")
+    tables = [KP_RULES, KI_RULES, KD_RULES]
+    sim = scikit_fuzzy_equivalent(tables)
+    ours = FuzzyInference(tables)
     rng = np.random.default_rng(7)
     points = np.column_stack([rng.uniform(-1.5, 1.5, 40), rng.uniform(-0.5, 0.5, 40)])
     points = np.vstack([points, [[0.0, 0.0], [1.5, 0.5], [-1.5, -0.5], [0.5, 0.0]]])
@@ -71,7 +48,7 @@ def test_agrees_with_scikit_fuzzy():
         sim.input["e"] = pe
         sim.input["ec"] = pec
         sim.compute()
-        np.testing.assert_allclose(row, [sim.output[n] for n in ("kp", "ki", "kd")], atol=5e-3)
+        np.testing.assert_allclose(row, [sim.output[f"out{t}"] for t in range(3)], atol=5e-3)
 
 
 def test_vectorised_over_samples():
