@@ -27,7 +27,7 @@ from exo_drake.plants import mass_matrix
 from exo_drake.reference_model import factorise
 from exo_drake.simulation import write_json
 from exo_drake.stability import lower_limb_point, sweep, upper_limb_point
-from exo_drake.upper_limb import UpperLimbScenario
+from exo_drake.upper_limb import RELAXED_HUMAN_STIFFNESS, UpperLimbScenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,12 +41,12 @@ class StabilityStudy:
     points: int = 8
     held_posture: list[float] = dataclasses.field(default_factory=lambda: [0.3, 0.4])
     settle_s: float = 6.0
-    human_stiffness: list[float] = dataclasses.field(default_factory=lambda: [8.0, 10.0])
 
 
 def theorem1(s: UpperLimbScenario, stiffness) -> dict:
     k = np.asarray(stiffness, float)
-    lam, _ = factorise(2.0 * np.sqrt(k), k, s.reference.mass_diagonal, s.reference.lambda_root)
+    lam, _ = factorise(np.asarray(s.human.impedance.nu) * np.sqrt(k), k,
+                       s.reference.mass_diagonal, s.reference.lambda_root)
     p = s.plant_params()
     lo, hi = zip(*p.joint_limits)
     grid = np.linspace(lo, hi, 25)
@@ -92,7 +92,7 @@ def main(argv=None):
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    result = {"theorem1": theorem1(s, study.human_stiffness)}
+    result = {"theorem1": theorem1(s, RELAXED_HUMAN_STIFFNESS)}
     print("linearising the default operating points")
     points = {
         "upper_limb_rest_frozen_weights": upper_limb_point(s, weights="frozen"),

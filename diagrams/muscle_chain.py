@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.cli_support import run_main
+from exo_drake.cli_support import load_scenario, run_main
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.human_arm import HumanArmParams
-from exo_drake.params import load_yaml
 from exo_drake.scenarios import build_muscle_chain
 from exo_drake.semg import MUSCLES, cocontraction_profile
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
@@ -32,7 +31,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.duration <= 0:
         raise ValueError(f"--duration={args.duration} must be positive")
-    params = load_yaml(HumanArmParams, filename=args.config) if args.config else HumanArmParams()
+    params = load_scenario(HumanArmParams, args.config)
     built = build_muscle_chain(params, args.duration)
     print(f"muscle chain: simulating {args.duration:.1f} s of sEMG at {params.fs:g} Hz")
     result = simulate(built.diagram, args.duration, progress=True)

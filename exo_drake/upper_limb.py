@@ -36,6 +36,11 @@ from exo_drake.reference_model import ReferenceImpedanceModel, ReferenceModelPar
 from exo_drake.scenarios import Built
 
 
+RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
+"""N m/rad, shoulder and elbow: about the relaxed level the sEMG chain gives (the muscle-chain
+demo measures 7.2 and 10.4); the constant human used for linearisation (``human_source``)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class UpperLimbScenario:
     """Every parameter of the Section V experiment; defaults are the paper's values."""
@@ -76,10 +81,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     """Builds the closed loop; returns the diagram, named systems and loggers.
 
     ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualise the arm on. ``human_source``:
-    ``"constant"`` replaces the sEMG chain by constant stiffness [8, 10] N m/rad, viscosity
-    2 sqrt(K) and zero torque (the relaxed level; for linearisation, where the sampled sEMG chain
-    is not wanted); default: the full chain. ``desired_posture``: hold q_d at this posture
-    instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
+    ``"constant"`` replaces the sEMG chain by constant stiffness ``RELAXED_HUMAN_STIFFNESS``,
+    viscosity nu sqrt(K) (eq 12) and zero torque (the relaxed level; for linearisation, where
+    the sampled sEMG chain is not wanted); default: the full chain. ``desired_posture``: hold
+    q_d at this posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
     """
     builder = DiagramBuilder()
     plant, scene_graph = add_plant(builder, s.plant_params())
@@ -95,9 +100,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         q_port = sensor.get_output_port()
         systems["sensor_fault"] = sensor
     if human_source == "constant":
-        k = builder.AddNamedSystem("human_stiffness", ConstantVectorSource([8.0, 10.0]))
+        k_l = np.asarray(RELAXED_HUMAN_STIFFNESS)
+        k = builder.AddNamedSystem("human_stiffness", ConstantVectorSource(k_l))
         c = builder.AddNamedSystem("human_viscosity", ConstantVectorSource(
-            2.0 * np.sqrt([8.0, 10.0])))
+            np.asarray(s.human.impedance.nu) * np.sqrt(k_l)))
         t = builder.AddNamedSystem("human_torque", ConstantVectorSource([0.0, 0.0]))
         human_ports = (k.get_output_port(), c.get_output_port(), t.get_output_port())
     else:
