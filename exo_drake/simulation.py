@@ -33,12 +33,24 @@ class RunResult:
         return self.final_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-def _state_vector(context) -> np.ndarray:
+def full_state(context) -> np.ndarray:
+    """[continuous state; every discrete group] of a (root) context, any scalar type."""
     parts = [context.get_continuous_state_vector().CopyToVector()]
     discrete = context.get_discrete_state()
-    for i in range(discrete.num_groups()):
-        parts.append(discrete.get_vector(i).CopyToVector())
+    parts += [discrete.get_vector(i).CopyToVector() for i in range(discrete.num_groups())]
     return np.concatenate(parts)
+
+
+def set_full_state(context, x):
+    """Inverse of ``full_state`` (any scalar type)."""
+    nc = context.num_continuous_states()
+    context.get_mutable_continuous_state_vector().SetFromVector(x[:nc])
+    discrete = context.get_mutable_discrete_state()
+    k = nc
+    for i in range(discrete.num_groups()):
+        n = discrete.get_vector(i).size()
+        discrete.get_mutable_vector(i).SetFromVector(x[k:k + n])
+        k += n
 
 
 def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1e6,
@@ -73,7 +85,7 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
             reason["stalled"] = (f"wall time exceeded {max_wall_s:g} s at simulated "
                                  f"t={root_context.get_time():.4f} s")
             return EventStatus.ReachedTermination(diagram, reason["stalled"])
-        x = _state_vector(root_context)
+        x = full_state(root_context)
         if not np.all(np.isfinite(x)):
             reason["diverged"] = f"non-finite state at t={root_context.get_time():.4f} s"
             return EventStatus.ReachedTermination(diagram, reason["diverged"])

@@ -17,25 +17,7 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator_
 
-
-def full_state(context) -> np.ndarray:
-    """[continuous state; every discrete group] of a (root) context."""
-    parts = [context.get_continuous_state_vector().CopyToVector()]
-    discrete = context.get_discrete_state()
-    parts += [discrete.get_vector(i).CopyToVector() for i in range(discrete.num_groups())]
-    return np.concatenate(parts)
-
-
-def set_full_state(context, x):
-    """Inverse of ``full_state`` (any scalar type)."""
-    nc = context.num_continuous_states()
-    context.get_mutable_continuous_state_vector().SetFromVector(x[:nc])
-    discrete = context.get_mutable_discrete_state()
-    k = nc
-    for i in range(discrete.num_groups()):
-        n = discrete.get_vector(i).size()
-        discrete.get_mutable_vector(i).SetFromVector(x[k:k + n])
-        k += n
+from exo_drake.simulation import full_state, set_full_state
 
 
 def state_indices_of(diagram, system, context=None) -> np.ndarray:
