@@ -13,6 +13,12 @@ output reads the latch flag updated at t_k together with the inputs), i.e. withi
 period. The discrete state records, per joint, [latched, latch time, cause], cause 1 = range,
 2 = current, 3 = emergency stop; ``events(context)`` lists them.
 
+An addition beyond Section 5, off by default (``consistency_window_s = 0``): over each window the
+change of a measured angle must match the integral of its measured velocity to within
+``consistency_tolerance_rad``, else the joint latches with cause 4. A Monte Carlo study showed why:
+a frozen angle sensor defeats the range rule, which reads the same sensor. A frozen reading of a
+joint that is not moving is consistent, so the rule trips once the joint moves (|v| W > tolerance).
+
 Reading of the range (Section 5.1 prints "20 deg flexion and 40 deg extension for the hip joint,
 and 70 deg flexion and 0 deg extension for the knee"): taken literally the hip could not flex past
 20 deg, yet normal gait flexes it to 36.7 deg (Schwartz 2008, free speed) and the paper's own
@@ -31,7 +37,8 @@ from pydrake.systems.framework import LeafSystem
 
 from exo_drake.params import check_positive, check_range
 
-CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop"}
+CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop",
+          4: "sensor inconsistency"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +55,9 @@ class SafetyParams:
     """200 N m at 4 A (Section 5.2)."""
     brake_damping_Nms: float = 30.0
     period_s: float = 1e-3
+    consistency_window_s: float = 0.0
+    """0: off. Else the window of the angle/velocity consistency rule (module docstring)."""
+    consistency_tolerance_rad: float = 0.05
 
     def __post_init__(self):
         if len(self.lower_rad) != len(self.upper_rad):
@@ -61,6 +71,8 @@ class SafetyParams:
         check_positive("torque_per_amp_Nm", self.torque_per_amp_Nm)
         check_range("brake_damping_Nms", self.brake_damping_Nms, 0.0)
         check_positive("period_s", self.period_s)
+        check_range("consistency_window_s", self.consistency_window_s, 0.0)
+        check_positive("consistency_tolerance_rad", self.consistency_tolerance_rad)
 
     @property
     def torque_limit_Nm(self) -> float:
@@ -84,6 +96,9 @@ class SafetySupervisor(LeafSystem):
         self._x = self.DeclareVectorInputPort("joint_state", 2 * n)
         self._stop = self.DeclareVectorInputPort("estop", 1)
         self._state = self.DeclareDiscreteState(3 * n)
+        # consistency rule: [angle at window start (n), integral of velocity (n),
+        #                    previous velocity (n), window start time, started flag]
+        self._window = self.DeclareDiscreteState(3 * n + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
         self.DeclareVectorOutputPort("safe_torque", n, self._calc_torque)
         self.DeclareVectorOutputPort("motor_current", n, lambda c, o: o.SetFromVector(
@@ -93,24 +108,48 @@ class SafetySupervisor(LeafSystem):
             c.get_discrete_state(self._state).get_value()[:n]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
 
-    def breaches(self, tau, x, estop) -> np.ndarray:
+    def breaches(self, tau, x, estop, inconsistent=None) -> np.ndarray:
         """Cause code per joint (0 = none) for one sample of the inputs."""
         p, n = self.params, self._n
         q = x[:n]
         cause = np.zeros(n)
+        if inconsistent is not None:
+            cause[inconsistent] = 4
         out_of_range = (q < np.asarray(p.lower_rad) - p.margin_rad) | (
             q > np.asarray(p.upper_rad) + p.margin_rad)
-        cause[out_of_range] = 1
+        cause[(cause == 0) & out_of_range] = 1
         cause[(cause == 0) & (np.abs(tau) > p.torque_limit_Nm)] = 2
         if estop[0] > 0.5:
             cause[cause == 0] = 3
         return cause
 
+    def _consistency(self, context, discrete_state, x):
+        """Advances the angle/velocity window; returns the joints whose sensors disagree.
+
+        The velocity is integrated by the trapezoid rule over each control period.
+        """
+        p, n = self.params, self._n
+        w = context.get_discrete_state(self._window).get_value().copy()
+        t, q, v = context.get_time(), x[:n], x[n:]
+        inconsistent = np.zeros(n, dtype=bool)
+        if w[3 * n + 1] == 0.0:                       # first sample: open the first window
+            w[:n], w[n:2 * n], w[3 * n] = q, 0.0, t
+        else:
+            w[n:2 * n] += 0.5 * p.period_s * (v + w[2 * n:3 * n])
+            if t - w[3 * n] >= p.consistency_window_s - 1e-12:
+                inconsistent = np.abs((q - w[:n]) - w[n:2 * n]) > p.consistency_tolerance_rad
+                w[:n], w[n:2 * n], w[3 * n] = q, 0.0, t
+        w[2 * n:3 * n], w[3 * n + 1] = v, 1.0
+        discrete_state.set_value(self._window, w)
+        return inconsistent
+
     def _update(self, context, discrete_state):
         n = self._n
         s = context.get_discrete_state(self._state).get_value().copy()
-        cause = self.breaches(self._tau.Eval(context), self._x.Eval(context),
-                              self._stop.Eval(context))
+        x = self._x.Eval(context)
+        inconsistent = (self._consistency(context, discrete_state, x)
+                        if self.params.consistency_window_s > 0 else None)
+        cause = self.breaches(self._tau.Eval(context), x, self._stop.Eval(context), inconsistent)
         new = (s[:n] == 0) & (cause > 0)
         s[:n][new] = 1.0
         s[n:2 * n][new] = context.get_time()

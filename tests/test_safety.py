@@ -63,3 +63,27 @@ def test_bad_parameters():
         SafetyParams(lower_rad=[0.5, 0.0], upper_rad=[0.1, 0.2])
     with pytest.raises(ValueError, match="current_limit_A"):
         SafetyParams(current_limit_A=0.0)
+
+
+def test_consistency_rule_catches_a_frozen_angle_sensor_and_spares_a_healthy_one():
+    import dataclasses
+
+    from exo_drake.faults import Fault
+    from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
+    from exo_drake.simulation import simulate
+
+    s = LowerLimbScenario(cycles=1)
+    s = dataclasses.replace(s, safety=dataclasses.replace(s.safety, consistency_window_s=0.05))
+    healthy = build_lower_limb(s, "impedance")
+    result = simulate(healthy.diagram, s.duration_s, context=initial_context(healthy, s))
+    assert healthy.systems["safety"].events(result.context) == []
+    frozen = build_lower_limb(s, "impedance", fault=Fault(kind="sensor_freeze", channel=1,
+                                                          onset_s=1.0))
+    result = simulate(frozen.diagram, s.duration_s, context=initial_context(frozen, s))
+    events = frozen.systems["safety"].events(result.context)
+    assert events and events[0]["joint"] == 1 and events[0]["cause"] == "sensor inconsistency"
+    # A frozen reading of a still joint is consistent: mid-stance the knee barely moves, so the
+    # rule trips once the knee flexes into swing (before its 2.5 s peak), not at the onset.
+    assert 1.0 < events[0]["time_s"] < 2.2
+    with pytest.raises(ValueError, match="consistency_window_s"):
+        SafetyParams(consistency_window_s=-1.0)
