@@ -27,6 +27,7 @@ make it continuous, for linearisation near the range ends.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +104,16 @@ class MuscleSetParams:
             raise ValueError(f"joint_range_rad={self.joint_range_rad!r} must be (low, high)")
         self._check_geometry()
 
+    @functools.cached_property
+    def arrays(self) -> dict:
+        """The per-muscle lists as float arrays, built once (hot path of ``hill_muscle``)."""
+        l_opt = np.asarray(self.optimal_fiber_length_m, dtype=float)
+        return {"joint": np.asarray(self.joint), "b0": self.b0,
+                "b1": np.asarray(self.moment_arm_m, dtype=float),
+                "l_s": np.asarray(self.tendon_slack_length_m, dtype=float), "l_opt": l_opt,
+                "h": l_opt * np.sin(self.pennation_at_optimal_rad),
+                "f_max": np.asarray(self.max_isometric_force_N, dtype=float)}
+
     @property
     def b0(self) -> np.ndarray:
         if self.length_at_zero_m:
@@ -159,12 +170,10 @@ def hill_muscle(activation, joint_angles, params: MuscleSetParams):
     ``moment_arm`` (m), ``fiber_length`` l_m (m), ``normalized_length`` l, ``pennation_cos``.
     """
     a = np.asarray(activation)
-    theta = np.asarray(joint_angles)[np.asarray(params.joint)]
-    b1 = np.asarray(params.moment_arm_m, dtype=float)
-    l_s = np.asarray(params.tendon_slack_length_m, dtype=float)
-    l_opt = np.asarray(params.optimal_fiber_length_m, dtype=float)
-    h = l_opt * np.sin(params.pennation_at_optimal_rad)
-    l_mt = params.b0 + b1 * theta                                        # (7)
+    arr = params.arrays
+    theta = np.asarray(joint_angles)[arr["joint"]]
+    b1, l_s, l_opt, h = arr["b1"], arr["l_s"], arr["l_opt"], arr["h"]
+    l_mt = arr["b0"] + b1 * theta                                        # (7)
     along = l_mt - l_s                                                   # (6), rigid tendon
     along = positive_part(along)                                         # slack tendon: no force
     l_m = np.sqrt(along * along + h * h + 1e-12)                         # (3)+(6); 1 um floor
@@ -172,7 +181,7 @@ def hill_muscle(activation, joint_angles, params: MuscleSetParams):
     l_norm = l_m / (l_opt * (params.gamma * (1.0 - a) + 1.0))            # (5)
     f_l = force_length(l_norm, params.force_length)                      # (4)
     f_p = np.exp(10.0 * l_norm - 15.0)
-    force = np.asarray(params.max_isometric_force_N) * (f_l * a + f_p) * cos_psi   # (2)
+    force = arr["f_max"] * (f_l * a + f_p) * cos_psi                     # (2)
     return {"force": force, "torque": force * b1, "moment_arm": b1, "fiber_length": l_m,
             "normalized_length": l_norm, "pennation_cos": cos_psi}
 

@@ -118,7 +118,7 @@ def ReferenceImpedanceModel_(T):
                 self.DeclareContinuousState(n)
                 state_ticket = self.all_state_ticket()
             self._quantities = self.DeclareVectorOutputPort(
-                "matching_quantities", 6 * n, self._calc_all,
+                "matching_quantities", 7 * n, self._calc_all,
                 prerequisites_of_calc={self.all_input_ports_ticket(), state_ticket})
             deps = {self._quantities.cache_entry().ticket()}
             for k, name in enumerate(("qr_dot", "qr_ddot", "z1", "z2_estimate", "lambda")):
@@ -135,7 +135,7 @@ def ReferenceImpedanceModel_(T):
             return calc
 
         def _calc_all(self, context, output):
-            """[q_r', q_r'', z1, z2_hat, Lambda, eta_l'] in one pass."""
+            """[q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma] in one pass."""
             n, p = self._n, self.params
             m = p.mass_diagonal
             q, v = self._q.Eval(context), self._v.Eval(context)
@@ -156,7 +156,7 @@ def ReferenceImpedanceModel_(T):
             qr_dot = qd_dot - lam * e - eta_l
             qr_ddot = qd_ddot - lam * e_dot - eta_l_dot
             output.SetFromVector(np.concatenate([qr_dot, qr_ddot, e, v - qr_dot, lam,
-                                                 eta_l_dot]))
+                                                 eta_l_dot, gam]))
 
         def eta_l(self, context):
             if self._eta is None:
@@ -168,8 +168,7 @@ def ReferenceImpedanceModel_(T):
             n, T = self._n, self.params.period_s
             quantities = self._quantities.Eval(context)
             eta_l = self.eta_l(context)
-            gam = factorise(self._c.Eval(context), self._k.Eval(context),
-                            self.params.mass_diagonal, self.params.lambda_root)[1]
+            gam = quantities[6 * n:7 * n]
             u = quantities[5 * n:6 * n] + gam * eta_l
             decay = np.exp(-gam * T)
             gain = (1.0 - decay) / gam
