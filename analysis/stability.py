@@ -57,7 +57,7 @@ def theorem1(s: UpperLimbScenario, stiffness) -> dict:
             "Lambda": lam.tolist(), "lambda_max_M": float(max_inertia)}
 
 
-def plot_map(path, result, xlabel, ylabel, marker, title, logx=True):
+def plot_map(path, result, xlabel, ylabel, marker, title):
     rho = np.array(result["spectral_radius"])
     x, y = np.array(result["x"]), np.array(result["y"])
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -67,8 +67,7 @@ def plot_map(path, result, xlabel, ylabel, marker, title, logx=True):
     mesh = ax.pcolormesh(x, y, margin, shading="nearest", cmap="RdYlGn_r", norm=norm)
     ax.contour(x, y, rho, levels=[1.0], colors="k", linewidths=1.5)
     ax.plot(*marker, "k*", markersize=14, label="paper's values")
-    if logx:
-        ax.set_xscale("log")
+    ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_drake.params import check_positive, check_range
+from exo_drake.params import check_range
 
 LABELS = ("NB", "NM", "NS", "ZO", "PS", "PM", "PB")
 _I = {name: i for i, name in enumerate(LABELS)}
@@ -123,12 +123,6 @@ class FuzzyInference:
         total = aggregate.sum(axis=-1)
         centroid = (aggregate * self.universe).sum(axis=-1) / np.where(total > 0, total, 1.0)
         return centroid
-
-
-def scaled(output, low: float, high: float):
-    """Maps a normalised output in [-1, 1] onto [low, high]."""
-    check_positive("high - low", high - low)
-    return low + (np.asarray(output) + 1.0) * 0.5 * (high - low)
 
 
 def scikit_fuzzy_equivalent(tables, e_range=(-1.5, 1.5), ec_range=(-0.5, 0.5),

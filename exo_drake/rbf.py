@@ -21,9 +21,14 @@ def corner_centres(dim: int, value: float = 0.5) -> np.ndarray:
     return np.array(list(itertools.product((-value, value), repeat=dim)), dtype=float)
 
 
-def grid_centres(levels, dim: int) -> np.ndarray:
-    """Every combination of ``levels`` in ``dim`` dimensions (len(levels)^dim rows)."""
-    return np.array(list(itertools.product(levels, repeat=dim)), dtype=float)
+def gaussian(z, centres, widths):
+    """exp(-||z - c_j||^2 / (2 b_j^2)) for every node j, and the differences z - c_j.
+
+    ``widths`` is one width per node or a common one; any Drake scalar type. Returns
+    (activations (N,), diff (N x d)).
+    """
+    diff = np.asarray(z)[None, :] - centres
+    return np.exp(-np.sum(diff * diff, axis=1) / (2.0 * widths * widths)), diff
 
 
 class GaussianBasis:
@@ -50,10 +55,4 @@ class GaussianBasis:
         if is_float_array(z):
             d2 = z @ z - 2.0 * (self.centres @ z) + self._c_sq
             return np.exp(self._scale * np.maximum(d2, 0.0))
-        diff = z[None, :] - self.centres
-        return np.exp(self._scale * np.sum(diff * diff, axis=1))
-
-    def gradient_wrt_centres(self, z) -> np.ndarray:
-        """dS_j/dc_j (N x d) for float z: S_j (z - c_j) / b^2."""
-        s = self(z)
-        return s[:, None] * (np.asarray(z)[None, :] - self.centres) / self.width ** 2
+        return gaussian(z, self.centres, self.width)[0]

@@ -52,6 +52,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
 from exo_drake.params import check_choice, check_positive, check_range
+from exo_drake.rbf import gaussian
 from exo_drake.plants import TwoLinkParams, inverse_dynamics, lower_limb_params, mass_matrix
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
@@ -139,9 +140,9 @@ class RbfNetwork:
                 theta[3 * n:].reshape(n, self.n_out))
 
     def hidden(self, theta, x):
+        """Eq (16) with this network's own (trained) centres and widths."""
         c, b, _ = self.unpack(theta)
-        diff = x[None, :] - c
-        return np.exp(-np.sum(diff * diff, axis=1) / (2.0 * b * b)), diff
+        return gaussian(x, c, b)
 
     def output(self, theta, x):
         """Eqs (13)-(18): y_m = w^T d(x) (3 outputs)."""

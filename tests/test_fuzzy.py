@@ -8,7 +8,6 @@ from exo_drake.fuzzy import (
     LABELS,
     FuzzyInference,
     memberships,
-    scaled,
     scikit_fuzzy_equivalent,
 )
 
@@ -63,4 +62,3 @@ def test_bad_input():
         FuzzyInference([KP_RULES], e_range=(1.0, -1.0))
     with pytest.raises(ValueError, match="7 x 7"):
         FuzzyInference([KP_RULES[:6]])
-    assert scaled(0.0, -150, 150) == 0.0

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from exo_drake.rbf import GaussianBasis, corner_centres, grid_centres
+from exo_drake.rbf import GaussianBasis, corner_centres, gaussian
 
 
 def test_corner_centres():
@@ -10,7 +10,6 @@ def test_corner_centres():
     assert c.shape == (256, 8)
     assert set(np.unique(c)) == {-0.5, 0.5}
     assert len({tuple(r) for r in c}) == 256
-    assert grid_centres([-2, -1, 0, 1, 2], 2).shape == (25, 2)
 
 
 def test_basis_matches_definition_and_loop():
@@ -28,7 +27,8 @@ def test_basis_autodiff_gradient():
     grad = ExtractGradient(s_ad)
     expected = -(z[None, :] - basis.centres) / 0.25 * basis(z)[:, None]
     np.testing.assert_allclose(grad, expected, rtol=1e-10)
-    np.testing.assert_allclose(basis.gradient_wrt_centres(z), -expected, rtol=1e-10)
+    # the per-node form (paper 2's trained widths) agrees with the common-width basis
+    np.testing.assert_allclose(gaussian(z, basis.centres, np.full(4, 0.5))[0], basis(z))
 
 
 def test_bad_width():
