@@ -17,9 +17,9 @@ import sys
 from pathlib import Path
 
 from exo_drake.cli_support import run_main
-from exo_drake.montecarlo import SCENARIOS, load_spec, read_rows, run_study, summarise
+from exo_drake.studies.montecarlo import SCENARIOS, load_spec, read_rows, run_study, summarise
 from exo_drake.simulation import write_json
-from exo_drake.study_plots import plot_metrics_by_fault
+from exo_drake.studies.study_plots import plot_metrics_by_fault
 
 HERE = Path(__file__).resolve().parent
 

@@ -18,16 +18,16 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 
-from exo_drake.adaptive import check_theorem1
+from exo_drake.control.adaptive import check_theorem1
 from exo_drake.cli_support import run_main
 from exo_drake.figures import plt
-from exo_drake.observers import HighGainObserverParams
+from exo_drake.robot.observers import HighGainObserverParams
 from exo_drake.params import load_yaml
-from exo_drake.plants import mass_matrix
-from exo_drake.reference_model import factorise
+from exo_drake.robot.plants import mass_matrix
+from exo_drake.control.reference_model import factorise
 from exo_drake.simulation import write_json
-from exo_drake.stability import lower_limb_point, sweep, upper_limb_point
-from exo_drake.upper_limb import RELAXED_HUMAN_STIFFNESS, UpperLimbScenario
+from exo_drake.studies.stability import lower_limb_point, sweep, upper_limb_point
+from exo_drake.experiments.upper_limb import RELAXED_HUMAN_STIFFNESS, UpperLimbScenario
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,19 +12,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_drake.actuators import deadzone
-from exo_drake.adaptive import control_law
-from exo_drake.gait import gait_trajectory
-from exo_drake.human_arm import synthetic_recording
-from exo_drake.impedance import joint_impedance, pair_matrices
-from exo_drake.lower_limb import LowerLimbScenario
-from exo_drake.muscle import hill_muscle
-from exo_drake.plants import coriolis_vector, gravity_torque, lower_limb_params, mass_matrix
-from exo_drake.rbf import GaussianBasis, corner_centres
-from exo_drake.reference_model import factorise
-from exo_drake.semg import activation, semg_envelope
-from exo_drake.upper_limb import UpperLimbScenario
-from exo_drake.variable_impedance import LegControlLaw
+from exo_drake.robot.actuators import deadzone
+from exo_drake.control.adaptive import control_law
+from exo_drake.human.gait import gait_trajectory
+from exo_drake.human.arm_chain import synthetic_recording
+from exo_drake.human.impedance import joint_impedance, pair_matrices
+from exo_drake.experiments.lower_limb import LowerLimbScenario
+from exo_drake.human.muscle import hill_muscle
+from exo_drake.robot.plants import coriolis_vector, gravity_torque, lower_limb_params, mass_matrix
+from exo_drake.control.rbf import GaussianBasis, corner_centres
+from exo_drake.control.reference_model import factorise
+from exo_drake.human.semg import activation, semg_envelope
+from exo_drake.experiments.upper_limb import UpperLimbScenario
+from exo_drake.control.variable_impedance import LegControlLaw
 
 
 def _rk4(f, t, x, h):

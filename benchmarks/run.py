@@ -29,11 +29,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from baselines import lower_limb_numpy, upper_limb_numpy
 
 from exo_drake.cli_support import run_main
-from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
-from exo_drake.montecarlo import MonteCarloSpec, read_rows, run_study
+from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
+from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study
 from exo_drake.simulation import simulate, write_json
-from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb
-from exo_drake.variable_impedance import CONTROLLERS
+from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb
+from exo_drake.control.variable_impedance import CONTROLLERS
 
 AGREEMENT_RAD = 1e-6
 
@@ -87,10 +87,10 @@ def _throughput(runs, duration, workers, scheduler=None):
 
 def _fuzzy_speed(repeats: int = 20) -> dict:
     """Seconds per evaluation: scikit-fuzzy's compute() against the vectorised inference."""
-    from exo_drake.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
+    from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
     result = {}
     try:
-        from exo_drake.fuzzy import scikit_fuzzy_equivalent
+        from exo_drake.control.fuzzy import scikit_fuzzy_equivalent
         sim = scikit_fuzzy_equivalent([KP_RULES])
         start = time.perf_counter()
         with warnings.catch_warnings():

@@ -15,10 +15,15 @@ import numpy as np
 
 from exo_drake.cli_support import experiment_parser, load_scenario, run_main
 from exo_drake.figures import Panel, plot_panels
-from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context, metrics
+from exo_drake.experiments.lower_limb import (
+    LowerLimbScenario,
+    build_lower_limb,
+    initial_context,
+    metrics,
+)
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
-from exo_drake.variable_impedance import CONTROLLERS
+from exo_drake.control.variable_impedance import CONTROLLERS
 
 PAPER_MAX_ERROR_DEG = {"torque_feedback": (7.8, 15.1), "impedance": (4.3, None),
                        "fvi": (3.2, 9.2), "rbf_fvi": (2.4, 2.2)}

@@ -1,5 +1,5 @@
 # Zhang et al. 2022 Section 4: the shared conditions of the four-controller comparison
-# (the defaults of exo_drake.lower_limb.LowerLimbScenario). Unknown keys are rejected.
+# (the defaults of exo_drake.experiments.lower_limb.LowerLimbScenario). Unknown keys are rejected.
 cycles: 2
 cycle_s: 3.5                      # Section 5.2
 speed: Free                       # Schwartz 2008: VerySlow, Slow, Free, Fast, VeryFast

@@ -15,9 +15,9 @@ import numpy as np
 
 from exo_drake.cli_support import load_scenario, run_main
 from exo_drake.figures import Panel, plot_panels
-from exo_drake.human_arm import HumanArmParams
-from exo_drake.scenarios import build_muscle_chain
-from exo_drake.semg import MUSCLES, cocontraction_profile
+from exo_drake.human.arm_chain import HumanArmParams
+from exo_drake.experiments.muscle_chain import build_muscle_chain
+from exo_drake.human.semg import MUSCLES, cocontraction_profile
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
 
 JOINTS = ("shoulder", "elbow")

@@ -15,7 +15,12 @@ from exo_drake.cli_support import experiment_parser, load_scenario, run_main
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
-from exo_drake.upper_limb import TORQUE_PER_AMP_NM, UpperLimbScenario, build_upper_limb, metrics
+from exo_drake.experiments.upper_limb import (
+    TORQUE_PER_AMP_NM,
+    UpperLimbScenario,
+    build_upper_limb,
+    metrics,
+)
 
 JOINTS = ("shoulder", "elbow")
 

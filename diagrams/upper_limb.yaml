@@ -1,4 +1,4 @@
-# Li et al. 2017 Section V: the defaults of exo_drake.upper_limb.UpperLimbScenario, written out.
+# Li et al. 2017 Section V: the defaults of exo_drake.experiments.upper_limb.UpperLimbScenario, written out.
 # Any field of UpperLimbScenario (and its nested parameter sets) may be set here; unknown keys and
 # wrong types are rejected with a message naming the key.
 duration_s: 20.0

@@ -14,6 +14,15 @@ from pydrake.systems.framework import EventStatus
 
 
 @dataclass
+class Built:
+    """A built diagram and handles to the systems and loggers a script needs."""
+
+    diagram: object
+    systems: dict
+    loggers: dict
+
+
+@dataclass
 class RunResult:
     """What a simulation did: its final time, status ("ok" or why it stopped) and wall time."""
 

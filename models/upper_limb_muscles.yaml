@@ -1,4 +1,4 @@
-# Hill-muscle parameters of the four muscles of Li et al. 2017 (Section V), for exo_drake.muscle.
+# Hill-muscle parameters of the four muscles of Li et al. 2017 (Section V), for exo_drake.human.muscle.
 #
 # Source of F_max, optimal fibre length, pennation at optimum and tendon slack length:
 #   K. R. S. Holzbaur, W. M. Murray, S. L. Delp, "A model of the upper extremity for simulating

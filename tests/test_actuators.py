@@ -3,7 +3,7 @@ import warnings
 import numpy as np
 import pytest
 
-from exo_drake.actuators import (
+from exo_drake.robot.actuators import (
     Deadzone,
     DeadzoneParams,
     check_assumption3,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from exo_drake.adaptive import (
+from exo_drake.control.adaptive import (
     AdaptiveControllerParams,
     AdaptiveNeuralController,
     check_theorem1,
@@ -59,7 +59,7 @@ def test_switches_remove_terms():
     p = AdaptiveControllerParams(use_nn=False, use_deadzone_compensation=False,
                                  robust_form="none")
     W, Wt = np.ones((256, 2)), np.ones((64, 2))
-    from exo_drake.rbf import GaussianBasis, corner_centres
+    from exo_drake.control.rbf import GaussianBasis, corner_centres
     tau, W1, _ = control_law(*INPUTS, np.zeros(2), W, Wt, GaussianBasis(corner_centres(8), 1.0),
                              GaussianBasis(corner_centres(6), 1.0), p)
     np.testing.assert_allclose(tau, -INPUTS[4] - np.array([2.514, 2.54]) * (INPUTS[1] - INPUTS[2]))

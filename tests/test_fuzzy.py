@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from exo_drake.fuzzy import (
+from exo_drake.control.fuzzy import (
     KD_RULES,
     KI_RULES,
     KP_RULES,

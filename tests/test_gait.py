@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from exo_drake.gait import gait_source, gait_trajectory, load_normative_gait
+from exo_drake.human.gait import gait_source, gait_trajectory, load_normative_gait
 
 
 def test_data_is_the_free_speed_table():

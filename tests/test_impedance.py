@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 
-from exo_drake.impedance import (
+from exo_drake.human.impedance import (
     JointImpedance,
     JointImpedanceParams,
     joint_impedance_checked,
     pair_matrices,
 )
-from exo_drake.muscle import MuscleSetParams
+from exo_drake.human.muscle import MuscleSetParams
 
 
 def test_eqs_9_to_12_hand_computed():

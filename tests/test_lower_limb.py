@@ -6,9 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context, metrics
+from exo_drake.experiments.lower_limb import (
+    LowerLimbScenario,
+    build_lower_limb,
+    initial_context,
+    metrics,
+)
 from exo_drake.simulation import simulate
-from exo_drake.variable_impedance import CONTROLLERS
+from exo_drake.control.variable_impedance import CONTROLLERS
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from pydrake.common.schema import Deterministic, Gaussian, Uniform
 
-from exo_drake.montecarlo import (
+from exo_drake.studies.montecarlo import (
     MonteCarloSpec,
     draw,
     load_spec,

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from exo_drake.muscle import (
+from exo_drake.human.muscle import (
     HillMuscles,
     MuscleSetParams,
     force_length,

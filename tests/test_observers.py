@@ -4,7 +4,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Sine
 
-from exo_drake.observers import HighGainObserver, HighGainObserverParams, observer_matrices
+from exo_drake.robot.observers import HighGainObserver, HighGainObserverParams, observer_matrices
 
 
 def test_matrices_eq42():

@@ -2,9 +2,9 @@ import dataclasses
 
 import pytest
 
-from exo_drake.human_arm import HumanArmParams
+from exo_drake.human.arm_chain import HumanArmParams
 from exo_drake.params import check_positive_definite, load_yaml
-from exo_drake.semg import ActivationParams
+from exo_drake.human.semg import ActivationParams
 
 
 def test_load_yaml_fills_nested_and_keeps_defaults():

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from exo_drake.plants import (
+from exo_drake.robot.plants import (
     add_plant,
     coriolis_vector,
     gravity_torque,
@@ -74,7 +74,7 @@ def test_plant_converts_scalar_type():
 def test_planar_jacobian_of_eq18_is_the_plants_endpoint_jacobian():
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    from exo_drake.stiffness_transfer import planar_two_link_jacobian
+    from exo_drake.human.stiffness_transfer import planar_two_link_jacobian
     p = upper_limb_params()
     builder = DiagramBuilder()
     plant, _ = add_plant(builder, p, with_scene_graph=False)

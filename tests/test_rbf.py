@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from exo_drake.rbf import GaussianBasis, corner_centres, gaussian
+from exo_drake.control.rbf import GaussianBasis, corner_centres, gaussian
 
 
 def test_corner_centres():

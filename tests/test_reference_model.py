@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from exo_drake.reference_model import ReferenceImpedanceModel, ReferenceModelParams, factorise
+from exo_drake.control.reference_model import (
+    ReferenceImpedanceModel,
+    ReferenceModelParams,
+    factorise,
+)
 
 
 def test_factorisation_satisfies_lambda_plus_gamma_and_product():

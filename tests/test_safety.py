@@ -4,7 +4,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from exo_drake.safety import SafetyParams, SafetySupervisor
+from exo_drake.robot.safety import SafetyParams, SafetySupervisor
 
 
 def rig(tau, state, estop=0.0):
@@ -69,7 +69,11 @@ def test_consistency_rule_catches_a_frozen_angle_sensor_and_spares_a_healthy_one
     import dataclasses
 
     from exo_drake.faults import Fault
-    from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
+    from exo_drake.experiments.lower_limb import (
+        LowerLimbScenario,
+        build_lower_limb,
+        initial_context,
+    )
     from exo_drake.simulation import simulate
 
     s = LowerLimbScenario(cycles=1)

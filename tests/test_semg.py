@@ -5,7 +5,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from scipy import signal
 
-from exo_drake.semg import (
+from exo_drake.human.semg import (
     ActivationParams,
     MuscleActivation,
     SemgProcessing,

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from exo_drake.stability import (
+from exo_drake.studies.stability import (
     full_state,
     lower_limb_point,
     one_period_map,
     set_full_state,
     upper_limb_point,
 )
-from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb
+from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*Assumption 3")
 ROOT = Path(__file__).resolve().parent.parent

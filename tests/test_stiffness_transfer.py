@@ -4,7 +4,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from exo_drake.stiffness_transfer import (
+from exo_drake.human.stiffness_transfer import (
     EndpointStiffnessEstimator,
     StiffnessModel,
     calibrate,

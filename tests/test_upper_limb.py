@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from exo_drake.simulation import simulate
-from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb, metrics
+from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb, metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.filterwarnings("ignore:.*Assumption 3")

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from exo_drake.plants import inverse_dynamics, lower_limb_params
-from exo_drake.variable_impedance import (
+from exo_drake.robot.plants import inverse_dynamics, lower_limb_params
+from exo_drake.control.variable_impedance import (
     LegControlLaw,
     LegController,
     LegControllerParams,

@@ -141,7 +141,7 @@ def upper_limb_point(scenario=None, *, posture=(0.0, 0.0), weights: str = "froze
     outside the band is about 1). ``weights``: ``"frozen"`` (W held, learning off, not in the
     state) or ``"state"`` (the 640 weights are states of the linearisation). The disturbance is off.
     """
-    from exo_drake.upper_limb import UpperLimbScenario, build_upper_limb
+    from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb
 
     s = scenario if scenario is not None else UpperLimbScenario()
     frozen = weights == "frozen"
@@ -165,7 +165,7 @@ def lower_limb_point(kind: str, scenario=None, posture=(0.0, 0.0)) -> LocalStabi
     At the hanging posture (default) gravity, friction and the model-based feed-forward all vanish,
     so the origin is an exact equilibrium. The safety supervisor (on/off) is left out.
     """
-    from exo_drake.lower_limb import LowerLimbScenario, build_lower_limb
+    from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb
 
     s = scenario if scenario is not None else LowerLimbScenario(cycles=1)
     s = dataclasses.replace(s, disturbance_amplitude_Nm=0.0)

@@ -7,10 +7,11 @@ For joint j with agonist muscles (flexors) and antagonist muscles (extensors), t
   (11)  K_l = alpha_l STI + beta_l                                   joint stiffness (N m/rad)
   (12)  C_l = nu sqrt(K_l)                                           joint viscosity (N m s/rad)
 
-alpha_l (1/rad) and beta_l (N m/rad) are identified per subject (``exo_drake.stiffness_transfer.
-fit_stiffness_trend``); the defaults are illustrative. nu = 2.0 by default: the reference model's
-factorisation Lambda + Gamma = C_r/M_r, Gamma Lambda = K_r/M_r has real roots only when
-nu >= 2 sqrt(M_r) (1.41 for Section V's M_r = 0.5), so nu = 2 keeps it real for every K_l.
+alpha_l (1/rad) and beta_l (N m/rad) are identified per subject
+(``exo_drake.human.stiffness_transfer.fit_stiffness_trend``); the defaults are illustrative.
+nu = 2.0 by default: the reference model's factorisation Lambda + Gamma = C_r/M_r,
+Gamma Lambda = K_r/M_r has real roots only when nu >= 2 sqrt(M_r) (1.41 for Section V's
+M_r = 0.5), so nu = 2 keeps it real for every K_l.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.muscle import MuscleSetParams
+from exo_drake.human.muscle import MuscleSetParams
 from exo_drake.params import check_finite, check_positive, check_range, check_size
 from exo_drake.scalar import quiet_for_objects
 

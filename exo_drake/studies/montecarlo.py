@@ -151,7 +151,7 @@ def validate_spec(spec: MonteCarloSpec, scenario: str):
     _check_distribution("fault_onset_s", spec.fault_onset_s)
     _check_distribution("fault_bias", spec.fault_bias)
     if scenario == "lower_limb":
-        from exo_drake.variable_impedance import CONTROLLERS
+        from exo_drake.control.variable_impedance import CONTROLLERS
         check_choice("controller", spec.controller, set(CONTROLLERS))
 
 
@@ -186,9 +186,9 @@ def draw(spec: MonteCarloSpec, scenario: str, seed: int) -> tuple[dict, dict]:
 
 def _scenario(scenario: str, values: dict, seed: int, config_yaml: str | None):
     if scenario == "upper_limb":
-        from exo_drake.upper_limb import UpperLimbScenario as cls
+        from exo_drake.experiments.upper_limb import UpperLimbScenario as cls
     else:
-        from exo_drake.lower_limb import LowerLimbScenario as cls
+        from exo_drake.experiments.lower_limb import LowerLimbScenario as cls
     s = load_yaml(cls, data=config_yaml) if config_yaml else cls()
     if scenario == "upper_limb":
         s = _set(s, "human.seed", seed % (2 ** 31))
@@ -239,12 +239,12 @@ def run_one(task: dict) -> dict:
         s = _scenario(task["scenario"], task["params"], task["seed"], task.get("config_yaml"))
         fault = Fault(**task["fault"])
         if task["scenario"] == "upper_limb":
-            from exo_drake.upper_limb import build_upper_limb, metrics
+            from exo_drake.experiments.upper_limb import build_upper_limb, metrics
             built = build_upper_limb(s, fault=fault)
             result = simulate(built.diagram, s.duration_s, max_wall_s=_wall_budget(s.duration_s))
             m = metrics(built, result, s)
         else:
-            from exo_drake.lower_limb import build_lower_limb, initial_context, metrics
+            from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
             built = build_lower_limb(s, task["controller"], fault=fault)
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                               max_wall_s=_wall_budget(s.duration_s))

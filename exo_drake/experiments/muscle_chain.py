@@ -1,4 +1,4 @@
-"""Diagram builders: each returns the built Diagram with named handles to systems and loggers."""
+"""Paper 1's Fig. 1 chain (sEMG -> impedance) under a prescribed joint motion, as one diagram."""
 
 from __future__ import annotations
 
@@ -7,16 +7,8 @@ import dataclasses
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Sine
 
-from exo_drake.human_arm import HumanArmParams, add_human_arm
-
-
-@dataclasses.dataclass
-class Built:
-    """A built diagram and handles to the systems and loggers a script needs."""
-
-    diagram: object
-    systems: dict
-    loggers: dict
+from exo_drake.human.arm_chain import HumanArmParams, add_human_arm
+from exo_drake.simulation import Built
 
 
 def build_muscle_chain(params: HumanArmParams = HumanArmParams(), duration_s: float = 18.0,

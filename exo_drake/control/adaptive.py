@@ -20,10 +20,10 @@ disturbance. Default ``"signed"``: -f_bar tanh(z2_hat / delta), the boundary-lay
 -f_bar sgn(z2) that makes z2^T(robust - f_dis) <= 0 outside the layer. ``"printed"`` keeps +f_bar.
 The boundary layer delta is not in the paper: with delta = 0.05 the robust term's slope
 f_bar/delta = 40 N m s/rad makes Section V's rest point locally unstable (spectral radius 1.0093 of
-the 1 kHz loop, a 14 Hz oscillation that the tanh bounds; ``exo_drake.stability``), delta = 0.1
-gives 1.0014, delta = 0.2 gives 0.9984: the default is 0.2, the smallest of these that is locally
-stable. The paper does not give the RBF width either; the default 1.0 puts the nodes' overlap at
-the origin at exp(-1) for Z_hat.
+the 1 kHz loop, a 14 Hz oscillation that the tanh bounds; ``exo_drake.studies.stability``),
+delta = 0.1 gives 1.0014, delta = 0.2 gives 0.9984: the default is 0.2, the smallest of these
+that is locally stable. The paper does not give the RBF width either; the default 1.0 puts the
+nodes' overlap at the origin at exp(-1) for Z_hat.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_positive, check_range, check_size
-from exo_drake.rbf import GaussianBasis, corner_centres
+from exo_drake.control.rbf import GaussianBasis, corner_centres
 from exo_drake.scalar import quiet_for_objects
 
 
@@ -114,7 +114,7 @@ def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basi
 @TemplateSystem.define("AdaptiveNeuralController_")
 def AdaptiveNeuralController_(T):
     class Impl(LeafSystem_[T]):
-        """Li et al. 2017 eqs (45)-(47), discrete at ``period_s``; see ``exo_drake.adaptive``.
+        """Li et al. 2017 eqs (45)-(47), discrete at ``period_s``; see the module docstring.
 
         Inputs (n each): ``joint_angle`` x1, ``velocity_estimate`` x2_hat, ``qr_dot``,
         ``qr_ddot``, ``z1``. Output ``torque_command`` tau (n, N m), held between samples.

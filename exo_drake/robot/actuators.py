@@ -120,7 +120,7 @@ def check_assumption3(params: DeadzoneParams) -> list[str]:
 @TemplateSystem.define("Deadzone_")
 def Deadzone_(T):
     class Impl(LeafSystem_[T]):
-        """Actuator deadzone D(tau), Li et al. 2017 eq (20); see ``exo_drake.actuators``.
+        """Actuator deadzone D(tau), Li et al. 2017 eq (20); see ``exo_drake.robot.actuators``.
 
         Input ``torque_command`` (n, N m); output ``applied_torque`` (n, N m).
         """

@@ -56,4 +56,3 @@ def gait_source(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1) -> T
     """Drake source of the desired state [theta (2), theta' (2), theta'' (2)]."""
     source = TrajectorySource(gait_trajectory(speed, cycle_s, cycles), output_derivative_order=2)
     source.set_name("desired_gait")
-    return source

@@ -11,10 +11,10 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from exo_drake.impedance import JointImpedance, JointImpedanceParams
-from exo_drake.muscle import HillMuscles, MuscleSetParams
+from exo_drake.human.impedance import JointImpedance, JointImpedanceParams
+from exo_drake.human.muscle import HillMuscles, MuscleSetParams
 from exo_drake.params import check_choice, check_positive, check_range
-from exo_drake.semg import (
+from exo_drake.human.semg import (
     ActivationParams,
     MuscleActivation,
     SemgFilterParams,

@@ -23,8 +23,8 @@ Reading of the range (Section 5.1 prints "20 deg flexion and 40 deg extension fo
 and 70 deg flexion and 0 deg extension for the knee"): taken literally the hip could not flex past
 20 deg, yet normal gait flexes it to 36.7 deg (Schwartz 2008, free speed) and the paper's own
 subject walks through full cycles; the hip figures are read swapped: 40 deg flexion, 20 deg
-extension. The knee is as printed (0 to 70 deg flexion). In ``exo_drake.plants`` coordinates the
-limits are theta1 in [-20, 40] deg and theta2 = -knee in [-70, 0] deg; a margin (default 2 deg)
+extension. The knee is as printed (0 to 70 deg flexion). In ``exo_drake.robot.plants`` coordinates
+the limits are theta1 in [-20, 40] deg and theta2 = -knee in [-70, 0] deg; a margin (default 2 deg)
 is added outside each so that a joint tracking a gait at the edge is not stopped by noise.
 """
 

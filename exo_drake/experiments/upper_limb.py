@@ -25,15 +25,15 @@ from pydrake.systems.primitives import (
     Sine,
 )
 
-from exo_drake.actuators import Deadzone, DeadzoneParams
-from exo_drake.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
+from exo_drake.robot.actuators import Deadzone, DeadzoneParams
+from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
-from exo_drake.human_arm import HumanArmParams, add_human_arm, synthetic_recording
-from exo_drake.observers import HighGainObserver, HighGainObserverParams
+from exo_drake.human.arm_chain import HumanArmParams, add_human_arm, synthetic_recording
+from exo_drake.robot.observers import HighGainObserver, HighGainObserverParams
 from exo_drake.params import check_positive, check_range
-from exo_drake.plants import TwoLinkParams, add_plant, upper_limb_params
-from exo_drake.reference_model import ReferenceImpedanceModel, ReferenceModelParams
-from exo_drake.scenarios import Built
+from exo_drake.robot.plants import TwoLinkParams, add_plant, upper_limb_params
+from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
+from exo_drake.simulation import Built
 
 
 RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
@@ -188,7 +188,7 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
 
 TORQUE_PER_AMP_NM = 3.69
 """Joint torque per motor ampere: EC45 flat torque constant 36.9 mN m/A (datasheet, 70 W, 24 V)
-through the assumed 100:1 gear of ``exo_drake.plants.upper_limb_params``."""
+through the assumed 100:1 gear of ``exo_drake.robot.plants.upper_limb_params``."""
 
 
 def _mean(rows):

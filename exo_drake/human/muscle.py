@@ -34,10 +34,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.models import MODELS_DIR
 from exo_drake.params import check_choice, check_finite, check_positive, check_range, load_yaml
 from exo_drake.scalar import greater_equal, less_equal, positive_part, quiet_for_objects, select
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 FORCE_LENGTH_Q = (-2.06, 6.16, -3.13)
 FIBER_RANGE = (0.5, 1.5)
 
@@ -207,7 +207,7 @@ def HillMuscles_(T):
         Inputs: ``activation`` (n_muscles, [0, 1]), ``joint_angle`` (n_joints, rad).
         Outputs: ``muscle_force`` (n_muscles, N), ``muscle_torque`` (n_muscles, N m, tau_i = F r).
         Both outputs are direct feedthrough of both inputs; the equations and readings are in
-        ``exo_drake.muscle``'s module docstring.
+        ``exo_drake.human.muscle``'s module docstring.
         """
 
         def _construct(self, params: MuscleSetParams | None = None, converter=None):

@@ -23,7 +23,7 @@ leg (M_hat, C_hat, G_hat: ``model``, deliberately not the plant's).
 3. FVI: the impedance controller with M, B, K = M0 + Delta M, B0 + Delta B, K0 + Delta K (Table II:
    B0 = 0.2, M0 = 2, K0 = 100, |Delta B| < 0.5, |Delta M| < 5, |Delta K| < 150) and a fuzzy PID
    inner loop: Kp = Kp0 (1 + 0.5 u_p), Kd = Kd0 (1 + 0.5 u_d), Ki = 0.5 Kp0 u_i (1/s), with u the
-   fuzzy outputs (``exo_drake.fuzzy``) on (e, e') per joint. Positivity floors (documented
+   fuzzy outputs (``exo_drake.control.fuzzy``) on (e, e') per joint. Positivity floors (documented
    saturation): M >= 0.2 kg m^2, B >= 0.02, K >= 5 N m/rad.
 4. RBF-FVI: FVI plus, per joint, the RBF network of Section 3.3.2 (2 inputs, 5 nodes with centres
    [-2 -1 0 1 2] on both inputs, width 0.5) with three outputs [Delta K_rbf, Delta B_rbf, f_hat]:
@@ -50,10 +50,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
+from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
 from exo_drake.params import check_choice, check_positive, check_range
-from exo_drake.rbf import gaussian
-from exo_drake.plants import TwoLinkParams, inverse_dynamics, lower_limb_params, mass_matrix
+from exo_drake.control.rbf import gaussian
+from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics, lower_limb_params, mass_matrix
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
 K_IMP = 17.0

@@ -29,12 +29,12 @@ from pydrake.systems.primitives import (
 )
 
 from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
-from exo_drake.gait import SPEEDS, gait_source
+from exo_drake.human.gait import SPEEDS, gait_source
 from exo_drake.params import check_choice, check_positive, check_range
-from exo_drake.plants import add_plant, lower_limb_params
-from exo_drake.safety import SafetyParams, SafetySupervisor
-from exo_drake.scenarios import Built
-from exo_drake.variable_impedance import CONTROLLERS, LegController, LegControllerParams
+from exo_drake.robot.plants import add_plant, lower_limb_params
+from exo_drake.robot.safety import SafetyParams, SafetySupervisor
+from exo_drake.simulation import Built
+from exo_drake.control.variable_impedance import CONTROLLERS, LegController, LegControllerParams
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,1 @@
+"""The papers' closed loops and their scenarios (above ``control``)."""

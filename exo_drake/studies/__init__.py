@@ -1,0 +1,1 @@
+"""Studies on any diagram: stability, Monte Carlo robustness and their plots (top layer)."""
