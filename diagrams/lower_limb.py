@@ -1,9 +1,13 @@
-"""Zhang et al. 2022 Section 4: four lower-limb controllers on the same plant, gait and model error.
+"""Zhang et al. 2022 Sections 4-5 with a human who acts: four controllers, the stops, the currents.
 
     python diagrams/lower_limb.py --out DIR [--cycles N] [--config FILE] [--no-html]
 
-Writes metrics.json, comparison.md, tracking_hip.png, tracking_knee.png, errors.png, torques.png,
-diagram.svg and (unless --no-html) recording.html (the RBF-FVI run) into DIR.
+Runs the four controllers on the same active human (strength-limited leg strapped to the
+exoskeleton), then, with RBF-FVI, the exoskeleton unloaded (no human), the deliberate over-range
+test (the human asks for a larger hip range) and an emergency stop. Writes metrics.json,
+comparison.md, tracking_hip.png, tracking_knee.png, errors.png, torques.png (Figs 16-17),
+currents.png (Figs 14-15, point S), gains.png, diagram.svg and (unless --no-html)
+recording_<controller>.html into DIR.
 """
 
 from __future__ import annotations
@@ -14,42 +18,84 @@ import sys
 import numpy as np
 
 from exo_drake.cli_support import experiment_parser, load_scenario, run_main
-from exo_drake.figures import Panel, plot_panels
+from exo_drake.control.variable_impedance import CONTROLLERS, GAIN_NAMES
 from exo_drake.experiments.lower_limb import (
+    SAFE_INTERACTION_TORQUE_NM,
     LowerLimbScenario,
     build_lower_limb,
     initial_context,
     metrics,
 )
+from exo_drake.figures import Panel, plot_panels
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
-from exo_drake.control.variable_impedance import CONTROLLERS
 
 PAPER_MAX_ERROR_DEG = {"torque_feedback": (7.8, 15.1), "impedance": (4.3, None),
                        "fvi": (3.2, 9.2), "rbf_fvi": (2.4, 2.2)}
+PAPER_MEAN_INTERACTION_NM = (3.215, 2.374)
+"""Section 5.2, hardware, RBF-FVI: mean interaction torque of hip and knee."""
 LABELS = {"torque_feedback": "torque feedback", "impedance": "impedance", "fvi": "FVI",
           "rbf_fvi": "RBF-FVI"}
+OVERRANGE_INTENT_SCALE = [1.6, 1.0]
+"""The over-range test: the hip's excursion about its mean amplified by 1.6 (to ~51 deg of
+flexion, past Section 5.1's 40 deg + 2 deg margin)."""
+ESTOP_AT_S = 2.0
+
+
+def _paper(x):
+    return f"{x}" if x is not None else "n/a"
 
 
 def comparison_table(results: dict) -> str:
-    lines = ["# Section 4 comparison: maximum tracking error (deg)", "",
-             "| controller | hip (here) | hip (paper) | knee (here) | knee (paper) | "
-             "RMS hip / knee (here) | mean abs interaction torque hip / knee (N m) | "
-             "safety stops |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["# Sections 4-5 with an active human", "",
+             "Maximum exoskeleton-human error (deg, the paper's measure), human against its "
+             "intent, RMS torques and mean |interaction torque| (true strap torque), per joint "
+             "(hip / knee).", "",
+             "| controller | max error hip (paper) | max error knee (paper) | human vs intent | "
+             "RMS exo torque (N m) | RMS human torque (N m) | mean abs interaction (N m) | "
+             "stops |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for kind in CONTROLLERS:
         m = results[kind]
         ph, pk = PAPER_MAX_ERROR_DEG[kind]
+        stops = ", ".join(f"{e['cause']} (joint {e['joint']}, {e['time_s']:.3f} s)"
+                          for e in m["safety_events"]) or "none"
         lines.append(
-            f"| {LABELS[kind]} | {m['max_error_deg'][0]:.2f} | {ph if ph else 'n/a'} | "
-            f"{m['max_error_deg'][1]:.2f} | {pk if pk else 'n/a'} | "
-            f"{m['rms_error_deg'][0]:.2f} / {m['rms_error_deg'][1]:.2f} | "
+            f"| {LABELS[kind]} | {m['max_error_deg'][0]:.2f} ({_paper(ph)}) | "
+            f"{m['max_error_deg'][1]:.2f} ({_paper(pk)}) | "
+            f"{m['max_error_to_intent_deg'][0]:.2f} / {m['max_error_to_intent_deg'][1]:.2f} | "
+            f"{m['rms_exo_torque_Nm'][0]:.2f} / {m['rms_exo_torque_Nm'][1]:.2f} | "
+            f"{m['rms_human_torque_Nm'][0]:.2f} / {m['rms_human_torque_Nm'][1]:.2f} | "
             f"{m['mean_abs_interaction_torque_Nm'][0]:.2f} / "
-            f"{m['mean_abs_interaction_torque_Nm'][1]:.2f} | {m['safety_stops']} |")
-    order = sorted(CONTROLLERS, key=lambda k: max(results[k]["max_error_deg"]))
-    lines += ["", "Ordering by the larger of the two maximum errors (best first): "
-              + ", ".join(LABELS[k] for k in order) + ".",
-              "Paper's ordering: RBF-FVI, FVI, impedance, torque feedback."]
+            f"{m['mean_abs_interaction_torque_Nm'][1]:.2f} | {stops} |")
+    lines += ["", f"Paper (hardware, RBF-FVI): mean interaction torque "
+              f"{PAPER_MEAN_INTERACTION_NM[0]} / {PAPER_MEAN_INTERACTION_NM[1]} N m.", ""]
+    for j, joint in enumerate(("hip", "knee")):
+        order = sorted(CONTROLLERS, key=lambda k: results[k]["max_error_deg"][j])
+        lines.append(f"Ordering at the {joint} by maximum error (best first): "
+                     + ", ".join(LABELS[k] for k in order) + ".")
+    lines += ["Paper's ordering: RBF-FVI, FVI, impedance, torque feedback.", "",
+              "Gain ranges over the run ([min, max], hip / knee):", "",
+              "| controller | " + " | ".join(GAIN_NAMES) + " |",
+              "| --- |" + " --- |" * len(GAIN_NAMES)]
+    for kind in CONTROLLERS:
+        r = results[kind]["gain_ranges"]
+        lines.append(f"| {LABELS[kind]} | " + " | ".join(
+            f"{r[g][0][0]:.3g}..{r[g][0][1]:.3g} / {r[g][1][0]:.3g}..{r[g][1][1]:.3g}"
+            for g in GAIN_NAMES) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _run(s, kind, out=None, record=False):
+    meshcat = make_meshcat(camera_xyz=(0.35, -2.0, -0.35), target_xyz=(0.15, 0.0, -0.4)) \
+        if record else None
+    built = build_lower_limb(s, kind, meshcat=meshcat)
+    if record:
+        start_recording(built.systems["visualizer"])
+    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+    if record:
+        write_recording(built.systems["visualizer"], meshcat, out / f"recording_{kind}.html")
+    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    return built, metrics(built, result), logs
 
 
 def main(argv=None):
@@ -62,54 +108,104 @@ def main(argv=None):
             raise ValueError(f"--cycles={args.cycles} must be at least 1")
         s = dataclasses.replace(s, cycles=args.cycles)
     out = args.out
+    out.mkdir(parents=True, exist_ok=True)
     results, logs = {}, {}
     for kind in CONTROLLERS:
-        record = kind == "rbf_fvi" and not args.no_html
-        meshcat = make_meshcat(camera_xyz=(0.3, -2.2, -0.4), target_xyz=(0.2, 0.0, -0.45)) \
-            if record else None
-        built = build_lower_limb(s, kind, meshcat=meshcat)
-        if record:
-            start_recording(built.systems["visualizer"])
         print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles ({s.duration_s:.1f} s)")
-        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
-        results[kind] = metrics(built, result)
-        logs[kind] = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
-        if record:
-            write_recording(built.systems["visualizer"], meshcat, out / "recording.html")
+        built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html)
         if kind == "rbf_fvi":
             write_diagram_svg(built.diagram, out / "diagram.svg")
         m = results[kind]
         print(f"  {m['status']}: max error hip {m['max_error_deg'][0]:.2f}, knee "
-              f"{m['max_error_deg'][1]:.2f} deg; realtime factor {m['realtime_factor']:.2f}")
-    write_json(out / "metrics.json", {"scenario": dataclasses.asdict(s), **results})
+              f"{m['max_error_deg'][1]:.2f} deg; stops {m['safety_stops']}; realtime factor "
+              f"{m['realtime_factor']:.2f}")
+
+    section5 = {}
+    if s.human_model == "active":
+        print("Section 5 (RBF-FVI): unloaded, over-range, emergency stop")
+        variants = {
+            "unloaded": dataclasses.replace(s, human_model="none"),
+            "overrange": dataclasses.replace(s, human=dataclasses.replace(
+                s.human, intent_scale=OVERRANGE_INTENT_SCALE)),
+            "estop": dataclasses.replace(s, estop_at_s=min(ESTOP_AT_S, s.duration_s / 2)),
+        }
+        for name, v in variants.items():
+            _, section5[name], logs[name] = _run(v, "rbf_fvi")
+        section5["estop"]["estop_at_s"] = variants["estop"].estop_at_s
+        section5["safe_interaction_torque_Nm"] = SAFE_INTERACTION_TORQUE_NM
+        for name in ("overrange", "estop"):
+            m = section5[name]
+            print(f"  {name}: stops {[(e['cause'], e['joint'], round(e['time_s'], 3)) for e in m['safety_events']]}"
+                  f", max |interaction| {np.max(m['max_abs_interaction_torque_Nm']):.2f} N m")
+    write_json(out / "metrics.json", {"scenario": dataclasses.asdict(s), **results,
+                                      "section5": section5})
     (out / "comparison.md").write_text(comparison_table(results))
-    t = logs["rbf_fvi"]["state"].sample_times()
-    desired = np.rad2deg(logs["rbf_fvi"]["desired"].data()[:2]).T
-    sign = np.array([1.0, -1.0])   # knee flexion = -theta2
-    for j, joint in enumerate(("hip", "knee")):
-        series = [("human (desired)", sign[j] * desired[:, j])] + [
-            (LABELS[k], sign[j] * np.rad2deg(logs[k]["state"].data()[j])) for k in CONTROLLERS]
-        plot_panels(out / f"tracking_{joint}.png", t, [Panel(
-            f"{joint} flexion", "deg", series,
-            styles=[{"color": "k", "linestyle": "--", "linewidth": 2}])],
-            f"{joint.capitalize()} trajectory tracking (analogue of Fig. {8 if j == 0 else 10})")
-    plot_panels(out / "errors.png", t, [
-        Panel(f"{joint} error (exoskeleton - human)", "deg", [
-            (LABELS[k], np.rad2deg(logs[k]["state"].data()[j] - logs[k]["desired"].data()[j]))
-            for k in CONTROLLERS]) for j, joint in enumerate(("hip", "knee"))],
-        "Tracking errors (analogue of Figs. 9 and 11)")
-    plot_panels(out / "torques.png", t, [
-        Panel(f"{joint}: RBF-FVI", "N m", [
-            ("exoskeleton torque", logs["rbf_fvi"]["exo_torque"].data()[j]),
-            ("human-machine interaction torque",
-             logs["rbf_fvi"]["interaction_torque"].data()[j])])
-        for j, joint in enumerate(("hip", "knee"))],
-        "Exoskeleton and interaction torques (analogue of Figs. 16-17)")
+    _figures(out, s, logs, section5)
     print(f"wrote {out}")
     failed = [k for k in CONTROLLERS if results[k]["status"] != "ok"]
     if failed:
         raise RuntimeError(f"runs that did not finish: {failed} (see {out / 'metrics.json'})")
     return 0
+
+
+def _figures(out, s, logs, section5):
+    t = logs["rbf_fvi"]["state"].sample_times()
+    sign = np.array([1.0, -1.0])   # knee flexion = -theta2
+    human = "human_state" if "human_state" in logs["rbf_fvi"] else "desired"
+    for j, joint in enumerate(("hip", "knee")):
+        series = [("desired gait", sign[j] * np.rad2deg(logs["rbf_fvi"]["desired"].data()[j]))]
+        series += [(f"human ({LABELS[k]})", sign[j] * np.rad2deg(logs[k][human].data()[j]))
+                   for k in CONTROLLERS]
+        series += [(f"exo ({LABELS[k]})", sign[j] * np.rad2deg(logs[k]["state"].data()[j]))
+                   for k in CONTROLLERS]
+        plot_panels(out / f"tracking_{joint}.png", t, [Panel(
+            f"{joint} flexion", "deg", series,
+            styles=[{"color": "k", "linestyle": "--", "linewidth": 2}]
+            + [{"linestyle": ":", "color": f"C{i}"} for i in range(4)]
+            + [{"color": f"C{i}"} for i in range(4)])],
+            f"{joint.capitalize()}: human and exoskeleton (analogue of Fig. {8 if j == 0 else 10})")
+    plot_panels(out / "errors.png", t, [
+        Panel(f"{joint} error (exoskeleton - human)", "deg", [
+            (LABELS[k], np.rad2deg(logs[k]["state"].data()[j] - logs[k][human].data()[j]))
+            for k in CONTROLLERS]) for j, joint in enumerate(("hip", "knee"))],
+        "Tracking errors (analogue of Figs. 9 and 11)")
+    rb = logs["rbf_fvi"]
+    panels = []
+    for j, joint in enumerate(("hip", "knee")):
+        series = [("exoskeleton torque", rb["exo_torque"].data()[j]),
+                  ("interaction torque (straps, true)", rb["interaction_torque"].data()[j]),
+                  ("interaction torque (robot's estimate)",
+                   rb["measured_interaction_torque"].data()[j])]
+        if "human_torque" in rb:
+            series.insert(0, ("human torque", rb["human_torque"].data()[j]))
+        panels.append(Panel(f"{joint}: RBF-FVI", "N m", series, hlines=[
+            (PAPER_MEAN_INTERACTION_NM[j], "paper: mean interaction (hardware)")]))
+    plot_panels(out / "torques.png", t, panels,
+                "Human, exoskeleton and interaction torques (analogue of Figs. 16-17)")
+    panels = []
+    g = rb["gains"].data().reshape(len(GAIN_NAMES), 2, -1)
+    for i, name in enumerate(GAIN_NAMES):
+        panels.append(Panel(f"RBF-FVI {name}", "", [(f"{jn}", g[i, j]) for j, jn in
+                                                     enumerate(("hip", "knee"))]))
+    plot_panels(out / "gains.png", t, panels, "RBF-FVI impedance and PID gains over the run")
+    if section5:
+        panels = []
+        for j, joint in enumerate(("hip", "knee")):
+            series = [("unloaded (no human)", section5_log(logs, "unloaded", j)),
+                      ("loaded (human strapped)", rb["motor_current"].data()[j]),
+                      ("over-range test", section5_log(logs, "overrange", j))]
+            marks = [(e["time_s"], float(np.interp(e["time_s"], t, series[2][1])), "S")
+                     for e in section5["overrange"]["safety_events"] if e["joint"] == j]
+            panels.append(Panel(f"{joint} motor current (RBF-FVI)", "A", series,
+                                hlines=[(s.safety.current_limit_A, "4 A threshold")],
+                                marks=marks))
+        plot_panels(out / "currents.png", t, panels,
+                    "Motor current unloaded, loaded and in the over-range test "
+                    "(analogue of Figs. 14-15)")
+
+
+def section5_log(logs, name, j):
+    return logs[name]["motor_current"].data()[j]
 
 
 if __name__ == "__main__":

@@ -3,7 +3,17 @@
 cycles: 2
 cycle_s: 3.5                      # Section 5.2
 speed: Free                       # Schwartz 2008: VerySlow, Slow, Free, Fast, VeryFast
-k_imp: 17.0                       # eqs (7)-(8)
+human_model: active               # active | kinematic (theta_h = theta_d) | none (unloaded)
+human:
+  strength: 0.5                   # fraction of a healthy person's torque (patient)
+  intent_scale: [1.0, 1.0]        # amplify the intended gait about its mean
+  neural_delay_s: 0.02
+straps:
+  stiffness_Nm_per_rad: 17.0      # K_imp, eqs (7)-(8)
+  damping_Nms_per_rad: 0.5
+sensor:
+  source: estimate                # joint torque sensor minus model (Section 3.3) | strap
+  noise_Nm: 0.0
 model_mass_scale: [0.8, 0.8]      # every controller's model: 20 % light
 model_inertia_scale: [0.8, 0.8]
 friction_Nms: [1.0, 0.5]          # unmodelled viscous friction in the plant
@@ -15,11 +25,12 @@ controller:
   imp_M: 2.0                      # Table II, impedance
   imp_B: 0.5
   imp_K: 100.0
+  inner_bandwidth_hz: 3.0         # the even-handed tuning (lower_limb_tuning)
   fvi_M0: 2.0                     # Table II, FVI
   fvi_B0: 0.2
   fvi_K0: 100.0
   dM_max: 5.0
   dB_max: 0.5
   dK_max: 150.0
-  learning_rate: 0.8              # Section 3.3.2
-  momentum: 0.5
+  learning_rate: 30.0             # Section 4.1 (Section 3.3.2: 0.8)
+  momentum: 0.8                   # Section 4.1 (Section 3.3.2: 0.5)

@@ -22,6 +22,10 @@ class Panel:
     shade: tuple[float, float] | None = None
     """A time interval to shade (e.g. the co-contraction phase)."""
     styles: list = field(default_factory=list)
+    hlines: list = field(default_factory=list)
+    """(y, label) reference levels drawn dashed (e.g. a paper's reported mean)."""
+    marks: list = field(default_factory=list)
+    """(t, y, label) points marked and annotated (e.g. where a safety rule stopped a joint)."""
 
 
 def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
@@ -35,12 +39,17 @@ def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
         for k, (label, y) in enumerate(panel.series):
             style = panel.styles[k] if k < len(panel.styles) else {}
             ax.plot(t, np.asarray(y), label=label, **{"linewidth": 1.2, **style})
+        for y, label in panel.hlines:
+            ax.axhline(y, color="0.3", linestyle=":", linewidth=1.0, label=label)
+        for tm, ym, label in panel.marks:
+            ax.plot([tm], [ym], "ro", markersize=6)
+            ax.annotate(label, (tm, ym), textcoords="offset points", xytext=(6, 6), color="r")
         if panel.shade is not None:
             ax.axvspan(*panel.shade, color="0.9", zorder=0, label="co-contraction")
         ax.set_title(panel.title, fontsize=10, loc="left")
         ax.set_ylabel(panel.ylabel)
         ax.grid(True, alpha=0.3)
-        if len(panel.series) > 1 or panel.shade is not None:
+        if len(panel.series) + len(panel.hlines) > 1 or panel.shade is not None:
             ax.legend(fontsize=8, loc="upper right", ncol=min(4, len(panel.series) + 1))
     axes[-1, 0].set_xlabel(xlabel)
     if suptitle:

@@ -13,15 +13,15 @@
       <geometry><box size="0.03 0.015 0.3162"/></geometry>
       <material name="exo_grey"><color rgba="0.55 0.58 0.62 1"/></material>
     </visual>
-    <visual name="link1_human">
-      <origin xyz="0 0 -0.1581"/>
-      <geometry><capsule radius="0.045" length="0.2262"/></geometry>
-      <material name="skin"><color rgba="0.93 0.75 0.62 0.85"/></material>
-    </visual>
     <visual name="link1_motor">
       <origin xyz="0 0.09 0" rpy="1.5708 0 0"/>
       <geometry><cylinder radius="0.035" length="0.04"/></geometry>
       <material name="motor_blue"><color rgba="0.15 0.3 0.7 1"/></material>
+    </visual>
+    <visual name="link1_human">
+      <origin xyz="0 0 -0.1581"/>
+      <geometry><capsule radius="0.045" length="0.2262"/></geometry>
+      <material name="skin_combined"><color rgba="0.93 0.75 0.62 0.85"/></material>
     </visual>
   </link>
   <link name="link2">
@@ -36,15 +36,15 @@
       <geometry><box size="0.03 0.015 0.2482"/></geometry>
       <material name="exo_grey"><color rgba="0.55 0.58 0.62 1"/></material>
     </visual>
-    <visual name="link2_human">
-      <origin xyz="0 0 -0.1241"/>
-      <geometry><capsule radius="0.038" length="0.1722"/></geometry>
-      <material name="skin"><color rgba="0.93 0.75 0.62 0.85"/></material>
-    </visual>
     <visual name="link2_motor">
       <origin xyz="0 0.09 0" rpy="1.5708 0 0"/>
       <geometry><cylinder radius="0.035" length="0.04"/></geometry>
       <material name="motor_blue"><color rgba="0.15 0.3 0.7 1"/></material>
+    </visual>
+    <visual name="link2_human">
+      <origin xyz="0 0 -0.1241"/>
+      <geometry><capsule radius="0.038" length="0.1722"/></geometry>
+      <material name="skin_combined"><color rgba="0.93 0.75 0.62 0.85"/></material>
     </visual>
   </link>
   <joint name="shoulder" type="revolute">

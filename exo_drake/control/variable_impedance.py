@@ -1,45 +1,59 @@
 """Lower-limb controllers of Zhang et al. 2022: torque feedback, position-based impedance, fuzzy
 variable impedance (FVI) and RBF-tuned FVI (RBF-FVI), all discrete at 1 kHz.
 
-Every controller reads the measured joint state [theta, theta'], the desired (human) gait
-[theta_d, theta_d', theta_d''] and the interaction torque tau_int = K_imp (theta_h - theta) from
-the joint torque sensors (eqs (6)-(8)), and computes the motor torque with its own model of the
-leg (M_hat, C_hat, G_hat: ``model``, deliberately not the plant's).
+Every controller reads the measured joint state [theta, theta'], the desired gait
+[theta_d, theta_d', theta_d''] and the measured interaction torque tau_int (eqs (6)-(8), as the
+robot estimates it: ``exo_drake.robot.interaction_sensor``), and computes the motor torque with
+its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of eq (3):
+``model``, deliberately not the plant's).
 
 1. Torque feedback (Table II: Kp = 1.5, Ki = 0, Kd = 3), reading: PID on the measured interaction
    torque with desired value 0 (the exoskeleton follows the human), on top of the model's inverse
    dynamics along the desired gait:
-      tau = ID_hat(theta_d, theta_d', theta_d'') + Kp tau_int + Ki int(tau_int) + Kd d(tau_int)/dt
+      tau = ID_hat(theta_d, theta_d', theta_d'')
+         + g (Kp tau_int + Ki int(tau_int) + Kd d(tau_int)/dt)
    so Kp is dimensionless (N m per N m), Ki in 1/s, Kd in s; d/dt is a backward difference.
+   ``tf_gain_scale`` g (1: Table II) is this controller's free gain for the even-handed tuning.
 2. Position-based impedance (eqs (9)-(12), M = 2, B = 0.5, K = 100): the interaction torque drives
    the impedance M theta_ref'' + B theta_ref' + K theta_ref = -tau_int, which corrects the desired
    position theta~_d = theta_d - theta_ref (10); the inner position loop (11)-(12) is
       tau = ID_hat(theta~_d, theta~_d', theta~_d'') + Kp e + Ki int(e) + Kd e',
       e = theta~_d - theta.
-   Table II gives no inner-loop gains for the impedance family: they are set from the controller's
-   own model by one rule for all three (impedance, FVI, RBF-FVI): Kp0 = M_hat_jj w^2,
-   Kd0 = 2 M_hat_jj w (critically damped), w = 2 pi x 1.5 Hz (the gait's fifth harmonic at a 3.5 s
-   cycle), M_hat at the standing posture; Ki0 = 0.
+   Table II gives no inner-loop gains for the impedance family: one rule from the controller's own
+   model sets them for all three (impedance, FVI, RBF-FVI): Kp0 = M_hat_jj w^2,
+   Kd0 = 2 M_hat_jj w (critically damped), w = 2 pi ``inner_bandwidth_hz``, M_hat at the standing
+   posture; Ki0 = 0. The bandwidth is the family's free gain for the even-handed tuning.
 3. FVI: the impedance controller with M, B, K = M0 + Delta M, B0 + Delta B, K0 + Delta K (Table II:
    B0 = 0.2, M0 = 2, K0 = 100, |Delta B| < 0.5, |Delta M| < 5, |Delta K| < 150) and a fuzzy PID
    inner loop: Kp = Kp0 (1 + 0.5 u_p), Kd = Kd0 (1 + 0.5 u_d), Ki = 0.5 Kp0 u_i (1/s), with u the
-   fuzzy outputs (``exo_drake.control.fuzzy``) on (e, e') per joint. Positivity floors (documented
-   saturation): M >= 0.2 kg m^2, B >= 0.02, K >= 5 N m/rad.
-4. RBF-FVI: FVI plus, per joint, the RBF network of Section 3.3.2 (2 inputs, 5 nodes with centres
-   [-2 -1 0 1 2] on both inputs, width 0.5) with three outputs [Delta K_rbf, Delta B_rbf, f_hat]:
-   f_hat is added to the torque (the model-uncertainty compensation), Delta K_rbf and Delta B_rbf to
-   the fuzzy adjustments (then clipped to Table II's ranges). Inputs: [e_j in degrees, tau_int,j
-   in N m] (the units in which the paper reports them; typical values fall within the centres).
-   Training, eqs (20)-(22) with eta = 0.8, alpha = 0.5 on centres, widths and weights. The cost
-   (19) as printed, 1/2 (y - y_m)^2 = 1/2 f^2, does not depend on the network; the cost trained on
-   is the filtered tracking error to the human's gait,
+   fuzzy outputs (``exo_drake.control.fuzzy``) per joint. Scaling into the universes (Table II:
+   e in (-1.5, 1.5), ec in (-0.5, 0.5)), one rule for both inputs: the error e_ref
+   (``fuzzy_error_ref_deg``, default 2 deg) maps to the universe's edge, and its rate to
+   e_ref x w (the same w as the inner loop): k_e = 1.5 / e_ref, k_ec = 0.5 / (e_ref w).
+   Positivity floors (documented saturation): M >= 0.2 kg m^2, B >= 0.02, K >= 5 N m/rad.
+4. RBF-FVI: FVI plus, per joint, the RBF networks of Section 3.3.2. Units are shared with the
+   fuzzy layer: inputs are normalised by e_ref, e_ref w and tau_ref = K_imp e_ref, outputs are in
+   the units of Table II's ranges (Delta K = dK_max y_K, Delta B = dB_max y_B, f = tau_ref y_f).
+   - stiffness network, eq (13): inputs (position error, force error) -> [y_K, y_f];
+   - damping network, eq (14): inputs (velocity error, force error) -> [y_B].
+   Each has 5 nodes with centres [-2 -1 0 1 2] and width 0.5 (Section 4.1); node j's scalar input
+   is x_j = w_1j Delta tau + w_2j Delta theta (eqs (13)-(14); read without the garbled double sum),
+   with input weights w_ij = 0.5 (fixed: eqs (20)-(22) train centres, widths and output weights
+   only). y_f, the model-uncertainty compensation of eqs (17) and (26), is added to the torque;
+   y_K and y_B are added to the fuzzy adjustments (then clipped to Table II's ranges).
+   Training, eqs (20)-(22), with Section 4.1's simulation constants by default (adaptive rate
+   eta = 30, momentum alpha = 0.8; Section 3.3.2 prints eta = 0.8, alpha = 0.5, available as
+   ``learning_rate`` / ``momentum``). The cost (19) as printed, 1/2 (y - y_m)^2 = 1/2 f^2, does
+   not depend on the network; the cost trained on is the filtered tracking error
    s = (theta_d' - theta') + lam (theta_d - theta), lam = Kp0/Kd0, predicted to first order from
-   the network's outputs:
-      E = 1/2 (s + g . (y - y_now))^2
-   with the static sensitivities g = -lam Kp / (Kp + K_imp) [theta_ref/K, theta_ref'/K, 1/Kp] of
-   s to Delta K, Delta B and f_hat (derived from the impedance's statics and the inner loop's
-   stiffness). Its gradient at y = y_now is s g dy/dparams (``rbf_gradients``); widths are floored
-   at 0.05. Weights start at 0 (RBF-FVI starts as FVI).
+   the networks' outputs: E = 1/2 (s + g . (y - y_now))^2, with the static sensitivities
+   g = -lam Kp / (Kp + K_imp) [dK_max theta_ref/K, dB_max theta_ref'/K, tau_ref/Kp] of s to y_K,
+   y_B and y_f (from the impedance's statics and the inner loop's stiffness against the straps).
+   Its gradient at y = y_now is s g dy/dparams (``rbf_gradients``); widths are floored at 0.05.
+   Output weights start at 0 (RBF-FVI starts as FVI).
+
+Every controller records its impedance and PID gains and compensation torque at each sample
+(output ``gains``: K, B, M, Kp, Ki, Kd, f per joint), so a run reports how far they moved.
 """
 
 from __future__ import annotations
@@ -51,12 +65,18 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
-from exo_drake.params import check_choice, check_positive, check_range
-from exo_drake.control.rbf import gaussian
-from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics, lower_limb_params, mass_matrix
+from exo_drake.control.rbf import gaussian_per_node
+from exo_drake.params import check_choice, check_positive, check_range, check_size
+from exo_drake.robot.plants import (
+    TwoLinkParams,
+    inverse_dynamics,
+    lower_limb_params,
+    mass_matrix,
+)
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
 K_IMP = 17.0
+GAIN_NAMES = ("K", "B", "M", "Kp", "Ki", "Kd", "f")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,11 +90,14 @@ class LegControllerParams:
     tf_kp: float = 1.5
     tf_ki: float = 0.0
     tf_kd: float = 3.0
+    tf_gain_scale: float = 1.0
     # 2. impedance
     imp_M: float = 2.0
     imp_B: float = 0.5
     imp_K: float = 100.0
-    inner_bandwidth_hz: float = 1.5
+    inner_bandwidth_hz: float = 3.0
+    """From the even-handed tuning (``exo_drake.experiments.lower_limb_tuning``: best of 0.75, 1.5,
+    3 Hz on the nominal case for all three impedance-family controllers)."""
     # 3. FVI
     fvi_M0: float = 2.0
     fvi_B0: float = 0.2
@@ -82,14 +105,16 @@ class LegControllerParams:
     dM_max: float = 5.0
     dB_max: float = 0.5
     dK_max: float = 150.0
-    e_range: tuple[float, float] = (-1.5, 1.5)
-    ec_range: tuple[float, float] = (-0.5, 0.5)
+    e_range: list[float] = dataclasses.field(default_factory=lambda: [-1.5, 1.5])
+    ec_range: list[float] = dataclasses.field(default_factory=lambda: [-0.5, 0.5])
+    fuzzy_error_ref_deg: float = 2.0
     # 4. RBF
     rbf_centres: list[float] = dataclasses.field(default_factory=lambda: [-2.0, -1.0, 0.0, 1.0,
                                                                           2.0])
     rbf_width: float = 0.5
-    learning_rate: float = 0.8
-    momentum: float = 0.5
+    rbf_input_weight: float = 0.5
+    learning_rate: float = 30.0
+    momentum: float = 0.8
 
     def __post_init__(self):
         check_choice("kind", self.kind, set(CONTROLLERS))
@@ -97,14 +122,17 @@ class LegControllerParams:
         check_positive("k_imp", self.k_imp)
         for f in ("tf_kp", "tf_ki", "tf_kd"):
             check_range(f, getattr(self, f), 0.0)
-        for f in ("imp_M", "imp_B", "imp_K", "inner_bandwidth_hz", "fvi_M0", "fvi_B0", "fvi_K0",
-                  "dM_max", "dB_max", "dK_max", "rbf_width", "learning_rate"):
+        for f in ("tf_gain_scale", "imp_M", "imp_B", "imp_K", "inner_bandwidth_hz", "fvi_M0",
+                  "fvi_B0", "fvi_K0", "dM_max", "dB_max", "dK_max", "fuzzy_error_ref_deg",
+                  "rbf_width", "rbf_input_weight", "learning_rate"):
             check_positive(f, getattr(self, f))
         check_range("momentum", self.momentum, 0.0, 1.0, high_open=True)
         for f in ("e_range", "ec_range"):
-            lo, hi = getattr(self, f)
-            if not lo < hi:
-                raise ValueError(f"{f}={getattr(self, f)!r} must be (low, high)")
+            value = getattr(self, f)
+            check_size(f, value, 2)
+            if not value[0] < value[1]:
+                raise ValueError(f"{f}={value!r} must be [low, high] with low < high")
+        check_size("rbf_centres", self.rbf_centres, RbfNetwork.n_nodes)
 
 
 def inner_gains(model: TwoLinkParams, bandwidth_hz: float):
@@ -115,84 +143,119 @@ def inner_gains(model: TwoLinkParams, bandwidth_hz: float):
 
 
 class RbfNetwork:
-    """Per-joint RBF networks of Section 3.3.2: parameters packed as [c (5x2), b (5), w (5x3)]."""
+    """One network of Section 3.3.2 with ``n_out`` outputs: parameters packed [c (5), b (5),
+    w (5 x n_out)]; the input weights w_ij are fixed (module docstring)."""
 
     n_nodes = 5
-    n_out = 3
 
-    def __init__(self, p: LegControllerParams):
-        self.p = p
-        if len(p.rbf_centres) != self.n_nodes:
-            raise ValueError(f"rbf_centres={p.rbf_centres!r} must list {self.n_nodes} centres")
+    def __init__(self, p: LegControllerParams, n_out: int):
+        self.p, self.n_out = p, n_out
+        self.input_weights = np.full((self.n_nodes, 2), p.rbf_input_weight)
 
     @property
     def size(self) -> int:
-        return self.n_nodes * (2 + 1 + self.n_out)
+        return self.n_nodes * (2 + self.n_out)
 
     def initial(self) -> np.ndarray:
-        c = np.repeat(np.asarray(self.p.rbf_centres, float)[:, None], 2, axis=1)
-        b = np.full(self.n_nodes, self.p.rbf_width)
-        return np.concatenate([c.ravel(), b, np.zeros(self.n_nodes * self.n_out)])
+        return np.concatenate([np.asarray(self.p.rbf_centres, float),
+                               np.full(self.n_nodes, self.p.rbf_width),
+                               np.zeros(self.n_nodes * self.n_out)])
 
     def unpack(self, theta):
         n = self.n_nodes
-        return (theta[:2 * n].reshape(n, 2), theta[2 * n:3 * n],
-                theta[3 * n:].reshape(n, self.n_out))
+        return theta[:n], theta[n:2 * n], theta[2 * n:].reshape(n, self.n_out)
 
-    def hidden(self, theta, x):
-        """Eq (16) with this network's own (trained) centres and widths."""
+    def hidden(self, theta, inputs):
+        """Eqs (13)-(16): node inputs x_j = w_j . inputs, activations d_j (and x - c)."""
         c, b, _ = self.unpack(theta)
-        return gaussian(x, c, b)
+        return gaussian_per_node(self.input_weights @ inputs, c, b)
 
-    def output(self, theta, x):
-        """Eqs (13)-(18): y_m = w^T d(x) (3 outputs)."""
-        d, _ = self.hidden(theta, x)
+    def output(self, theta, inputs):
+        """Eq (18): y_m = w^T d(x)."""
+        d, _ = self.hidden(theta, inputs)
         return self.unpack(theta)[2].T @ d
 
 
-def rbf_gradients(net: RbfNetwork, theta, x, s: float, g) -> np.ndarray:
+def rbf_gradients(net: RbfNetwork, theta, inputs, s: float, g) -> np.ndarray:
     """Gradient of E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)."""
-    c, b, w = net.unpack(theta)
-    d, diff = net.hidden(theta, x)
-    dE_dy = s * np.asarray(g)                                   # (3,)
-    dE_dd = w @ dE_dy                                           # (5,)
-    grad_w = np.outer(d, dE_dy)
-    grad_c = (dE_dd * d / (b * b))[:, None] * diff
-    grad_b = dE_dd * d * np.sum(diff * diff, axis=1) / (b ** 3)
-    return np.concatenate([grad_c.ravel(), grad_b, grad_w.ravel()])
+    _, b, w = net.unpack(theta)
+    d, diff = net.hidden(theta, inputs)
+    dE_dd = w @ (s * np.asarray(g))                             # (5,)
+    grad_c = dE_dd * d * diff / (b * b)
+    grad_b = dE_dd * d * diff * diff / (b ** 3)
+    grad_w = np.outer(d, s * np.asarray(g))
+    return np.concatenate([grad_c, grad_b, grad_w.ravel()])
 
 
 class LegControlLaw:
-    """The four controllers' laws: ``step(x, q, v, desired, tau_int) -> (tau, x_next)``."""
+    """The four controllers' laws: ``step(x, q, v, desired, tau_int) -> (tau, x_next)``.
+
+    State x: [int (2), tau_int_prev (2), theta_ref (2), theta_ref' (2), started (1: 0 before the
+    first sample, whose previous interaction torque is then taken equal to the current one),
+    gains (7 x 2, last sample's K, B, M, Kp, Ki, Kd, f per joint), RBF parameters now, RBF
+    parameters before].
+    """
+
+    gains_at = 9
+    n_fixed = gains_at + 2 * len(GAIN_NAMES)
 
     def __init__(self, p: LegControllerParams, model: TwoLinkParams):
         self.p, self.model = p, model
         self.kp0, self.kd0 = inner_gains(model, p.inner_bandwidth_hz)
         self.lam = self.kp0 / self.kd0
+        w = 2.0 * np.pi * p.inner_bandwidth_hz
+        self.e_ref = np.deg2rad(p.fuzzy_error_ref_deg)
+        self.ec_ref = self.e_ref * w
+        self.tau_ref = p.k_imp * self.e_ref
+        self.k_e, self.k_ec = p.e_range[1] / self.e_ref, p.ec_range[1] / self.ec_ref
         self.fuzzy = FuzzyInference([KP_RULES, KI_RULES, KD_RULES, KP_RULES, KD_RULES, KI_RULES],
-                                    p.e_range, p.ec_range)
-        self.net = RbfNetwork(p)
-        # state: [int (2), tau_int_prev (2), theta_ref (2), theta_ref' (2),
-        #         rbf params now (2 x size), rbf params before (2 x size)]
-        self.n_rbf = 2 * self.net.size if p.kind == "rbf_fvi" else 0
-        self.size = 8 + 2 * self.n_rbf
+                                    tuple(p.e_range), tuple(p.ec_range))
+        self.net_k, self.net_b = RbfNetwork(p, 2), RbfNetwork(p, 1)
+        self.n_net = self.net_k.size + self.net_b.size       # per joint
+        self.n_rbf = 2 * self.n_net if p.kind == "rbf_fvi" else 0
+        self.size = self.n_fixed + 2 * self.n_rbf
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(self.size)
+        x[self.gains_at:self.n_fixed] = self._gains(*self._fixed_gains()).ravel()
         if self.n_rbf:
-            one = np.concatenate([self.net.initial()] * 2)
-            x[8:8 + self.n_rbf] = one
-            x[8 + self.n_rbf:] = one
+            one = np.tile(np.concatenate([self.net_k.initial(), self.net_b.initial()]), 2)
+            x[self.n_fixed:self.n_fixed + self.n_rbf] = one
+            x[self.n_fixed + self.n_rbf:] = one
         return x
+
+    def _fixed_gains(self):
+        p, z = self.p, np.zeros(2)
+        if p.kind == "torque_feedback":
+            g = p.tf_gain_scale
+            return (z, z, z, np.full(2, g * p.tf_kp), np.full(2, g * p.tf_ki),
+                    np.full(2, g * p.tf_kd), z)
+        if p.kind == "impedance":
+            return (np.full(2, p.imp_K), np.full(2, p.imp_B), np.full(2, p.imp_M), self.kp0, z,
+                    self.kd0, z)
+        return (np.full(2, p.fvi_K0), np.full(2, p.fvi_B0), np.full(2, p.fvi_M0), self.kp0, z,
+                self.kd0, z)
+
+    @staticmethod
+    def _gains(*rows):
+        return np.stack([np.broadcast_to(np.asarray(r), (2,)) for r in rows])
+
+    def gains(self, x) -> np.ndarray:
+        """The gains recorded in state ``x``: (7, 2), rows ``GAIN_NAMES``."""
+        return np.asarray(x[self.gains_at:self.n_fixed]).reshape(len(GAIN_NAMES), 2)
 
     def step(self, x, q, v, desired, tau_int):
         p, T = self.p, self.p.period_s
         qd, qd_dot, qd_ddot = desired[:2], desired[2:4], desired[4:6]
-        integral, tau_prev = x[:2], x[2:4]
+        started = x[8]
+        integral, tau_prev = x[:2], started * x[2:4] + (1.0 - started) * tau_int
         x_next = np.array(x, copy=True)
+        x_next[8] = 1.0
         if p.kind == "torque_feedback":
-            tau = (inverse_dynamics(self.model, qd, qd_dot, qd_ddot) + p.tf_kp * tau_int
-                   + p.tf_ki * integral + p.tf_kd * (tau_int - tau_prev) / T)
+            g = p.tf_gain_scale
+            tau = (inverse_dynamics(self.model, qd, qd_dot, qd_ddot)
+                   + g * (p.tf_kp * tau_int + p.tf_ki * integral
+                          + p.tf_kd * (tau_int - tau_prev) / T))
             x_next[:2] = integral + T * tau_int
             x_next[2:4] = tau_int
             return tau, x_next
@@ -204,11 +267,11 @@ class LegControlLaw:
         kp, ki, kd = self.kp0, 0.0 * self.kp0, self.kd0
         if p.kind == "impedance":
             M, B, K = p.imp_M, p.imp_B, p.imp_K
-            f_hat = 0.0
+            f_hat = 0.0 * self.kp0
         else:
             e_prev = qd - theta_ref - q
             ec_prev = qd_dot - theta_ref_dot - v
-            u = self.fuzzy(e_prev, ec_prev)                     # (2 joints, 6 tables)
+            u = self.fuzzy(self.k_e * e_prev, self.k_ec * ec_prev)   # (2 joints, 6 tables)
             kp = self.kp0 * (1.0 + 0.5 * u[:, 0])
             ki = 0.5 * self.kp0 * np.clip(u[:, 1], 0.0, 1.0)
             kd = self.kd0 * (1.0 + 0.5 * u[:, 2])
@@ -230,30 +293,41 @@ class LegControlLaw:
         x_next[:2] = integral + T * e
         x_next[6:8] = theta_ref_dot + T * theta_ref_ddot
         x_next[4:6] = theta_ref + T * x_next[6:8]
+        x_next[self.gains_at:self.n_fixed] = self._gains(K, B, M, kp, ki, kd, f_hat).ravel()
         return tau, x_next
 
     def _rbf(self, x, x_next, q, v, qd, qd_dot, tau_int, theta_ref, theta_ref_dot, kp, dK, dB):
-        p, net, n = self.p, self.net, self.net.size
-        now = x[8:8 + self.n_rbf].reshape(2, n)
-        before = x[8 + self.n_rbf:].reshape(2, n)
+        p, nk, nb, n = self.p, self.net_k, self.net_b, self.n_net
+        lo = self.n_fixed
+        now = x[lo:lo + self.n_rbf].reshape(2, n)
+        before = x[lo + self.n_rbf:].reshape(2, n)
         K_now = np.maximum(p.fvi_K0 + dK, 5.0)
-        outputs = np.zeros((2, 3))
+        e_n = (qd - q) / self.e_ref
+        ec_n = (qd_dot - v) / self.ec_ref
+        f_n = tau_int / self.tau_ref
+        s = (qd_dot - v) + self.lam * (qd - q)
+        common = -self.lam * kp / (kp + p.k_imp)
+        out = np.zeros((2, 3))
         new = np.empty_like(now)
-        for j in range(2):  # two joints: two small independent networks
-            xin = np.array([np.rad2deg(qd[j] - q[j]), tau_int[j]])
-            outputs[j] = net.output(now[j], xin)
-            s = (qd_dot[j] - v[j]) + self.lam[j] * (qd[j] - q[j])
-            g = -self.lam[j] * kp[j] / (kp[j] + p.k_imp) * np.array(
-                [theta_ref[j] / K_now[j], theta_ref_dot[j] / K_now[j], 1.0 / kp[j]])
-            grad = rbf_gradients(net, now[j], xin, s, g)
+        for j in range(2):  # two joints: two pairs of small independent networks
+            th_k, th_b = now[j, :nk.size], now[j, nk.size:]
+            in_k, in_b = np.array([f_n[j], e_n[j]]), np.array([f_n[j], ec_n[j]])
+            out[j, [0, 2]] = nk.output(th_k, in_k)
+            out[j, 1] = nb.output(th_b, in_b)[0]
+            g = common[j] * np.array([p.dK_max * theta_ref[j] / K_now[j],
+                                      p.dB_max * theta_ref_dot[j] / K_now[j],
+                                      self.tau_ref / kp[j]])
+            grad = np.concatenate([rbf_gradients(nk, th_k, in_k, s[j], g[[0, 2]]),
+                                   rbf_gradients(nb, th_b, in_b, s[j], g[[1]])])
             new[j] = now[j] - p.learning_rate * grad + p.momentum * (now[j] - before[j])  # (20-22)
-            new[j][2 * net.n_nodes:3 * net.n_nodes] = np.maximum(
-                new[j][2 * net.n_nodes:3 * net.n_nodes], 0.05)
-        x_next[8:8 + self.n_rbf] = new.ravel()
-        x_next[8 + self.n_rbf:] = now.ravel()
-        dK = np.clip(dK + outputs[:, 0], -p.dK_max, p.dK_max)
-        dB = np.clip(dB + outputs[:, 1], -p.dB_max, p.dB_max)
-        return dK, dB, outputs[:, 2]
+            for net, off in ((nk, 0), (nb, nk.size)):
+                widths = slice(off + net.n_nodes, off + 2 * net.n_nodes)
+                new[j, widths] = np.maximum(new[j, widths], 0.05)
+        x_next[lo:lo + self.n_rbf] = new.ravel()
+        x_next[lo + self.n_rbf:] = now.ravel()
+        dK = np.clip(dK + p.dK_max * out[:, 0], -p.dK_max, p.dK_max)
+        dB = np.clip(dB + p.dB_max * out[:, 1], -p.dB_max, p.dB_max)
+        return dK, dB, self.tau_ref * out[:, 2]
 
 
 @TemplateSystem.define("LegController_")
@@ -262,9 +336,11 @@ def LegController_(T):
         """One of Zhang et al.'s four controllers (``params.kind``), discrete at ``period_s``.
 
         Inputs: ``joint_state`` (4: theta rad, theta' rad/s), ``desired_state`` (6: theta_d,
-        theta_d', theta_d''), ``interaction_torque`` (2, N m). Output ``torque_command`` (2, N m),
-        held between samples. Torque feedback and impedance are smooth and convert to AutoDiff
-        and symbolic form; FVI and RBF-FVI contain the fuzzy min/max and run in double only.
+        theta_d', theta_d''), ``interaction_torque`` (2, N m). Outputs ``torque_command`` (2,
+        N m), held between samples, and ``gains`` (14: the (7, 2) array of
+        ``GAIN_NAMES`` by joint, row-major). Torque feedback and impedance are smooth and convert to
+        AutoDiff and symbolic form; FVI and RBF-FVI contain the fuzzy min/max and run in double
+        only.
         """
 
         def _construct(self, params: LegControllerParams = LegControllerParams(),
@@ -279,10 +355,16 @@ def LegController_(T):
             self._state = self.DeclareDiscreteState(
                 np.concatenate([np.zeros(2), self.law.initial_state()]))
             self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
+            ticket = {self.discrete_state_ticket(self._state)}
             self.DeclareVectorOutputPort(
                 "torque_command", 2, lambda c, o: o.SetFromVector(
                     c.get_discrete_state(self._state).CopyToVector()[:2]),
-                prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+                prerequisites_of_calc=ticket)
+            self.DeclareVectorOutputPort(
+                "gains", 2 * len(GAIN_NAMES), lambda c, o: o.SetFromVector(
+                    c.get_discrete_state(self._state).CopyToVector()[
+                        2 + LegControlLaw.gains_at:2 + LegControlLaw.n_fixed]),
+                prerequisites_of_calc=ticket)
 
         def _construct_copy(self, other, converter=None):
             if other.params.kind in ("fvi", "rbf_fvi"):

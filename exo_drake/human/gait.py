@@ -15,15 +15,15 @@ over the whole run, so velocity and acceleration are continuous across cycle bou
 from __future__ import annotations
 
 import csv
-from pathlib import Path
 
 import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from exo_drake.params import check_choice, check_positive, check_range
+from exo_drake.models import MODELS_DIR
+from exo_drake.params import check_choice, check_positive, check_range, check_size
 
-DATA = Path(__file__).resolve().parent.parent / "models" / "normative_gait_schwartz2008.csv"
+DATA = MODELS_DIR / "normative_gait_schwartz2008.csv"
 SPEEDS = ("VerySlow", "Slow", "Free", "Fast", "VeryFast")
 
 
@@ -39,12 +39,20 @@ def load_normative_gait(speed: str = "Free"):
     return data[:, 0], data[:, 1], data[:, 2]
 
 
-def gait_trajectory(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1):
-    """Periodic cubic spline of [theta1, theta2] (rad) over ``cycles`` gait cycles."""
+def gait_trajectory(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1,
+                    scale=(1.0, 1.0)):
+    """Periodic cubic spline of [theta1, theta2] (rad) over ``cycles`` gait cycles.
+
+    ``scale`` (per joint) amplifies each joint's excursion about its cycle mean (1: the data).
+    """
     check_positive("cycle_s", cycle_s)
     check_range("cycles", cycles, 1)
+    check_size("scale", scale, 2)
+    check_positive("scale", scale)
     pct, hip, knee = load_normative_gait(speed)
     one = np.deg2rad(np.vstack([hip, -knee]))[:, :-1]     # drop 100 %, it repeats 0 %
+    mean = one.mean(axis=1, keepdims=True)
+    one = mean + np.asarray(scale, float)[:, None] * (one - mean)
     t_one = pct[:-1] / 100.0 * cycle_s
     times = np.concatenate([t_one + k * cycle_s for k in range(cycles)] + [[cycles * cycle_s]])
     samples = np.hstack([one] * cycles + [one[:, :1]])
@@ -52,7 +60,10 @@ def gait_trajectory(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1):
                                                                     periodic_end_condition=True)
 
 
-def gait_source(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1) -> TrajectorySource:
+def gait_source(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1, scale=(1.0, 1.0),
+                name: str = "desired_gait") -> TrajectorySource:
     """Drake source of the desired state [theta (2), theta' (2), theta'' (2)]."""
-    source = TrajectorySource(gait_trajectory(speed, cycle_s, cycles), output_derivative_order=2)
-    source.set_name("desired_gait")
+    source = TrajectorySource(gait_trajectory(speed, cycle_s, cycles, scale),
+                              output_derivative_order=2)
+    source.set_name(name)
+    return source

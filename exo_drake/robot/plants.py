@@ -37,28 +37,18 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 
+from exo_drake.human.anthropometry import (
+    WINTER_FOREARM_HAND,
+    WINTER_LEG_FOOT,
+    WINTER_THIGH,
+    WINTER_UPPER_ARM,
+    Segment,
+    segment_properties,
+)
 from exo_drake.models import MODELS_DIR
-from exo_drake.params import check_positive, check_range
+from exo_drake.params import check_choice, check_positive, check_range
 
 GRAVITY = 9.81
-
-
-@dataclasses.dataclass(frozen=True)
-class Segment:
-    """A human segment from Winter's anthropometric table (fractions of body mass / length)."""
-
-    mass_fraction: float
-    com_fraction: float
-    """Centre of mass from the proximal joint, fraction of segment length."""
-    gyration_fraction: float
-    """Radius of gyration about the centre of mass, fraction of segment length."""
-
-
-# D. A. Winter, Biomechanics and Motor Control of Human Movement, 4th ed., Wiley 2009, Table 4.1.
-WINTER_UPPER_ARM = Segment(0.028, 0.436, 0.322)
-WINTER_FOREARM_HAND = Segment(0.022, 0.682, 0.468)
-WINTER_THIGH = Segment(0.100, 0.433, 0.323)
-WINTER_LEG_FOOT = Segment(0.061, 0.606, 0.416)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,9 +85,7 @@ class TwoLinkParams:
 
 def _combine(human: Segment, body_mass, length, exo_mass):
     """Human segment plus a uniform exoskeleton rod of the same length: (m, c, I about com)."""
-    m_h = human.mass_fraction * body_mass
-    c_h = human.com_fraction * length
-    i_h = m_h * (human.gyration_fraction * length) ** 2
+    m_h, c_h, i_h = segment_properties(human, body_mass, length)
     c_e, i_e = length / 2, exo_mass * length ** 2 / 12
     m = m_h + exo_mass
     c = (m_h * c_h + exo_mass * c_e) / m
@@ -124,30 +112,68 @@ def upper_limb_params() -> TwoLinkParams:
                          joint_limits=((-1.5, 2.5), (0.0, 2.4)), effort_limit=(40.0, 40.0))
 
 
-def lower_limb_params() -> TwoLinkParams:
-    """Paper 2's leg: 170 cm, 70 kg, thigh 0.38 m, calf 0.40 m (Section 4.1).
+LOWER_LIMB_BODY = (70.0, 0.38, 0.40)
+"""Zhang et al. Section 4.1: 70 kg subject, thigh 0.38 m, calf 0.40 m."""
+LOWER_LIMB_EXO_MASS = (2.0, 1.5)
 
-    Thigh and leg-and-foot from Winter's table at 70 kg; exoskeleton thigh and calf links assumed
-    2.0 kg and 1.5 kg rods; motors with ball screws (eq 5) modelled as a rotor of 1e-4 kg m^2
-    through an effective 50:1 reduction (0.25 kg m^2 reflected; assumed, the paper gives none).
+
+def lower_limb_params() -> TwoLinkParams:
+    """Paper 2's leg with the exoskeleton strapped to it, as one rigid chain per link (eq 3).
+
+    170 cm, 70 kg, thigh 0.38 m, calf 0.40 m (Section 4.1). Thigh and leg-and-foot from Winter's
+    table at 70 kg; exoskeleton thigh and calf links assumed 2.0 kg and 1.5 kg rods; motors with
+    ball screws (eq 5) modelled as a rotor of 1e-4 kg m^2 through an effective 50:1 reduction
+    (0.25 kg m^2 reflected; assumed, the paper gives none). This is the controllers' model of the
+    coupled system (exoskeleton plus estimated leg) and the plant of the kinematic-human variant.
     The URDF limits are wide mechanical stops; the hardware's range of motion (Section 5.1) is
     enforced by ``exo_drake.robot.safety``.
     """
-    body_mass = 70.0
-    l1, l2 = 0.38, 0.40
-    m1, c1, i1 = _combine(WINTER_THIGH, body_mass, l1, 2.0)
-    m2, c2, i2 = _combine(WINTER_LEG_FOOT, body_mass, l2, 1.5)
+    body_mass, l1, l2 = LOWER_LIMB_BODY
+    m1, c1, i1 = _combine(WINTER_THIGH, body_mass, l1, LOWER_LIMB_EXO_MASS[0])
+    m2, c2, i2 = _combine(WINTER_LEG_FOOT, body_mass, l2, LOWER_LIMB_EXO_MASS[1])
+    return dataclasses.replace(lower_limb_exo_params(), mass=(m1, m2), com=(c1, c2),
+                               inertia=(i1, i2))
+
+
+def lower_limb_exo_params() -> TwoLinkParams:
+    """The exoskeleton alone (the rods and motors of ``lower_limb_params``, without the leg)."""
+    _, l1, l2 = LOWER_LIMB_BODY
+    m = LOWER_LIMB_EXO_MASS
     return TwoLinkParams(name="lower_limb_exo", joint_names=("hip", "knee"),
-                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
+                         length=(l1, l2), mass=m, com=(l1 / 2, l2 / 2),
+                         inertia=(m[0] * l1 ** 2 / 12, m[1] * l2 ** 2 / 12),
                          rotor_inertia=(1e-4, 1e-4), gear_ratio=(50.0, 50.0),
                          joint_limits=((-0.8, 1.2), (-1.6, 0.1)), effort_limit=(200.0, 200.0))
 
 
-def two_link_urdf(p: TwoLinkParams) -> str:
-    """URDF text of the plant, with visual geometry (exoskeleton rod and human limb capsule)."""
+def human_leg_params() -> TwoLinkParams:
+    """The subject's thigh and leg-and-foot alone (Winter at 70 kg, Section 4.1's lengths).
+
+    Human joints have no rotor (reflected inertia 0); the joint limits are wide (the safety rules
+    act on the exoskeleton); effort limits are placeholders (the motor control saturates).
+    """
+    body_mass, l1, l2 = LOWER_LIMB_BODY
+    m1, c1, i1 = segment_properties(WINTER_THIGH, body_mass, l1)
+    m2, c2, i2 = segment_properties(WINTER_LEG_FOOT, body_mass, l2)
+    return TwoLinkParams(name="human_leg", joint_names=("human_hip", "human_knee"),
+                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
+                         rotor_inertia=(0.0, 0.0), gear_ratio=(1.0, 1.0),
+                         joint_limits=((-0.8, 1.2), (-1.6, 0.1)), effort_limit=(500.0, 500.0))
+
+
+URDF_STYLES = ("combined", "exo", "human", "ghost")
+"""Visuals: exoskeleton and human on one link (``combined``), exoskeleton rods and motors only
+(``exo``), the human limb only (``human``), a translucent human limb (``ghost``)."""
+
+
+def two_link_urdf(p: TwoLinkParams, style: str = "combined") -> str:
+    """URDF text of the plant, with visual geometry in one of ``URDF_STYLES``."""
+    check_choice("style", style, set(URDF_STYLES))
     links, joints = [], []
     parent = "world"
     radius = (0.045, 0.038) if p.name.startswith("upper") else (0.07, 0.05)
+    skin = "0.93 0.75 0.62 0.85" if style != "ghost" else "0.35 0.75 1.0 0.25"
+    exo, human = style in ("combined", "exo"), style in ("combined", "human", "ghost")
     for k in range(2):
         L, link = p.length[k], f"link{k + 1}"
         links.append(f"""
@@ -157,23 +183,28 @@ def two_link_urdf(p: TwoLinkParams) -> str:
       <mass value="{p.mass[k]:.12g}"/>
       <inertia ixx="{p.inertia[k]:.12g}" iyy="{p.inertia[k]:.12g}" izz="{p.inertia[k] * 0.05:.12g}"
                ixy="0" ixz="0" iyz="0"/>
-    </inertial>
+    </inertial>""")
+        if exo:
+            links[-1] += f"""
     <visual name="{link}_exo">
       <origin xyz="0 0.07 {-L / 2:.12g}"/>
       <geometry><box size="0.03 0.015 {L:.12g}"/></geometry>
       <material name="exo_grey"><color rgba="0.55 0.58 0.62 1"/></material>
     </visual>
-    <visual name="{link}_human">
-      <origin xyz="0 0 {-L / 2:.12g}"/>
-      <geometry><capsule radius="{radius[k]}" length="{L - 2 * radius[k]:.12g}"/></geometry>
-      <material name="skin"><color rgba="0.93 0.75 0.62 0.85"/></material>
-    </visual>
     <visual name="{link}_motor">
       <origin xyz="0 0.09 0" rpy="1.5708 0 0"/>
       <geometry><cylinder radius="0.035" length="0.04"/></geometry>
       <material name="motor_blue"><color rgba="0.15 0.3 0.7 1"/></material>
-    </visual>
-  </link>""")
+    </visual>"""
+        if human:
+            links[-1] += f"""
+    <visual name="{link}_human">
+      <origin xyz="0 0 {-L / 2:.12g}"/>
+      <geometry><capsule radius="{radius[k]}" length="{L - 2 * radius[k]:.12g}"/></geometry>
+      <material name="skin_{style}"><color rgba="{skin}"/></material>
+    </visual>"""
+        links[-1] += """
+  </link>"""
         origin = "0 0 0" if k == 0 else f"0 0 {-p.length[0]:.12g}"
         lo, hi = p.joint_limits[k]
         joints.append(f"""
@@ -235,6 +266,45 @@ def add_plant(builder, p: TwoLinkParams, *, with_scene_graph: bool = True):
     plant.Finalize()
     plant.set_name(p.name)
     return plant, scene_graph
+
+
+def add_coupled_plant(builder, exo: TwoLinkParams, human: TwoLinkParams):
+    """The exoskeleton and the human limb as two model instances of one continuous plant.
+
+    Both chains hinge at the same point about the same axes (the exoskeleton's joints are aligned
+    with the human's, as Zhang et al. Section 2.2 assume); nothing joins them inside the plant:
+    the straps or cuffs are added by the caller (``exo_drake.robot.straps``). Each instance has its
+    own state output [q, v] and actuation input (the exoskeleton's motors; the human's joint
+    torques). Returns (plant, scene_graph, exo_instance, human_instance).
+    """
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    parser = Parser(plant)
+    exo_instance = parser.AddModelsFromString(two_link_urdf(exo, "exo"), "urdf")[0]
+    human_instance = parser.AddModelsFromString(two_link_urdf(human, "human"), "urdf")[0]
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY])
+    plant.Finalize()
+    plant.set_name(f"{exo.name}_and_{human.name}")
+    return plant, scene_graph, exo_instance, human_instance
+
+
+def add_ghost(builder, scene_graph, p: TwoLinkParams, positions):
+    """A translucent copy of limb ``p`` posed by the output port ``positions`` (2 joint angles).
+
+    Visual only (a geometry source of ``scene_graph`` with no dynamics): the intended pose beside
+    the simulated one in a recording. Returns the ghost's (unsimulated) plant, to keep it alive.
+    """
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    ghost = MultibodyPlant(0.0)
+    ghost.RegisterAsSourceForSceneGraph(scene_graph)
+    Parser(ghost).AddModelsFromString(two_link_urdf(
+        dataclasses.replace(p, name=f"{p.name}_ghost"), "ghost"), "urdf")
+    ghost.Finalize()
+    to_pose = builder.AddNamedSystem(f"{p.name}_ghost_pose", MultibodyPositionToGeometryPose(ghost))
+    builder.Connect(positions, to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(ghost.get_source_id()))
+    return ghost
 
 
 def mass_matrix(p: TwoLinkParams, q) -> np.ndarray:

@@ -6,12 +6,23 @@
   the paper measured at about 200 N m; the current is read as |tau| / (50 N m/A).
 - An emergency switch (Section 5.1): input ``estop`` > 0.5 stops every joint.
 
-A breach latches the joint: from then on it receives a braking torque -c_brake * velocity (the
-joint is brought to rest and held by damping, not released) instead of the command. The checks run
-at the control rate on the inputs sampled at t_k, and the output switches in the same sample (the
-output reads the latch flag updated at t_k together with the inputs), i.e. within one control
-period. The discrete state records, per joint, [latched, latch time, cause], cause 1 = range,
-2 = current, 3 = emergency stop; ``events(context)`` lists them.
+What a stop does (Section 5: "the exoskeleton will be forced to stop moving"):
+- A range, current, consistency or non-finite-signal breach on any joint stops the whole
+  exoskeleton: every joint is held at the angle it had when the stop latched, by a holding brake
+  modelled as a stiff spring-damper, tau = K_hold (q_latched - q) - D_hold v, clipped to the
+  torque limit.
+- The emergency stop cuts motor power: every joint receives zero motor torque and is
+  back-drivable through its gear (the plant's reflected rotor inertia and joint friction remain),
+  so the human can carry on moving the limb against only those.
+- A non-finite angle, velocity, torque command or e-stop signal is a breach of its own (cause
+  "non-finite signal"), and a non-finite output torque is replaced by zero (power cut): the
+  supervisor fails safe.
+The checks run at the control rate on the inputs sampled at t_k, and the output switches in the
+same sample (the output reads the latch flag updated at t_k together with the inputs), i.e.
+within one control period. The discrete state records, per joint, [latched, latch time, cause,
+latched angle]; cause 1 = range, 2 = current, 3 = emergency stop, 4 = sensor inconsistency,
+5 = non-finite signal, 0 on a joint stopped because another one breached. ``events(context)``
+lists the breaches.
 
 An addition beyond Section 5, off by default (``consistency_window_s = 0``): over each window the
 change of a measured angle must match the integral of its measured velocity to within
@@ -35,10 +46,11 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from exo_drake.params import check_positive, check_range
+from exo_drake.params import check_finite, check_positive, check_range
 
 CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop",
-          4: "sensor inconsistency"}
+          4: "sensor inconsistency", 5: "non-finite signal"}
+ESTOP = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +65,9 @@ class SafetyParams:
     current_limit_A: float = 4.0
     torque_per_amp_Nm: float = 50.0
     """200 N m at 4 A (Section 5.2)."""
+    hold_stiffness_Nm_per_rad: float = 1000.0
+    """The holding brake after a range or current stop (assumed; with ~0.5 kg m^2 at the hip,
+    about 7 Hz, damping ratio ~0.7 with ``brake_damping_Nms``)."""
     brake_damping_Nms: float = 30.0
     period_s: float = 1e-3
     consistency_window_s: float = 0.0
@@ -60,6 +75,8 @@ class SafetyParams:
     consistency_tolerance_rad: float = 0.05
 
     def __post_init__(self):
+        check_finite("lower_rad", self.lower_rad)
+        check_finite("upper_rad", self.upper_rad)
         if len(self.lower_rad) != len(self.upper_rad):
             raise ValueError(f"lower_rad={self.lower_rad!r} and upper_rad={self.upper_rad!r} "
                              f"must have one entry per joint")
@@ -70,6 +87,7 @@ class SafetyParams:
         check_positive("current_limit_A", self.current_limit_A)
         check_positive("torque_per_amp_Nm", self.torque_per_amp_Nm)
         check_range("brake_damping_Nms", self.brake_damping_Nms, 0.0)
+        check_range("hold_stiffness_Nm_per_rad", self.hold_stiffness_Nm_per_rad, 0.0)
         check_positive("period_s", self.period_s)
         check_range("consistency_window_s", self.consistency_window_s, 0.0)
         check_positive("consistency_tolerance_rad", self.consistency_tolerance_rad)
@@ -83,7 +101,8 @@ class SafetySupervisor(LeafSystem):
     """Section 5's range, current and emergency-stop rules in front of any torque controller.
 
     Inputs: ``torque_command`` (n, N m), ``joint_state`` (2n: angles rad, velocities rad/s),
-    ``estop`` (1; > 0.5 = pressed). Outputs: ``safe_torque`` (n, N m), ``motor_current`` (n, A),
+    ``estop`` (1; > 0.5 = pressed). Outputs: ``safe_torque`` (n, N m), ``motor_current``
+    (n, A, of the safe torque),
     ``latched`` (n; 1 = stopped). The rules and readings are in the module docstring.
     """
 
@@ -95,15 +114,16 @@ class SafetySupervisor(LeafSystem):
         self._tau = self.DeclareVectorInputPort("torque_command", n)
         self._x = self.DeclareVectorInputPort("joint_state", 2 * n)
         self._stop = self.DeclareVectorInputPort("estop", 1)
-        self._state = self.DeclareDiscreteState(3 * n)
+        self._state = self.DeclareDiscreteState(4 * n)
         # consistency rule: [angle at window start (n), integral of velocity (n),
         #                    previous velocity (n), window start time, started flag]
         self._window = self.DeclareDiscreteState(3 * n + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("safe_torque", n, self._calc_torque)
+        reads = {self._tau.ticket(), self._x.ticket(), self.discrete_state_ticket(self._state)}
+        safe = self.DeclareVectorOutputPort("safe_torque", n, self._calc_torque,
+                                            prerequisites_of_calc=reads)
         self.DeclareVectorOutputPort("motor_current", n, lambda c, o: o.SetFromVector(
-            np.abs(self._tau.Eval(c)) / p.torque_per_amp_Nm),
-            prerequisites_of_calc={self._tau.ticket()})
+            np.abs(safe.Eval(c)) / p.torque_per_amp_Nm), prerequisites_of_calc=reads)
         self.DeclareVectorOutputPort("latched", n, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).get_value()[:n]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
@@ -111,16 +131,20 @@ class SafetySupervisor(LeafSystem):
     def breaches(self, tau, x, estop, inconsistent=None) -> np.ndarray:
         """Cause code per joint (0 = none) for one sample of the inputs."""
         p, n = self.params, self._n
-        q = x[:n]
+        q, v = x[:n], x[n:]
         cause = np.zeros(n)
+        non_finite = ~(np.isfinite(q) & np.isfinite(v) & np.isfinite(tau)) | (
+            not np.isfinite(estop[0]))
+        cause[non_finite] = 5
         if inconsistent is not None:
-            cause[inconsistent] = 4
-        out_of_range = (q < np.asarray(p.lower_rad) - p.margin_rad) | (
-            q > np.asarray(p.upper_rad) + p.margin_rad)
-        cause[(cause == 0) & out_of_range] = 1
-        cause[(cause == 0) & (np.abs(tau) > p.torque_limit_Nm)] = 2
+            cause[(cause == 0) & inconsistent] = 4
+        with np.errstate(invalid="ignore"):
+            out_of_range = (q < np.asarray(p.lower_rad) - p.margin_rad) | (
+                q > np.asarray(p.upper_rad) + p.margin_rad)
+            cause[(cause == 0) & out_of_range] = 1
+            cause[(cause == 0) & (np.abs(tau) > p.torque_limit_Nm)] = 2
         if estop[0] > 0.5:
-            cause[cause == 0] = 3
+            cause[cause == 0] = ESTOP
         return cause
 
     def _consistency(self, context, discrete_state, x):
@@ -150,18 +174,31 @@ class SafetySupervisor(LeafSystem):
         inconsistent = (self._consistency(context, discrete_state, x)
                         if self.params.consistency_window_s > 0 else None)
         cause = self.breaches(self._tau.Eval(context), x, self._stop.Eval(context), inconsistent)
-        new = (s[:n] == 0) & (cause > 0)
-        s[:n][new] = 1.0
-        s[n:2 * n][new] = context.get_time()
-        s[2 * n:][new] = cause[new]
+        latched, causes = s[:n] > 0, s[2 * n:3 * n]
+        if np.any(cause > 0):
+            new = ~latched
+            s[:n][new] = 1.0                        # every joint stops, not only the breached
+            s[n:2 * n][new] = context.get_time()
+            s[3 * n:][new] = np.where(np.isfinite(x[:n]), x[:n], 0.0)[new]
+            record = (causes == 0) & (cause > 0)
+            # an e-stop after a hold still cuts the power: it overrides a recorded hold
+            record |= (cause == ESTOP) & (causes != ESTOP)
+            causes[record] = cause[record]
         discrete_state.set_value(self._state, s)
 
     def _calc_torque(self, context, output):
-        n = self._n
-        latched = context.get_discrete_state(self._state).get_value()[:n] > 0
+        p, n = self.params, self._n
+        s = context.get_discrete_state(self._state).get_value()
+        latched, causes, q_hold = s[:n] > 0, s[2 * n:3 * n], s[3 * n:]
         tau = self._tau.Eval(context)
-        v = self._x.Eval(context)[n:]
-        output.SetFromVector(np.where(latched, -self.params.brake_damping_Nms * v, tau))
+        x = self._x.Eval(context)
+        if np.any(latched):
+            if np.any(causes == ESTOP):
+                tau = np.zeros(n)
+            else:
+                hold = p.hold_stiffness_Nm_per_rad * (q_hold - x[:n]) - p.brake_damping_Nms * x[n:]
+                tau = np.where(latched, np.clip(hold, -p.torque_limit_Nm, p.torque_limit_Nm), tau)
+        output.SetFromVector(np.where(np.isfinite(tau), tau, 0.0))
 
     def events(self, root_context) -> list[dict]:
         """The latched stops recorded in the diagram's root context: time, joint, cause."""
@@ -169,4 +206,4 @@ class SafetySupervisor(LeafSystem):
         n = self._n
         s = context.get_discrete_state(self._state).get_value()
         return [{"time_s": float(s[n + j]), "joint": j, "cause": CAUSES[int(s[2 * n + j])]}
-                for j in range(n) if s[j] > 0]
+                for j in range(n) if s[j] > 0 and s[2 * n + j] > 0]

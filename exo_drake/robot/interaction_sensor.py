@@ -1,0 +1,109 @@
+"""The interaction torque as the exoskeleton measures it (Zhang et al. 2022 Section 3.3).
+
+"The human-machine interaction force can be calculated by solving the difference between the
+measured value of the torque sensor installed at the robot joint and the value calculated by the
+dynamic model." Reading: the joint torque sensor reads the motor's torque on the link,
+tau_sensor = tau_m + noise; the dynamic model is the robot's own model of its links (no human),
+so the estimate is
+
+    tau_int_hat = M_hat_e(q) v'_hat + C_hat_e(q, v) v + G_hat_e(q) - tau_sensor,
+    v'_hat = (v_k - v_(k-1)) / T                       (backward difference at the sample rate)
+
+which equals the strap torque plus whatever the model leaves out: the model's mass error, the
+joint friction and the disturbance, and the lag of the backward difference. The true strap torque
+is logged beside it (``exo_drake.experiments.lower_limb``). Noise: Gaussian with standard deviation
+``noise_Nm`` per sample, seeded, drawn once for the run (0: none).
+
+Consequence, measured: a controller that feeds this estimate back with a large gain closes an
+algebraic loop through tau_m whose gain is the model's relative mass error times the feedback
+gain; Table II's torque feedback (Kd = 3 s, differentiated at 1 kHz) makes it about 0.2 x 3000 and
+diverges within milliseconds. ``source="strap"`` (a load cell in the straps) is the alternative
+for such controllers.
+
+The output is computed from the inputs at the sample (direct feed-through of ``joint_state`` and
+``motor_torque``) and the velocity of the previous sample (discrete state), so a controller
+sampling at the same instants reads the estimate without lag.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.params import check_choice, check_positive, check_range
+from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics
+
+
+@dataclasses.dataclass(frozen=True)
+class InteractionSensorParams:
+    """Sampling and noise of the interaction-torque estimate."""
+
+    source: str = "estimate"
+    """``estimate``: sensor minus model (the paper's); ``strap``: a load cell in the straps reads
+    the strap torque itself (plus the same noise)."""
+    period_s: float = 1e-3
+    noise_Nm: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        check_choice("source", self.source, {"estimate", "strap"})
+        check_positive("period_s", self.period_s)
+        check_range("noise_Nm", self.noise_Nm, 0.0)
+        check_range("seed", self.seed, 0)
+
+
+@TemplateSystem.define("InteractionTorqueEstimator_")
+def InteractionTorqueEstimator_(T):
+    class Impl(LeafSystem_[T]):
+        """Interaction torque from the joint torque sensor and the robot's model (module doc).
+
+        Inputs ``joint_state`` (4: q rad, v rad/s, measured) and ``motor_torque`` (2, N m).
+        Output ``interaction_torque`` (2, N m). ``model``: the robot links' model (with the
+        scenario's model error); ``duration_s`` sizes the pre-drawn noise.
+        """
+
+        def _construct(self, model: TwoLinkParams, params=InteractionSensorParams(),
+                       duration_s: float = 1.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.model, self.params, self.duration_s = model, params, duration_s
+            n = int(np.ceil(duration_s / params.period_s)) + 2
+            self._noise = (params.noise_Nm * np.random.default_rng(params.seed).standard_normal(
+                (n, 2)) if params.noise_Nm > 0 else None)
+            self._x = self.DeclareVectorInputPort("joint_state", 4)
+            self._tau = self.DeclareVectorInputPort("motor_torque", 2)
+            self._v_prev = self.DeclareDiscreteState(2)
+            self._started = self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
+            self.DeclareVectorOutputPort(
+                "interaction_torque", 2, self._calc, prerequisites_of_calc={
+                    self._x.ticket(), self._tau.ticket(), self.xd_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.params, other.duration_s,
+                            converter=converter)
+
+        def _update(self, context, discrete_state):
+            discrete_state.set_value(self._v_prev, self._x.Eval(context)[2:])
+            discrete_state.set_value(self._started, [1.0])
+
+        def _calc(self, context, output):
+            x = self._x.Eval(context)
+            q, v = x[:2], x[2:]
+            started = context.get_discrete_state(self._started).get_value()[0]
+            v_prev = context.get_discrete_state(self._v_prev).get_value()
+            # before the first sample there is no previous velocity: take v' = 0
+            vdot = (v - v_prev) / self.params.period_s * started
+            tau = self._tau.Eval(context)
+            if self._noise is not None:
+                k = min(int(round(context.get_time() / self.params.period_s)),
+                        self._noise.shape[0] - 1)
+                tau = tau + self._noise[k]
+            output.SetFromVector(inverse_dynamics(self.model, q, v, vdot) - tau)
+
+    return Impl
+
+
+InteractionTorqueEstimator = InteractionTorqueEstimator_[None]
