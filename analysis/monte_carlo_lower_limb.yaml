@@ -9,6 +9,7 @@ parameters:
   friction_knee_Nms: !Uniform {min: 0.0, max: 1.0}
   disturbance_amplitude_Nm: !Uniform {min: 0.0, max: 3.0}
   k_imp: !Uniform {min: 12.0, max: 22.0}
+  strength: !Uniform {min: 0.25, max: 0.75}
 fault_probability: 0.5
 fault_kinds: [sensor_noise, sensor_freeze, actuator_loss]
 fault_onset_s: !Uniform {min: 0.5, max: 6.0}

@@ -140,7 +140,7 @@ def main(argv=None):
         "upper limb (Section V)", upper_s,
         lambda period: build_upper_limb(s, **({"log_period_s": period} if period else {})),
         lambda: upper_limb_numpy(s), None, repeats)
-    L = LowerLimbScenario(cycles=cycles)
+    L = LowerLimbScenario(cycles=cycles, human_model="kinematic")   # what the NumPy loop models
     for kind in CONTROLLERS:
         results[f"lower_limb_{kind}"] = _compare(
             f"lower limb, {kind}", L.duration_s,

@@ -135,8 +135,9 @@ def main(argv=None):
         section5["safe_interaction_torque_Nm"] = SAFE_INTERACTION_TORQUE_NM
         for name in ("overrange", "estop"):
             m = section5[name]
-            print(f"  {name}: stops {[(e['cause'], e['joint'], round(e['time_s'], 3)) for e in m['safety_events']]}"
-                  f", max |interaction| {np.max(m['max_abs_interaction_torque_Nm']):.2f} N m")
+            stops = [(e["cause"], e["joint"], round(e["time_s"], 3)) for e in m["safety_events"]]
+            print(f"  {name}: stops {stops}, max |interaction| "
+                  f"{np.max(m['max_abs_interaction_torque_Nm']):.2f} N m")
     write_json(out / "metrics.json", {"scenario": dataclasses.asdict(s), **results,
                                       "section5": section5})
     (out / "comparison.md").write_text(comparison_table(results))

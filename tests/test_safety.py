@@ -46,8 +46,10 @@ def test_stops_within_one_period_and_logs(tau, state, estop, cause, joints):
     sim.AdvanceTo(0.0515)     # the first sample after the breach is at t = 0.051
     ctx = sup.GetMyContextFromRoot(root)
     safe = sup.GetOutputPort("safe_torque").Eval(ctx)
-    for j in joints:
-        assert safe[j] == pytest.approx(-30.0 * state[2 + j])   # braking, not the command
+    for j in range(2):   # every joint stops: the e-stop cuts power, other stops hold
+        q_hold = np.asarray(state)[j]
+        hold = 1000.0 * (q_hold - state[j]) - 30.0 * state[2 + j]
+        assert safe[j] == pytest.approx(0.0 if cause == "emergency stop" else hold)
     events = sup.events(root)
     assert [e["joint"] for e in events] == joints
     assert all(e["cause"] == cause and e["time_s"] == pytest.approx(0.051) for e in events)
@@ -55,7 +57,27 @@ def test_stops_within_one_period_and_logs(tau, state, estop, cause, joints):
     for src, value in zip(srcs, ([10.0, 10.0], [0.2, -0.5, 1.0, 2.0], [0.0])):
         src.get_mutable_source_value(src.GetMyContextFromRoot(root)).SetFromVector(value)
     sim.AdvanceTo(0.06)
-    assert sup.GetOutputPort("latched").Eval(ctx)[joints[0]] == 1.0
+    np.testing.assert_array_equal(sup.GetOutputPort("latched").Eval(ctx), [1.0, 1.0])
+
+
+@pytest.mark.parametrize("tau, state, estop", [
+    ([np.nan, 10.0], [0.2, -0.5, 1.0, 2.0], 0.0),
+    ([10.0, 10.0], [0.2, np.nan, 1.0, 2.0], 0.0),
+    ([10.0, 10.0], [0.2, -0.5, np.inf, 2.0], 0.0),
+    ([10.0, 10.0], [0.2, -0.5, 1.0, 2.0], np.nan),
+])
+def test_non_finite_signals_stop_and_never_reach_the_plant(tau, state, estop):
+    diagram, sup, srcs = rig(tau, state, estop)
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.0015)
+    ctx = sup.GetMyContextFromRoot(sim.get_context())
+    assert "non-finite signal" in {e["cause"] for e in sup.events(sim.get_context())}
+    assert np.all(np.isfinite(sup.GetOutputPort("safe_torque").Eval(ctx)))
+
+
+def test_limits_must_be_finite():
+    with pytest.raises(ValueError, match="lower_rad"):
+        SafetyParams(lower_rad=[np.nan, -1.0])
 
 
 def test_bad_parameters():
@@ -85,9 +107,10 @@ def test_consistency_rule_catches_a_frozen_angle_sensor_and_spares_a_healthy_one
                                                           onset_s=1.0))
     result = simulate(frozen.diagram, s.duration_s, context=initial_context(frozen, s))
     events = frozen.systems["safety"].events(result.context)
-    assert events and events[0]["joint"] == 1 and events[0]["cause"] == "sensor inconsistency"
+    knee = [e for e in events if e["joint"] == 1]
+    assert knee and knee[0]["cause"] == "sensor inconsistency"
     # A frozen reading of a still joint is consistent: mid-stance the knee barely moves, so the
     # rule trips once the knee flexes into swing (before its 2.5 s peak), not at the onset.
-    assert 1.0 < events[0]["time_s"] < 2.2
+    assert 1.0 < knee[0]["time_s"] < 2.2
     with pytest.raises(ValueError, match="consistency_window_s"):
         SafetyParams(consistency_window_s=-1.0)

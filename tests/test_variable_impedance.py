@@ -19,11 +19,11 @@ TAU_INT = 17.0 * (DESIRED[:2] - Q)
 
 
 def test_rbf_update_is_the_gradient_of_the_stated_cost():
-    net = RbfNetwork(LegControllerParams())
+    net = RbfNetwork(LegControllerParams(), 2)
     rng = np.random.default_rng(3)
     theta0 = net.initial() + 0.1 * rng.standard_normal(net.size)
     x = np.array([0.7, -1.3])
-    s, g = 0.8, np.array([-0.02, 0.05, -0.3])
+    s, g = 0.8, np.array([-0.02, 0.05])
     y0 = net.output(theta0, x)
 
     def cost(theta):
@@ -40,6 +40,7 @@ def test_torque_feedback_step_equation():
     x = law.initial_state()
     x[:2] = [0.1, -0.2]
     x[2:4] = [0.2, 0.1]
+    x[8] = 1.0                      # past the first sample
     tau, x1 = law.step(x, Q, V, DESIRED, TAU_INT)
     expected = (inverse_dynamics(MODEL, DESIRED[:2], DESIRED[2:4], DESIRED[4:])
                 + 1.5 * TAU_INT + 0.0 * x[:2] + 3.0 * (TAU_INT - x[2:4]) / 1e-3)
@@ -57,7 +58,7 @@ def test_impedance_step_equations_9_to_12():
     ref, ref_dot = x[4:6], x[6:8]
     ref_ddot = (-TAU_INT - 0.5 * ref_dot - 100.0 * ref) / 2.0
     qt, qt_dot, qt_ddot = DESIRED[:2] - ref, DESIRED[2:4] - ref_dot, DESIRED[4:] - ref_ddot
-    kp, kd = inner_gains(MODEL, 1.5)
+    kp, kd = inner_gains(MODEL, p.inner_bandwidth_hz)
     expected = inverse_dynamics(MODEL, qt, qt_dot, qt_ddot) + kp * (qt - Q) + kd * (qt_dot - V)
     np.testing.assert_allclose(tau, expected)
     np.testing.assert_allclose(x1[6:8], ref_dot + 1e-3 * ref_ddot)
@@ -83,10 +84,10 @@ def test_smooth_controllers_convert(kind):
     ad.get_input_port(2).FixValue(ctx, u[10:])
     x = ad.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
     grad = ExtractGradient(x[:2])
-    if kind == "torque_feedback":   # d tau / d tau_int = Kp + Kd / T
-        np.testing.assert_allclose(grad[:, 10:], (1.5 + 3.0 / 1e-3) * np.eye(2))
+    if kind == "torque_feedback":   # first sample: no derivative yet, d tau / d tau_int = Kp
+        np.testing.assert_allclose(grad[:, 10:], 1.5 * np.eye(2))
     else:                           # d tau / d theta = -Kp (inner loop) at theta_ref = 0
-        kp, _ = inner_gains(MODEL, 1.5)
+        kp, _ = inner_gains(MODEL, LegControllerParams().inner_bandwidth_hz)
         np.testing.assert_allclose(np.diag(grad[:, :2]), -kp)
 
 

@@ -219,6 +219,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         builder.Connect(measured, estimator.GetInputPort("joint_state"))
         builder.Connect(applied, estimator.GetInputPort("motor_torque"))
         measured_interaction = estimator.GetOutputPort("interaction_torque")
+        systems["interaction_sensor"] = estimator
     builder.Connect(measured_interaction, ctrl.GetInputPort("interaction_torque"))
 
     friction = builder.AddNamedSystem("joint_friction", MatrixGain(-np.diag(s.friction_Nms)))
@@ -281,6 +282,9 @@ def set_posture(built: Built, context, q, v=(0.0, 0.0)):
     k = plant.num_positions() // 2
     plant.SetPositions(pc, np.tile(np.asarray(q, float), k))
     plant.SetVelocities(pc, np.tile(np.asarray(v, float), k))
+    if "interaction_sensor" in built.systems:
+        sensor = built.systems["interaction_sensor"]
+        sensor.set_previous_velocity(sensor.GetMyMutableContextFromRoot(context), v)
 
 
 def initial_context(built: Built, s: LowerLimbScenario):

@@ -22,7 +22,8 @@ for such controllers.
 
 The output is computed from the inputs at the sample (direct feed-through of ``joint_state`` and
 ``motor_torque``) and the velocity of the previous sample (discrete state), so a controller
-sampling at the same instants reads the estimate without lag.
+sampling at the same instants reads the estimate without lag. The previous velocity starts at 0;
+a run starting in motion sets it with ``set_previous_velocity``.
 """
 
 from __future__ import annotations
@@ -75,7 +76,6 @@ def InteractionTorqueEstimator_(T):
             self._x = self.DeclareVectorInputPort("joint_state", 4)
             self._tau = self.DeclareVectorInputPort("motor_torque", 2)
             self._v_prev = self.DeclareDiscreteState(2)
-            self._started = self.DeclareDiscreteState(1)
             self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
             self.DeclareVectorOutputPort(
                 "interaction_torque", 2, self._calc, prerequisites_of_calc={
@@ -87,15 +87,16 @@ def InteractionTorqueEstimator_(T):
 
         def _update(self, context, discrete_state):
             discrete_state.set_value(self._v_prev, self._x.Eval(context)[2:])
-            discrete_state.set_value(self._started, [1.0])
+
+        def set_previous_velocity(self, context, v):
+            """Sets the velocity the first sample differences against (the initial one)."""
+            context.SetDiscreteState(self._v_prev, np.asarray(v, float))
 
         def _calc(self, context, output):
             x = self._x.Eval(context)
             q, v = x[:2], x[2:]
-            started = context.get_discrete_state(self._started).get_value()[0]
-            v_prev = context.get_discrete_state(self._v_prev).get_value()
-            # before the first sample there is no previous velocity: take v' = 0
-            vdot = (v - v_prev) / self.params.period_s * started
+            v_prev = context.get_discrete_state(self._v_prev).CopyToVector()
+            vdot = (v - v_prev) / self.params.period_s
             tau = self._tau.Eval(context)
             if self._noise is not None:
                 k = min(int(round(context.get_time() / self.params.period_s)),

@@ -92,7 +92,8 @@ LOWER_LIMB_PARAMETERS = {
     "friction_hip_Nms": "friction_Nms[0]",
     "friction_knee_Nms": "friction_Nms[1]",
     "disturbance_amplitude_Nm": "disturbance_amplitude_Nm",
-    "k_imp": "k_imp",
+    "k_imp": "straps.stiffness_Nm_per_rad",
+    "strength": "human.strength",
 }
 PARAMETERS = {"upper_limb": UPPER_LIMB_PARAMETERS, "lower_limb": LOWER_LIMB_PARAMETERS}
 FAULT_CHANNELS = {"upper_limb": {"semg": 4, "joint": 2}, "lower_limb": {"semg": 0, "joint": 2}}

@@ -165,14 +165,13 @@ def lower_limb_point(kind: str, scenario=None, posture=(0.0, 0.0)) -> LocalStabi
     At the hanging posture (default) gravity, friction and the model-based feed-forward all vanish,
     so the origin is an exact equilibrium. The safety supervisor (on/off) is left out.
     """
-    from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb
+    from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb, set_posture
 
     s = scenario if scenario is not None else LowerLimbScenario(cycles=1)
     s = dataclasses.replace(s, disturbance_amplitude_Nm=0.0)
     built = build_lower_limb(s, kind, desired_posture=list(posture), with_safety=False)
     ctx = built.diagram.CreateDefaultContext()
-    plant = built.systems["plant"]
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), list(posture))
+    set_posture(built, ctx, posture)
     return local_stability(built.diagram, ctx, s.controller.period_s)
 
 
