@@ -86,7 +86,7 @@ def comparison_table(results: dict) -> str:
 
 
 def _run(s, kind, out=None, record=False):
-    meshcat = make_meshcat(camera_xyz=(0.35, -2.0, -0.35), target_xyz=(0.15, 0.0, -0.4)) \
+    meshcat = make_meshcat(camera_xyz=(1.0, -1.3, -0.15), target_xyz=(0.15, 0.0, -0.4)) \
         if record else None
     built = build_lower_limb(s, kind, meshcat=meshcat)
     if record:

@@ -49,8 +49,12 @@ its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of 
    the networks' outputs: E = 1/2 (s + g . (y - y_now))^2, with the static sensitivities
    g = -lam Kp / (Kp + K_imp) [dK_max theta_ref/K, dB_max theta_ref'/K, tau_ref/Kp] of s to y_K,
    y_B and y_f (from the impedance's statics and the inner loop's stiffness against the straps).
-   Its gradient at y = y_now is s g dy/dparams (``rbf_gradients``); widths are floored at 0.05.
-   Output weights start at 0 (RBF-FVI starts as FVI).
+   Its gradient at y = y_now is s g dy/dparams (``rbf_gradients``). Documented saturation: the
+   parameters stay in a box (centres within twice the outermost initial centre, widths in
+   [0.05, 5], output weights within +-1, i.e. one range unit per node), so the descent stays
+   bounded when the loop it learns from is open: without it, a stopped exoskeleton's networks
+   kept learning at eta = 30 and diverged (measured: a limp leg, a range stop at 2.8 s, state
+   > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as FVI).
 
 Every controller records its impedance and PID gains and compensation torque at each sample
 (output ``gains``: K, B, M, Kp, Ki, Kd, f per joint), so a run reports how far they moved.
@@ -161,6 +165,14 @@ class RbfNetwork:
                                np.full(self.n_nodes, self.p.rbf_width),
                                np.zeros(self.n_nodes * self.n_out)])
 
+    def bounds(self):
+        """(low, high) of the packed parameters: centres within twice the outermost initial
+        centre, widths in [0.05, 5], output weights within +-1 (module docstring)."""
+        n, c = self.n_nodes, 2.0 * float(np.max(np.abs(self.p.rbf_centres)))
+        low = np.concatenate([np.full(n, -c), np.full(n, 0.05), np.full(n * self.n_out, -1.0)])
+        high = np.concatenate([np.full(n, c), np.full(n, 5.0), np.full(n * self.n_out, 1.0)])
+        return low, high
+
     def unpack(self, theta):
         n = self.n_nodes
         return theta[:n], theta[n:2 * n], theta[2 * n:].reshape(n, self.n_out)
@@ -212,6 +224,8 @@ class LegControlLaw:
                                     tuple(p.e_range), tuple(p.ec_range))
         self.net_k, self.net_b = RbfNetwork(p, 2), RbfNetwork(p, 1)
         self.n_net = self.net_k.size + self.net_b.size       # per joint
+        self.rbf_low, self.rbf_high = (np.concatenate(v) for v in zip(
+            self.net_k.bounds(), self.net_b.bounds()))
         self.n_rbf = 2 * self.n_net if p.kind == "rbf_fvi" else 0
         self.size = self.n_fixed + 2 * self.n_rbf
 
@@ -320,9 +334,7 @@ class LegControlLaw:
             grad = np.concatenate([rbf_gradients(nk, th_k, in_k, s[j], g[[0, 2]]),
                                    rbf_gradients(nb, th_b, in_b, s[j], g[[1]])])
             new[j] = now[j] - p.learning_rate * grad + p.momentum * (now[j] - before[j])  # (20-22)
-            for net, off in ((nk, 0), (nb, nk.size)):
-                widths = slice(off + net.n_nodes, off + 2 * net.n_nodes)
-                new[j, widths] = np.maximum(new[j, widths], 0.05)
+            new[j] = np.clip(new[j], self.rbf_low, self.rbf_high)
         x_next[lo:lo + self.n_rbf] = new.ravel()
         x_next[lo + self.n_rbf:] = now.ravel()
         dK = np.clip(dK + p.dK_max * out[:, 0], -p.dK_max, p.dK_max)
