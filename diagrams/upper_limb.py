@@ -3,7 +3,8 @@
     python diagrams/upper_limb.py --out DIR [--duration S] [--config FILE] [--no-html]
 
 Writes metrics.json, stiffness.png, tracking.png, errors.png, torques.png, z2_estimate.png,
-diagram.svg and (unless --no-html) recording.html into DIR.
+diagram.svg and (unless --no-html) recording.html into DIR; with the active human
+(``human_model: active``) also cuffs.png and muscles.png.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from exo_drake.experiments.upper_limb import (
     TORQUE_PER_AMP_NM,
     UpperLimbScenario,
     build_upper_limb,
+    initial_context,
     metrics,
 )
 
@@ -39,7 +41,8 @@ def main(argv=None):
     if meshcat is not None:
         start_recording(built.systems["visualizer"])
     print(f"upper limb (Section V): simulating {scenario.duration_s:.1f} s")
-    result = simulate(built.diagram, scenario.duration_s, progress=True)
+    result = simulate(built.diagram, scenario.duration_s, progress=True,
+                      context=initial_context(built, scenario))
     m = metrics(built, result, scenario)
     out = args.out
     write_json(out / "metrics.json", m)
@@ -48,10 +51,27 @@ def main(argv=None):
     q, qd = logs["state"].data()[:2].T, logs["desired"].data()[:2].T
     shade = tuple(scenario.human.tight_s)
     k = logs["stiffness"].data().T
+    truth = logs["true_stiffness"].data().T if "true_stiffness" in logs else None
     plot_panels(out / "stiffness.png", t, [
-        Panel(f"Estimated stiffness of joint {i + 1} ({j}), from sEMG", "N m/rad",
-              [("K_l", k[:, i])], shade=shade) for i, j in enumerate(JOINTS)],
-        "Transferred human joint stiffness (analogue of Figs. 7-8)")
+        Panel(f"Stiffness of joint {i + 1} ({j})", "N m/rad",
+              [("K_l from sEMG, eq (11) (reaches the reference model)", k[:, i])]
+              + ([("true: -d tau / d q of the simulated muscles", truth[:, i])]
+                 if truth is not None else []), shade=shade) for i, j in enumerate(JOINTS)],
+        "Human joint stiffness: estimated and true (analogue of Figs. 7-8)")
+    if truth is not None:
+        cuff = logs["cuff_torque"].data().T
+        plot_panels(out / "cuffs.png", t, [
+            Panel("Cuff interaction torque (on the exoskeleton's joints)", "N m",
+                  [(j, cuff[:, i]) for i, j in enumerate(JOINTS)], shade=shade)],
+            "Human-exoskeleton interaction through the cuffs")
+        names = scenario.human.muscles.names
+        u, a = logs["excitation"].data().T, logs["human_activation"].data().T
+        a_hat = logs["estimated_activation"].data().T
+        plot_panels(out / "muscles.png", t, [
+            Panel(f"{name}", "", [("excitation u", u[:, i]), ("true activation a", a[:, i]),
+                                  ("activation from sEMG", a_hat[:, i])], shade=shade)
+            for i, name in enumerate(names)],
+            "The human's muscle excitations and activations, and the robot's sEMG estimate")
     plot_panels(out / "tracking.png", t, [
         Panel(f"Joint {i + 1} ({j})", "rad", [("desired q_d", qd[:, i]), ("actual q", q[:, i])],
               styles=[{"linestyle": "--", "color": "k"}, {"color": "C0"}])

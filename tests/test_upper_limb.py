@@ -94,3 +94,82 @@ def test_recording_html_renders_the_arm(tmp_path):
     for name in ("metrics.json", "tracking.png", "errors.png", "torques.png", "stiffness.png",
                  "z2_estimate.png", "diagram.svg"):
         assert (out / name).stat().st_size > 0, name
+
+
+def test_active_human_arm_loop_runs_and_logs_truth_beside_estimate():
+    import dataclasses
+
+    from exo_drake.experiments.upper_limb import initial_context
+    from exo_drake.params import load_yaml
+    s = load_yaml(UpperLimbScenario, filename=ROOT / "diagrams/variants/upper_limb_active.yaml")
+    s = dataclasses.replace(s, duration_s=3.0)
+    built = build_upper_limb(s)
+    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+    m = metrics(built, result, s)
+    assert m["status"] == "ok" and m["bounded"]
+    assert np.all(np.asarray(m["rms_error_rad"]) < 0.1)
+    for key in ("rms_interaction_torque_Nm", "true_stiffness_mean_relaxed_Nm_per_rad",
+                "stiffness_estimate_correlation", "stiffness_estimate_rms_error_Nm_per_rad"):
+        assert len(m[key]) == 2
+    assert 0.0 < m["human_effort"] < 4.0
+    # the human's arm stays inside its elbow range: the offset keeps q_d in [0.5, 1.5] rad
+    q_h = built.loggers["human_state"].FindLog(result.context).data()[1]
+    assert q_h.min() > 0.0 and q_h.max() < 2.4
+
+
+def test_coupled_arm_plant_against_closed_form():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from exo_drake.robot.plants import (
+        add_coupled_plant,
+        human_arm_params,
+        mass_matrix,
+        upper_limb_exo_params,
+        upper_limb_params,
+    )
+    exo, arm = upper_limb_exo_params(), human_arm_params()
+    builder = DiagramBuilder()
+    plant, *_ = add_coupled_plant(builder, exo, arm)
+    diagram = builder.Build()
+    pc = plant.GetMyMutableContextFromRoot(diagram.CreateDefaultContext())
+    q = np.array([0.4, 1.1, 0.3, 0.9])
+    plant.SetPositions(pc, q)
+    M = plant.CalcMassMatrix(pc)
+    np.testing.assert_allclose(M[:2, :2], mass_matrix(exo, q[:2]), atol=1e-9)
+    np.testing.assert_allclose(M[2:, 2:], mass_matrix(arm, q[2:]), atol=1e-9)
+    # exoskeleton plus human, rigidly together, is the combined chain of eq (19)
+    same = np.array([0.4, 1.1])
+    plant.SetPositions(pc, np.tile(same, 2))
+    M = plant.CalcMassMatrix(pc)
+    np.testing.assert_allclose(M[:2, :2] + M[2:, 2:], mass_matrix(upper_limb_params(), same),
+                               atol=1e-9)
+
+
+def test_excitation_semg_is_the_modulated_carrier_and_applies_electrode_faults():
+    from exo_drake.faults import Fault
+    from exo_drake.human.semg import ExcitationSemg, semg_components
+    fs = 1024.0
+    src = ExcitationSemg(2, fs, 1.0, seed=3)
+    ctx = src.CreateDefaultContext()
+    src.get_input_port().FixValue(ctx, [0.5, 0.2])
+    carrier, additive = semg_components(int(np.ceil(fs)) + 2, 2, fs, 3)
+    ctx.SetTime(10 / fs)
+    state = src.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+    np.testing.assert_allclose(state, [0.5, 0.2] * carrier[10] + additive[10])
+    dropped = ExcitationSemg(2, fs, 1.0, seed=3, fault=Fault(kind="electrode_dropout",
+                                                             channel=1, onset_s=0.0))
+    ctx = dropped.CreateDefaultContext()
+    dropped.get_input_port().FixValue(ctx, [0.5, 1.0])
+    ctx.SetTime(10 / fs)
+    state = dropped.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+    assert abs(state[1]) < 0.05          # electrode noise only
+
+
+@pytest.mark.parametrize("kw, name", [({"human_model": "puppet"}, "human_model"),
+                                      ({"desired_offset_rad": [0.0]}, "desired_offset_rad"),
+                                      ({"desired_offset_rad": [0.0, float("nan")]},
+                                       "desired_offset_rad"),
+                                      ({"mass_scale": [3.0]}, "mass_scale")])
+def test_bad_scenario_values_name_the_field(kw, name):
+    with pytest.raises(ValueError, match=name):
+        UpperLimbScenario(**kw)

@@ -21,17 +21,50 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
     LogVectorOutput,
+    MatrixGain,
     Multiplexer,
     Sine,
+    TrajectorySource,
 )
+from pydrake.trajectories import PiecewisePolynomial
 
 from exo_drake.robot.actuators import Deadzone, DeadzoneParams
 from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
-from exo_drake.human.arm_chain import HumanArmParams, add_human_arm, synthetic_recording
+from exo_drake.human.arm_chain import (
+    HumanArmParams,
+    add_human_arm,
+    synthetic_mvc,
+    synthetic_recording,
+)
+from exo_drake.human.impedance import JointImpedance
+from exo_drake.human.muscle import HillMuscles
+from exo_drake.human.stiffness_transfer import fit_stiffness_trend
+from exo_drake.human.semg import (
+    ExcitationSemg,
+    MuscleActivation,
+    SemgProcessing,
+    cocontraction_profile,
+)
 from exo_drake.robot.observers import HighGainObserver, HighGainObserverParams
-from exo_drake.params import check_positive, check_range
-from exo_drake.robot.plants import TwoLinkParams, add_plant, upper_limb_params
+from exo_drake.human.motor_control import HumanParams, add_human_motor_control
+from exo_drake.human.muscle_control import (
+    ActivationDynamics,
+    ActivationDynamicsParams,
+    MuscleExcitation,
+    TrueJointStiffness,
+    joint_torque_matrix,
+)
+from exo_drake.params import check_choice, check_finite, check_positive, check_range, check_size
+from exo_drake.robot.plants import (
+    TwoLinkParams,
+    add_coupled_plant,
+    add_plant,
+    human_arm_params,
+    upper_limb_exo_params,
+    upper_limb_params,
+)
+from exo_drake.robot.straps import StrapParams, add_straps
 from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
 from exo_drake.simulation import Built
 
@@ -54,7 +87,19 @@ class UpperLimbScenario:
     inertia_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
     rotor_inertia_scale: float = 1.0
     use_deadzone: bool = True
+    human_model: str = "eq19"
+    """``eq19``: the human as added mass on the exoskeleton's links, its sEMG open loop (eq 19 as
+    printed); ``active``: a muscle-driven human arm cuffed to the exoskeleton (module docstring)."""
+    desired_offset_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    """Added to q_d = A sin(w t): the posture the task oscillates about (``active``: the elbow at
+    1 rad keeps 0.5 sin t inside the elbow's range [0, 2.4] rad)."""
     human: HumanArmParams = HumanArmParams()
+    motor: HumanParams = HumanParams(strength=1.0, peak_torque_Nm=[50.0, 50.0])
+    """The arm's motor control (intent, delay, feedback); a healthy subject by default."""
+    cuffs: StrapParams = StrapParams()
+    """Upper-arm and forearm cuffs as joint-space spring-dampers (``exo_drake.robot.straps``);
+    the papers give no cuff values for the arm: Zhang et al.'s K_imp = 17 N m/rad is used."""
+    activation_dynamics: ActivationDynamicsParams = ActivationDynamicsParams()
     deadzone: DeadzoneParams = DeadzoneParams(operating_range_Nm=(-10.0, 10.0))
     observer: HighGainObserverParams = HighGainObserverParams()
     reference: ReferenceModelParams = ReferenceModelParams()
@@ -68,9 +113,16 @@ class UpperLimbScenario:
         check_positive("mass_scale", self.mass_scale)
         check_positive("inertia_scale", self.inertia_scale)
         check_range("rotor_inertia_scale", self.rotor_inertia_scale, 0.0)
+        check_choice("human_model", self.human_model, {"eq19", "active"})
+        check_size("desired_offset_rad", self.desired_offset_rad, 2)
+        check_finite("desired_offset_rad", self.desired_offset_rad)
+        check_size("mass_scale", self.mass_scale, 2)
+        check_size("inertia_scale", self.inertia_scale, 2)
 
-    def plant_params(self) -> TwoLinkParams:
-        p = upper_limb_params().scaled(self.mass_scale, self.inertia_scale)
+    def plant_params(self, exo_only: bool = False) -> TwoLinkParams:
+        """The exoskeleton (with the human's mass unless ``exo_only``), scaled by the draw."""
+        p = (upper_limb_exo_params() if exo_only else upper_limb_params()).scaled(
+            self.mass_scale, self.inertia_scale)
         return dataclasses.replace(p, rotor_inertia=tuple(
             np.multiply(p.rotor_inertia, self.rotor_inertia_scale).tolist()))
 
@@ -87,10 +139,19 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     q_d at this posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
     """
     builder = DiagramBuilder()
-    plant, scene_graph = add_plant(builder, s.plant_params())
     n = 2
+    active = s.human_model == "active" and human_source != "constant"
+    extra_logs = {}
+    if active:
+        act = _add_active_human(builder, s, fault)
+        plant, scene_graph, exo_state = act["plant"], act["scene_graph"], act["exo_state"]
+        exo_actuation = act["exo_actuation"]
+        extra_logs = act["logs"]
+    else:
+        plant, scene_graph = add_plant(builder, s.plant_params())
+        exo_state, exo_actuation = plant.get_state_output_port(), plant.get_actuation_input_port()
     state_split = builder.AddNamedSystem("state_split", Demultiplexer([n, n]))
-    builder.Connect(plant.get_state_output_port(), state_split.get_input_port())
+    builder.Connect(exo_state, state_split.get_input_port())
     q_true = state_split.get_output_port(0)
     q_port = q_true
     systems = {"plant": plant, "scene_graph": scene_graph}
@@ -106,6 +167,12 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
             np.asarray(s.human.impedance.nu) * np.sqrt(k_l)))
         t = builder.AddNamedSystem("human_torque", ConstantVectorSource([0.0, 0.0]))
         human_ports = (k.get_output_port(), c.get_output_port(), t.get_output_port())
+    elif active:
+        systems.update(act["systems"])
+        builder.Connect(q_true, act["systems"]["muscles"].GetInputPort("joint_angle"))
+        imp = act["systems"]["joint_impedance"]
+        human_ports = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"),
+                       imp.GetOutputPort("joint_torque"))
     else:
         raw, _, mvc = synthetic_recording(s.human, s.duration_s)
         human = add_human_arm(builder, s.human, s.duration_s,
@@ -120,7 +187,16 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         desired = builder.AddNamedSystem("desired_trajectory", Sine(
             s.desired_amplitude_rad, s.desired_frequency_rad_s, 0.0, n))
         desired_state = builder.AddNamedSystem("desired_state", Multiplexer([n, n, n]))
-        for i in range(3):
+        position = desired.get_output_port(0)
+        if np.any(np.asarray(s.desired_offset_rad) != 0.0):
+            offset = builder.AddNamedSystem("desired_offset", ConstantVectorSource(
+                np.asarray(s.desired_offset_rad, float)))
+            shifted = builder.AddNamedSystem("desired_position", Adder(2, n))
+            builder.Connect(position, shifted.get_input_port(0))
+            builder.Connect(offset.get_output_port(), shifted.get_input_port(1))
+            position = shifted.get_output_port()
+        builder.Connect(position, desired_state.get_input_port(0))
+        for i in (1, 2):
             builder.Connect(desired.get_output_port(i), desired_state.get_input_port(i))
     else:
         desired_state = builder.AddNamedSystem("desired_state", ConstantVectorSource(
@@ -144,7 +220,9 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     disturbance = builder.AddNamedSystem("disturbance", Sine(
         [-s.disturbance_amplitude_Nm] * n, [s.disturbance_frequency_rad_s] * n,
         [0.0, np.pi / 2], True))
-    total = builder.AddNamedSystem("applied_plus_disturbance", Adder(2, n))
+    total = builder.AddNamedSystem("applied_plus_disturbance", Adder(3 if active else 2, n))
+    if active:
+        builder.Connect(act["cuff"], total.get_input_port(2))
     if s.use_deadzone:
         dz = builder.AddNamedSystem("deadzone", Deadzone(s.deadzone))
         builder.Connect(ctrl.GetOutputPort("torque_command"), dz.get_input_port())
@@ -158,7 +236,7 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         applied = actuator.get_output_port()
     builder.Connect(applied, total.get_input_port(0))
     builder.Connect(disturbance.get_output_port(0), total.get_input_port(1))
-    builder.Connect(total.get_output_port(), plant.get_actuation_input_port())
+    builder.Connect(total.get_output_port(), exo_actuation)
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
@@ -167,8 +245,9 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
 
     systems.update(observer=observer, reference_model=ref, controller=ctrl,
                    desired=desired_state)
-    loggers = {
-        "state": LogVectorOutput(plant.get_state_output_port(), builder, log_period_s),
+    loggers = {k: LogVectorOutput(port, builder, log_period_s) for k, port in extra_logs.items()}
+    loggers |= {
+        "state": LogVectorOutput(exo_state, builder, log_period_s),
         "desired": LogVectorOutput(desired_state.get_output_port(), builder, log_period_s),
         "velocity_estimate": LogVectorOutput(observer.get_output_port(), builder, log_period_s),
         "torque_command": LogVectorOutput(ctrl.GetOutputPort("torque_command"), builder,
@@ -186,6 +265,82 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     return Built(diagram, systems, loggers)
 
 
+def desired_trajectory(s: UpperLimbScenario) -> PiecewisePolynomial:
+    """q_d(t) = offset + A sin(w t) on [0, duration] as a spline (the human's intent)."""
+    t = np.linspace(0.0, s.duration_s, int(np.ceil(s.duration_s / 0.005)) + 1)
+    q = np.asarray(s.desired_offset_rad, float)[:, None] + s.desired_amplitude_rad * np.sin(
+        s.desired_frequency_rad_s * t)[None, :]
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(t, q)
+
+
+def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
+    """The muscle-driven human arm cuffed to the exoskeleton, and the robot's sEMG chain reading
+    the human's own excitations (module docstring). Returns ports, systems and logs."""
+    exo, arm = s.plant_params(exo_only=True), human_arm_params()
+    plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, arm)
+    exo_state, human_state = plant.get_state_output_port(exo_i), plant.get_state_output_port(
+        human_i)
+    cuff, reaction = add_straps(builder, exo_state, human_state, s.cuffs)
+    motor = add_human_motor_control(builder, arm, s.motor, desired_trajectory(s), human_state)
+    human_split = builder.AddNamedSystem("human_state_split", Demultiplexer([2, 2]))
+    builder.Connect(human_state, human_split.get_input_port())
+    q_h = human_split.get_output_port(0)
+    t = np.arange(0.0, s.duration_s + 0.01, 0.01)
+    profile = cocontraction_profile(t, s.human.tight_s, s.human.relaxed_level,
+                                    s.human.tight_level, n_channels=1)
+    co = builder.AddNamedSystem("cocontraction_command", TrajectorySource(
+        PiecewisePolynomial.FirstOrderHold(t, profile.T)))
+    muscles, shape = s.human.muscles, s.human.activation.shape_factor
+    excite = builder.AddNamedSystem("muscle_excitation", MuscleExcitation(muscles, shape))
+    builder.Connect(motor["torque"], excite.GetInputPort("torque_demand"))
+    builder.Connect(co.get_output_port(), excite.GetInputPort("cocontraction"))
+    builder.Connect(q_h, excite.GetInputPort("joint_angle"))
+    dyn = builder.AddNamedSystem("activation_dynamics", ActivationDynamics(
+        len(muscles.names), s.activation_dynamics))
+    builder.Connect(excite.get_output_port(), dyn.get_input_port())
+    true_act = builder.AddNamedSystem("human_activation", MuscleActivation(s.human.activation))
+    builder.Connect(dyn.get_output_port(), true_act.get_input_port())
+    human_muscles = builder.AddNamedSystem("human_muscles", HillMuscles(muscles))
+    builder.Connect(true_act.get_output_port(), human_muscles.GetInputPort("activation"))
+    builder.Connect(q_h, human_muscles.GetInputPort("joint_angle"))
+    to_joints = builder.AddNamedSystem("muscle_joint_torque", MatrixGain(
+        joint_torque_matrix(muscles)))
+    builder.Connect(human_muscles.GetOutputPort("muscle_force"), to_joints.get_input_port())
+    human_total = builder.AddNamedSystem("human_joint_torque", Adder(2, 2))
+    builder.Connect(to_joints.get_output_port(), human_total.get_input_port(0))
+    builder.Connect(reaction, human_total.get_input_port(1))
+    builder.Connect(human_total.get_output_port(), plant.get_actuation_input_port(human_i))
+    truth = builder.AddNamedSystem("true_joint_stiffness", TrueJointStiffness(muscles))
+    builder.Connect(true_act.get_output_port(), truth.GetInputPort("activation"))
+    builder.Connect(q_h, truth.GetInputPort("joint_angle"))
+    # the robot's side: sEMG of the human's excitations -> envelope -> eq (1) -> muscles
+    semg = builder.AddNamedSystem("semg_source", ExcitationSemg(
+        len(muscles.names), s.human.fs, s.duration_s, s.human.seed, s.human.synthetic, fault))
+    builder.Connect(excite.get_output_port(), semg.get_input_port())
+    processing = builder.AddSystem(SemgProcessing(s.human.fs, len(muscles.names),
+                                                  synthetic_mvc(s.human), s.human.filters))
+    builder.Connect(semg.get_output_port(), processing.get_input_port())
+    est_act = builder.AddNamedSystem("activation", MuscleActivation(s.human.activation))
+    builder.Connect(processing.get_output_port(), est_act.get_input_port())
+    est_muscles = builder.AddNamedSystem("muscles", HillMuscles(muscles))
+    builder.Connect(est_act.get_output_port(), est_muscles.GetInputPort("activation"))
+    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(muscles, s.human.impedance))
+    builder.Connect(est_muscles.GetOutputPort("muscle_torque"), imp.get_input_port())
+    return {
+        "plant": plant, "scene_graph": scene_graph, "exo_state": exo_state,
+        "exo_actuation": plant.get_actuation_input_port(exo_i), "cuff": cuff,
+        "systems": {"semg_source": semg, "semg_processing": processing, "activation": est_act,
+                    "muscles": est_muscles, "joint_impedance": imp, "human_intent":
+                    motor["intent"], "true_joint_stiffness": truth},
+        "logs": {"human_state": human_state, "cuff_torque": cuff,
+                 "true_stiffness": truth.get_output_port(), "excitation": excite.get_output_port(),
+                 "human_activation": true_act.get_output_port(),
+                 "estimated_activation": est_act.get_output_port(),
+                 "human_muscle_torque": to_joints.get_output_port(),
+                 "sti": imp.GetOutputPort("sti")},
+    }
+
+
 TORQUE_PER_AMP_NM = 3.69
 """Joint torque per motor ampere: EC45 flat torque constant 36.9 mN m/A (datasheet, 70 W, 24 V)
 through the assumed 100:1 gear of ``exo_drake.robot.plants.upper_limb_params``."""
@@ -194,6 +349,49 @@ through the assumed 100:1 gear of ``exo_drake.robot.plants.upper_limb_params``."
 def _mean(rows):
     """Column means, or None for an empty selection (a run shorter than the phase)."""
     return rows.mean(axis=0) if len(rows) else None
+
+
+def initial_context(built: Built, s: UpperLimbScenario):
+    """A context with the arm (and the human's, if any) at rest at q_d(0) = the offset, and the
+    high-gain observer at its steady state there (pi1 = q, pi2 = 0). With no offset this is the
+    default context (everything at zero)."""
+    ctx = built.diagram.CreateDefaultContext()
+    plant = built.systems["plant"]
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    k = plant.num_positions() // 2
+    q0 = np.asarray(s.desired_offset_rad, float)
+    plant.SetPositions(pc, np.tile(q0, k))
+    observer = built.systems["observer"].GetSubsystemByName("high_gain_observer_dynamics")
+    observer.GetMyMutableContextFromRoot(ctx).SetContinuousState(np.concatenate([q0, 0 * q0]))
+    return ctx
+
+
+def _human_metrics(logs, t, tight, settled) -> dict:
+    """Truth beside estimate for the active human (issue's metrics; SI units)."""
+    true_k = logs["true_stiffness"].data().T
+    est_k = logs["stiffness"].data().T
+    use = settled & np.all(np.isfinite(true_k), axis=1) & np.all(np.isfinite(est_k), axis=1)
+    corr = [float(np.corrcoef(true_k[use, j], est_k[use, j])[0, 1]) if use.sum() > 2 else None
+            for j in range(2)]
+    sti = logs["sti"].data().T
+    fits = {}
+    for j in range(2):
+        rows = tight & use
+        if rows.sum() > 2:
+            alpha, beta, r2 = fit_stiffness_trend(sti[rows, j], true_k[rows, j])
+            fits[f"joint_{j}"] = {"alpha_per_rad": alpha, "beta_Nm_per_rad": beta, "r2": r2}
+    return {
+        "rms_interaction_torque_Nm": np.sqrt(np.mean(logs["cuff_torque"].data() ** 2, axis=1)),
+        "human_effort": float(np.mean(np.sum(logs["human_activation"].data() ** 2, axis=0))),
+        "true_stiffness_mean_tight_Nm_per_rad": _mean(true_k[tight]),
+        "true_stiffness_mean_relaxed_Nm_per_rad": _mean(true_k[~tight & settled]),
+        "stiffness_estimate_correlation": corr,
+        "stiffness_estimate_rms_error_Nm_per_rad": np.sqrt(np.mean(
+            (est_k[use] - true_k[use]) ** 2, axis=0)),
+        "max_error_human_to_intent_rad": np.max(np.abs(
+            logs["human_state"].data()[:2] - logs["desired"].data()[:2]), axis=1),
+        "eq11_identified_from_truth": fits,
+    }
 
 
 def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
@@ -207,7 +405,8 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     tight = (t >= s.human.tight_s[0]) & (t <= s.human.tight_s[1])
     settled = t > 1.0
     finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(tau)))
-    return {
+    human = _human_metrics(logs, t, tight, settled) if "true_stiffness" in logs else {}
+    return human | {
         "status": result.status,
         "message": result.message,
         "duration_s": float(result.final_time_s),

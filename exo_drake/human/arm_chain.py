@@ -72,10 +72,16 @@ def synthetic_recording(params: HumanArmParams, duration_s: float):
     t = np.arange(n) / params.fs
     profile = cocontraction_profile(t, params.tight_s, params.relaxed_level, params.tight_level)
     raw = synthetic_semg(profile, params.fs, params.seed, params.synthetic)
+    return raw, profile, synthetic_mvc(params)
+
+
+def synthetic_mvc(params: HumanArmParams) -> np.ndarray:
+    """The MVC normaliser from a separate synthetic MVC trial (full activation, 4 s), with the
+    scenario's calibration error ``mvc_error`` applied."""
     mvc_trial = synthetic_semg(np.ones((int(4 * params.fs), 4)), params.fs, params.seed + 1,
                                params.synthetic)
     mvc = estimate_mvc(mvc_trial, params.fs, params.filters)
-    return raw, profile, mvc * (1.0 + np.asarray(params.mvc_error))
+    return mvc * (1.0 + np.asarray(params.mvc_error))
 
 
 def add_human_arm(builder: DiagramBuilder, params: HumanArmParams, duration_s: float,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.primitives import LinearSystem, TrajectorySource
 from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.trajectories import PiecewisePolynomial
@@ -237,8 +237,15 @@ def synthetic_semg(activation, fs: float, seed: int,
         raise ValueError(f"activation must have shape (n_samples, n_channels), got "
                          f"{activation.shape}")
     check_range("activation", activation, 0.0, 1.0)
+    carrier, additive = semg_components(*activation.shape, fs, seed, params)
+    return activation * carrier + additive
+
+
+def semg_components(n: int, m: int, fs: float, seed: int,
+                    params: SyntheticSemgParams = SyntheticSemgParams()):
+    """The two parts of synthetic raw sEMG, (n, m) each: the carrier peak_mv n_i(t) that the
+    activation modulates, and the additive hum plus electrode noise (``SyntheticSemgParams``)."""
     rng = np.random.default_rng(seed)
-    n, m = activation.shape
     high = min(params.band_hz[1], 0.9 * fs / 2.0)
     band = signal.butter(4, [params.band_hz[0], high], btype="bandpass", fs=fs, output="sos")
     noise = signal.sosfiltfilt(band, rng.standard_normal((n + 2048, m)), axis=0)[1024:-1024]
@@ -247,7 +254,50 @@ def synthetic_semg(activation, fs: float, seed: int,
     phase = rng.uniform(0.0, 2.0 * np.pi, size=(1, m))
     hum = params.hum_mv * np.sin(2.0 * np.pi * params.hum_hz * t + phase)
     electrode = params.electrode_noise_mv * rng.standard_normal((n, m))
-    return params.peak_mv * activation * noise + hum + electrode
+    return params.peak_mv * noise, hum + electrode
+
+
+class ExcitationSemg(LeafSystem):
+    """Raw sEMG made online from the human's own muscle excitations (closed loop).
+
+    raw_i(t_k) = u_i(t_k) carrier_i[k] + additive_i[k] (``semg_components``), sampled at ``fs``
+    and held; u is the input ``excitation`` (n, saturated to [0, 1]). ``fault`` (an electrode
+    fault of ``exo_drake.faults``) is applied to the stored components: dropout removes the
+    channel's carrier and hum from its onset (electrode noise remains), saturation clips the
+    channel's raw value. Output ``raw_semg`` (n, mV).
+    """
+
+    def __init__(self, n: int, fs: float, duration_s: float, seed: int,
+                 params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
+        super().__init__()
+        samples = int(np.ceil(duration_s * fs)) + 2
+        self._carrier, self._additive = semg_components(samples, n, fs, seed, params)
+        self._clip, self._clip_from = np.full(n, np.inf), 0.0
+        if fault is not None and fault.kind in ("electrode_dropout", "electrode_saturation"):
+            if fault.channel >= n:
+                raise ValueError(f"fault channel={fault.channel} but there are {n} channels")
+            k = min(int(round(fault.onset_s * fs)), samples)
+            if fault.kind == "electrode_dropout":
+                self._carrier[k:, fault.channel] = 0.0
+                rng = np.random.default_rng(fault.seed)
+                self._additive[k:, fault.channel] = params.electrode_noise_mv * \
+                    rng.standard_normal(samples - k)
+            else:
+                self._clip_from, self._clip[fault.channel] = fault.onset_s, fault.magnitude
+        self._fs = fs
+        self._u = self.DeclareVectorInputPort("excitation", n)
+        self._raw = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fs, 0.0, self._update)
+        self.DeclareStateOutputPort("raw_semg", self._raw)
+
+    def _update(self, context, discrete_state):
+        t = context.get_time()
+        k = min(int(round(t * self._fs)), self._carrier.shape[0] - 1)
+        u = np.clip(self._u.Eval(context), 0.0, 1.0)
+        raw = u * self._carrier[k] + self._additive[k]
+        if t >= self._clip_from:
+            raw = np.clip(raw, -self._clip, self._clip)
+        discrete_state.set_value(self._raw, raw)
 
 
 def semg_playback_source(raw, fs: float) -> TrajectorySource:

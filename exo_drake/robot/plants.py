@@ -93,23 +93,50 @@ def _combine(human: Segment, body_mass, length, exo_mass):
     return m, c, i
 
 
-def upper_limb_params() -> TwoLinkParams:
-    """Paper 1's arm: subject 55 kg, 170 cm (Section II-E); robot links assumed.
+UPPER_LIMB_BODY = (55.0, 0.186 * 1.70, 0.146 * 1.70)
+"""Li et al. Section II-E: 55 kg, 170 cm; Winter's length fractions (upper arm 0.186 H, forearm
+0.146 H)."""
+UPPER_LIMB_EXO_MASS = (1.0, 0.8)
 
-    Segment lengths from Winter's length fractions (upper arm 0.186 H, forearm 0.146 H); the
-    exoskeleton links are assumed aluminium rods of 1.0 kg and 0.8 kg (the paper gives no masses).
-    Motors: Maxon EC45 flat (Section III-A), rotor inertia 181 g cm^2 (datasheet, 70 W version)
-    through an assumed 100:1 gear, i.e. 0.181 kg m^2 reflected per joint. Section V's desired
-    inertia M_r = diag(0.47, 0.50) kg m^2 is of the same order as these joint inertias.
+
+def upper_limb_params() -> TwoLinkParams:
+    """Paper 1's arm with the exoskeleton cuffed to it, as one rigid chain per link.
+
+    Subject 55 kg, 170 cm (Section II-E); robot links assumed. Segment lengths from Winter's
+    length fractions (upper arm 0.186 H, forearm 0.146 H); the exoskeleton links are assumed
+    aluminium rods of 1.0 kg and 0.8 kg (the paper gives no masses). Motors: Maxon EC45 flat
+    (Section III-A), rotor inertia 181 g cm^2 (datasheet, 70 W version) through an assumed 100:1
+    gear, i.e. 0.181 kg m^2 reflected per joint. Section V's desired inertia M_r = diag(0.47,
+    0.50) kg m^2 is of the same order as these joint inertias. This is the plant of the loop with
+    the human as added mass (eq 19 as printed) and the model of the active-human loop.
     """
-    body_mass, height = 55.0, 1.70
-    l1, l2 = 0.186 * height, 0.146 * height
-    m1, c1, i1 = _combine(WINTER_UPPER_ARM, body_mass, l1, 1.0)
-    m2, c2, i2 = _combine(WINTER_FOREARM_HAND, body_mass, l2, 0.8)
+    body_mass, l1, l2 = UPPER_LIMB_BODY
+    m1, c1, i1 = _combine(WINTER_UPPER_ARM, body_mass, l1, UPPER_LIMB_EXO_MASS[0])
+    m2, c2, i2 = _combine(WINTER_FOREARM_HAND, body_mass, l2, UPPER_LIMB_EXO_MASS[1])
+    return dataclasses.replace(upper_limb_exo_params(), mass=(m1, m2), com=(c1, c2),
+                               inertia=(i1, i2))
+
+
+def upper_limb_exo_params() -> TwoLinkParams:
+    """The arm exoskeleton alone (the rods and motors of ``upper_limb_params``)."""
+    _, l1, l2 = UPPER_LIMB_BODY
+    m = UPPER_LIMB_EXO_MASS
     return TwoLinkParams(name="upper_limb_exo", joint_names=("shoulder", "elbow"),
-                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
+                         length=(l1, l2), mass=m, com=(l1 / 2, l2 / 2),
+                         inertia=(m[0] * l1 ** 2 / 12, m[1] * l2 ** 2 / 12),
                          rotor_inertia=(1.81e-5, 1.81e-5), gear_ratio=(100.0, 100.0),
                          joint_limits=((-1.5, 2.5), (0.0, 2.4)), effort_limit=(40.0, 40.0))
+
+
+def human_arm_params() -> TwoLinkParams:
+    """The subject's upper arm and forearm-and-hand alone (Winter at 55 kg, 170 cm)."""
+    body_mass, l1, l2 = UPPER_LIMB_BODY
+    m1, c1, i1 = segment_properties(WINTER_UPPER_ARM, body_mass, l1)
+    m2, c2, i2 = segment_properties(WINTER_FOREARM_HAND, body_mass, l2)
+    return TwoLinkParams(name="human_arm", joint_names=("human_shoulder", "human_elbow"),
+                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
+                         rotor_inertia=(0.0, 0.0), gear_ratio=(1.0, 1.0),
+                         joint_limits=((-1.5, 2.5), (0.0, 2.4)), effort_limit=(500.0, 500.0))
 
 
 LOWER_LIMB_BODY = (70.0, 0.38, 0.40)

@@ -1,0 +1,199 @@
+"""A muscle-driven human limb: excitations from a torque demand and a co-contraction command,
+activation dynamics, muscle torques on the joints, and the limb's true joint stiffness.
+
+The chain (Li et al. 2017's muscles, ``exo_drake.human.muscle``, acting on the human's own joints):
+
+    torque demand tau* (motor control) + co-contraction c  --MuscleExcitation-->  excitations u
+    u --ActivationDynamics--> neural activation u_n --eq (1)--> muscle activation a
+    a, q_h --HillMuscles--> F_i --(virtual work)--> tau_h,j = -sum_i F_i b1_i   (joint j of i)
+
+- ``MuscleExcitation``: per joint, the flexor f and extensor e get equal active torques
+  c x min(cap_f, cap_e) (co-contraction, no net torque), then the demand net of the passive
+  torque goes to the muscle on its side: a_f += max(d, 0) / cap_f, a_e += max(-d, 0) / cap_e;
+  cap_i(q) is muscle i's active torque at full activation (the Hill model at a = 1 minus a = 0).
+  The activations are clipped to [0, 1] (documented saturation) and mapped back through the
+  inverse of eq (1), u = ln(1 + a (e^A - 1)) / A. Because eq (5) makes the fibre's optimal length
+  depend on activation, cap_i is exact only at full activation; the feedback of the motor control
+  closes the small remainder.
+- ``ActivationDynamics``: first order with the activation time constant when u > u_n and the
+  deactivation one otherwise, discrete (exact step of the linear ODE over one period):
+  u_n <- u_n + (1 - exp(-T / tau)) (u - u_n). Time constants 15 ms and 50 ms: the defaults of
+  OpenSim's Thelen2003Muscle (Thelen 2003, J. Biomech. Eng. 125(1):70-77).
+- ``TrueJointStiffness``: the truth the sEMG estimate is compared with, K_j = -d tau_h,j / d q_j of
+  the muscle torques at the current activations (active and passive), by AutoDiff through
+  ``hill_muscle``.
+Passive joint structures other than the muscles' parallel elastic element (f_p of eq 4) are not
+modelled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from exo_drake.human.muscle import MuscleSetParams, hill_muscle
+from exo_drake.params import check_positive
+from exo_drake.scalar import clip, greater, quiet_for_objects, select
+
+
+@dataclasses.dataclass(frozen=True)
+class ActivationDynamicsParams:
+    """First-order activation dynamics (module docstring for the source)."""
+
+    activation_time_s: float = 0.015
+    deactivation_time_s: float = 0.050
+    period_s: float = 1e-3
+
+    def __post_init__(self):
+        check_positive("activation_time_s", self.activation_time_s)
+        check_positive("deactivation_time_s", self.deactivation_time_s)
+        check_positive("period_s", self.period_s)
+
+
+def joint_torque_matrix(muscles: MuscleSetParams) -> np.ndarray:
+    """(n_joints x n_muscles): tau_h = G F with G[j, i] = -b1_i for muscle i on joint j."""
+    g = np.zeros((muscles.n_joints, len(muscles.names)))
+    for i, j in enumerate(muscles.joint):
+        g[j, i] = -muscles.moment_arm_m[i]
+    return g
+
+
+@quiet_for_objects
+def muscle_joint_torque(activation, joint_angles, muscles: MuscleSetParams):
+    """tau_h per joint from the muscles at ``activation`` and ``joint_angles`` (any scalar)."""
+    return joint_torque_matrix(muscles) @ hill_muscle(activation, joint_angles, muscles)["force"]
+
+
+def inverse_activation(a, shape_factor: float):
+    """The excitation u whose eq (1) activation is a: u = ln(1 + a (e^A - 1)) / A."""
+    return np.log(1.0 + np.asarray(a) * (np.exp(shape_factor) - 1.0)) / shape_factor
+
+
+@quiet_for_objects
+def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
+                shape_factor: float, corrections: int = 2):
+    """The excitation of every muscle for a joint-torque demand (module docstring).
+
+    After the first split, ``corrections`` passes add the remaining torque error (the Hill model
+    evaluated at the activations found) to the muscle on the error's side, which removes most of
+    the drift that eq (5)'s activation-dependent optimal length causes.
+    """
+    n = len(muscles.names)
+    g = joint_torque_matrix(muscles)
+    joint = np.asarray(muscles.joint)
+    zero, one = np.zeros(n), np.ones(n)
+    f0 = hill_muscle(zero, joint_angles, muscles)["force"]
+    cap = np.abs(g.sum(axis=0)) * (hill_muscle(one, joint_angles, muscles)["force"] - f0)
+    flexor = np.asarray(muscles.moment_arm_m) < 0                 # pulls toward +q
+    partner = [[k for k in range(n) if joint[k] == joint[i] and k != i][0] for i in range(n)]
+    side = np.where(flexor, 1.0, -1.0)
+
+    def toward(error):
+        """Activation each muscle adds for a joint-torque error on its side."""
+        e = side * error[joint]
+        return select(greater(e, 0.0), e, 0.0 * e) / cap
+
+    d = np.asarray(demand) - g @ f0                               # demand net of passive
+    base = cocontraction * clip(cap[partner] / cap, 0.0, 1.0)     # c min(cap) / cap_i
+    a = clip(base + toward(d), 0.0, 1.0)
+    for _ in range(corrections):
+        error = np.asarray(demand) - muscle_joint_torque(a, joint_angles, muscles)
+        a = clip(a + toward(error), 0.0, 1.0)
+    return inverse_activation(a, shape_factor)
+
+
+@TemplateSystem.define("MuscleExcitation_")
+def MuscleExcitation_(T):
+    class Impl(LeafSystem_[T]):
+        """Excitations for a joint-torque demand with co-contraction (module docstring).
+
+        Inputs ``torque_demand`` (n_joints, N m), ``cocontraction`` (1, in [0, 1]),
+        ``joint_angle`` (n_joints, rad, the human's). Output ``excitation`` (n_muscles).
+        """
+
+        def _construct(self, muscles: MuscleSetParams | None = None, shape_factor: float = -1.5,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.muscles = muscles if muscles is not None else MuscleSetParams()
+            self.shape_factor = shape_factor
+            nj, n = self.muscles.n_joints, len(self.muscles.names)
+            self._tau = self.DeclareVectorInputPort("torque_demand", nj)
+            self._c = self.DeclareVectorInputPort("cocontraction", 1)
+            self._q = self.DeclareVectorInputPort("joint_angle", nj)
+            self.DeclareVectorOutputPort("excitation", n, self._calc, prerequisites_of_calc={
+                self._tau.ticket(), self._c.ticket(), self._q.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.muscles, other.shape_factor, converter=converter)
+
+        def _calc(self, context, output):
+            output.SetFromVector(excitations(self._tau.Eval(context), self._c.Eval(context)[0],
+                                             self._q.Eval(context), self.muscles,
+                                             self.shape_factor))
+
+    return Impl
+
+
+MuscleExcitation = MuscleExcitation_[None]
+
+
+@TemplateSystem.define("ActivationDynamics_")
+def ActivationDynamics_(T):
+    class Impl(LeafSystem_[T]):
+        """First-order activation dynamics, discrete (module docstring).
+
+        Input ``excitation`` (n); output ``neural_activation`` (n, the state).
+        """
+
+        def _construct(self, n: int = 4, params=ActivationDynamicsParams(), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.n, self.params = n, params
+            self._u = self.DeclareVectorInputPort("excitation", n)
+            self._a = self.DeclareDiscreteState(n)
+            self._rise = 1.0 - np.exp(-params.period_s / params.activation_time_s)
+            self._fall = 1.0 - np.exp(-params.period_s / params.deactivation_time_s)
+            self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
+            self.DeclareStateOutputPort("neural_activation", self._a)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.n, other.params, converter=converter)
+
+        def _update(self, context, discrete_state):
+            u = self._u.Eval(context)
+            a = context.get_discrete_state(self._a).CopyToVector()
+            rate = select(greater(u, a), self._rise + 0.0 * a, self._fall + 0.0 * a)
+            discrete_state.set_value(self._a, a + rate * (u - a))
+
+    return Impl
+
+
+ActivationDynamics = ActivationDynamics_[None]
+
+
+def true_joint_stiffness(activation, joint_angles, muscles: MuscleSetParams) -> np.ndarray:
+    """K_j = -d tau_h,j / d q_j at the given activations (float in, float out; AutoDiff)."""
+    q = InitializeAutoDiff(np.asarray(joint_angles, float)).reshape(-1)
+    tau = muscle_joint_torque(np.asarray(activation, float), q, muscles)
+    return -np.diag(ExtractGradient(np.asarray(tau, dtype=AutoDiffXd)))
+
+
+class TrueJointStiffness(LeafSystem):
+    """The human's true joint stiffness, logged beside the sEMG estimate (double only).
+
+    Inputs ``activation`` (n_muscles), ``joint_angle`` (n_joints). Output ``stiffness``
+    (n_joints, N m/rad). A measurement, not part of any loop.
+    """
+
+    def __init__(self, muscles: MuscleSetParams | None = None):
+        super().__init__()
+        self.muscles = muscles if muscles is not None else MuscleSetParams()
+        self._a = self.DeclareVectorInputPort("activation", len(self.muscles.names))
+        self._q = self.DeclareVectorInputPort("joint_angle", self.muscles.n_joints)
+        self.DeclareVectorOutputPort(
+            "stiffness", self.muscles.n_joints, lambda c, o: o.SetFromVector(
+                true_joint_stiffness(self._a.Eval(c), self._q.Eval(c), self.muscles)),
+            prerequisites_of_calc={self._a.ticket(), self._q.ticket()})
