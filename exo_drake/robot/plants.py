@@ -201,6 +201,8 @@ def two_link_urdf(p: TwoLinkParams, style: str = "combined") -> str:
     radius = (0.045, 0.038) if p.name.startswith("upper") else (0.07, 0.05)
     skin = "0.93 0.75 0.62 0.85" if style != "ghost" else "0.35 0.75 1.0 0.25"
     exo, human = style in ("combined", "exo"), style in ("combined", "human", "ghost")
+    # beside a separate human limb the rods sit on the camera's side (-y) so both show
+    side = 1.0 if style == "combined" else -1.0
     for k in range(2):
         L, link = p.length[k], f"link{k + 1}"
         links.append(f"""
@@ -214,12 +216,12 @@ def two_link_urdf(p: TwoLinkParams, style: str = "combined") -> str:
         if exo:
             links[-1] += f"""
     <visual name="{link}_exo">
-      <origin xyz="0 0.07 {-L / 2:.12g}"/>
+      <origin xyz="0 {0.07 * side:.12g} {-L / 2:.12g}"/>
       <geometry><box size="0.03 0.015 {L:.12g}"/></geometry>
       <material name="exo_grey"><color rgba="0.55 0.58 0.62 1"/></material>
     </visual>
     <visual name="{link}_motor">
-      <origin xyz="0 0.09 0" rpy="1.5708 0 0"/>
+      <origin xyz="0 {0.09 * side:.12g} 0" rpy="1.5708 0 0"/>
       <geometry><cylinder radius="0.035" length="0.04"/></geometry>
       <material name="motor_blue"><color rgba="0.15 0.3 0.7 1"/></material>
     </visual>"""
