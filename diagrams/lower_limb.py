@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from exo_drake.cli_support import experiment_parser, load_scenario, run_main
+from exo_drake.cli_support import experiment_parser, load_scenario, run_main, prepare_out
 from exo_drake.control.variable_impedance import CONTROLLERS, GAIN_NAMES
 from exo_drake.experiments.lower_limb import (
     SAFE_INTERACTION_TORQUE_NM,
@@ -102,6 +102,7 @@ def main(argv=None):
     parser = experiment_parser(__doc__, "diagrams/lower_limb.yaml")
     parser.add_argument("--cycles", type=int, help="gait cycles (default: the scenario's)")
     args = parser.parse_args(argv)
+    prepare_out(args.out)
     s = load_scenario(LowerLimbScenario, args.config)
     if args.cycles is not None:
         if args.cycles < 1:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.cli_support import load_scenario, run_main
+from exo_drake.cli_support import load_scenario, run_main, prepare_out
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.human.arm_chain import HumanArmParams
 from exo_drake.experiments.muscle_chain import build_muscle_chain
@@ -29,6 +29,7 @@ def main(argv=None):
     parser.add_argument("--duration", type=float, default=18.0)
     parser.add_argument("--config", type=Path, help="YAML file of HumanArmParams fields")
     args = parser.parse_args(argv)
+    prepare_out(args.out)
     if args.duration <= 0:
         raise ValueError(f"--duration={args.duration} must be positive")
     params = load_scenario(HumanArmParams, args.config)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from exo_drake.cli_support import experiment_parser, load_scenario, run_main
+from exo_drake.cli_support import experiment_parser, load_scenario, run_main, prepare_out
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
@@ -31,6 +31,7 @@ def main(argv=None):
     parser = experiment_parser(__doc__, "diagrams/upper_limb.yaml")
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     args = parser.parse_args(argv)
+    prepare_out(args.out)
     scenario = load_scenario(UpperLimbScenario, args.config)
     if args.duration is not None:
         if args.duration <= 0:

@@ -32,3 +32,18 @@ def load_scenario(cls, path):
     from exo_drake.params import load_yaml
 
     return load_yaml(cls, filename=path) if path else cls()
+
+
+def prepare_out(path):
+    """Creates the output folder and checks it is writable, before any simulation runs."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise OSError(f"--out={str(path)!r} is not a writable folder ({err.strerror})") from None
+    return path

@@ -82,6 +82,11 @@ def _mutable_mirror(cls):
         if dataclasses.is_dataclass(ftype):
             default = dataclasses.field(default_factory=_mirror_default(ftype))
             ftype = _mutable_mirror(ftype)
+        elif typing.get_origin(ftype) is tuple:
+            # yaml_load_typed reads no tuples: a homogeneous tuple is read as a list, converted
+            # back (and its length checked) by ``_from_mirror``
+            ftype = list[typing.get_args(ftype)[0]]
+            default = dataclasses.field(default_factory=lambda v=f.default: list(v))
         elif f.default is not dataclasses.MISSING:
             default = dataclasses.field(default=f.default)
         else:
@@ -101,7 +106,8 @@ def _to_mirror(obj):
     kwargs = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        kwargs[f.name] = _to_mirror(v) if dataclasses.is_dataclass(v) else v
+        kwargs[f.name] = (_to_mirror(v) if dataclasses.is_dataclass(v)
+                          else list(v) if isinstance(v, tuple) else v)
     return mirror(**kwargs)
 
 
@@ -110,8 +116,49 @@ def _from_mirror(cls, mirror):
     kwargs = {}
     for f in dataclasses.fields(cls):
         v = getattr(mirror, f.name)
-        kwargs[f.name] = _from_mirror(hints[f.name], v) if dataclasses.is_dataclass(v) else v
+        hint = hints[f.name]
+        if dataclasses.is_dataclass(v):
+            v = _from_mirror(hint, v)
+        elif typing.get_origin(hint) is tuple:
+            n = len([a for a in typing.get_args(hint) if a is not Ellipsis])
+            if Ellipsis not in typing.get_args(hint) and len(v) != n:
+                raise ValueError(f"{f.name}={v!r} must have {n} entries, got {len(v)}")
+            v = tuple(v)
+        kwargs[f.name] = v
     return cls(**kwargs)
+
+
+def check_duplicate_keys(text: str, source: str = "<string>") -> None:
+    """Raises ``ValueError`` naming the first key that a YAML mapping repeats (YAML parsers keep
+    the last one silently). Tags such as Drake's ``!Uniform`` are accepted as plain nodes."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    def mapping(loader, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            if key in seen:
+                line = key_node.start_mark.line + 1
+                raise ValueError(f"{source}: duplicate key {key!r} (line {line})")
+            seen.add(key)
+        return loader.construct_mapping(node, deep=deep)
+
+    def any_tag(loader, suffix, node):
+        if isinstance(node, yaml.MappingNode):
+            return mapping(loader, node)
+        if isinstance(node, yaml.SequenceNode):
+            return loader.construct_sequence(node)
+        return loader.construct_scalar(node)
+
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    Loader.add_multi_constructor("!", any_tag)
+    try:
+        yaml.load(text, Loader=Loader)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{source}: not valid YAML: {str(err).splitlines()[0]}") from None
 
 
 def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = None,
@@ -124,10 +171,11 @@ def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = Non
     if (filename is None) == (data is None):
         raise ValueError("load_yaml needs exactly one of filename= or data=")
     base = _to_mirror(defaults if defaults is not None else cls())
+    src = filename if filename is not None else "<string>"
+    check_duplicate_keys(Path(filename).read_text() if filename is not None else data, str(src))
     try:
         mirror = yaml_load_typed(schema=_mutable_mirror(cls), filename=str(filename) if filename
                                  else None, data=data, child_name=child_name, defaults=base)
     except RuntimeError as err:
-        src = filename if filename is not None else "<string>"
         raise ValueError(f"{src}: {err}") from None
     return _from_mirror(cls, mirror)

@@ -123,17 +123,35 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     return RunResult(ctx.get_time(), status, message, wall, ctx)
 
 
+def strict_json_value(data, where: str = "", warnings: list | None = None):
+    """``data`` with NumPy converted and every NaN or infinity replaced by None (JSON null);
+    each replacement is named (by its key path) in ``warnings``."""
+    if isinstance(data, np.ndarray):
+        data = data.tolist()
+    elif isinstance(data, np.generic):
+        data = data.item()
+    if isinstance(data, dict):
+        return {k: strict_json_value(v, f"{where}.{k}" if where else str(k), warnings)
+                for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [strict_json_value(v, f"{where}[{i}]", warnings) for i, v in enumerate(data)]
+    if isinstance(data, float) and not math.isfinite(data):
+        if warnings is not None:
+            warnings.append(f"{where} was {data} (not computed or not finite): written as null")
+        return None
+    return data
+
+
 def write_json(path: str | Path, data) -> Path:
-    """Writes ``data`` as indented JSON (NumPy arrays and scalars become lists and numbers)."""
-    def default(o):
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, np.generic):
-            return o.item()
-        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    """Writes ``data`` as indented, strict JSON (NumPy arrays and scalars become lists and
+    numbers; NaN and infinities become null and are listed under ``warnings``)."""
+    warnings: list = []
+    clean = strict_json_value(data, warnings=warnings)
+    if warnings and isinstance(clean, dict):
+        clean["warnings"] = list(clean.get("warnings") or []) + warnings
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=default) + "\n")
+    path.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n")
     return path
 
 

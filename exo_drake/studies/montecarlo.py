@@ -33,6 +33,7 @@ from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscr
 
 from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
 from exo_drake.params import check_choice, check_range, load_yaml
+from exo_drake.simulation import strict_json_value
 
 Distribution = typing.Union[Deterministic, Gaussian, Uniform, UniformDiscrete]
 SCENARIOS = ("upper_limb", "lower_limb")
@@ -293,7 +294,8 @@ def _insert(con: sqlite3.Connection, row: dict):
     con.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", (
         row["run_index"], row["seed"], row["fault"].get("kind", "none"),
         json.dumps(row["params"], sort_keys=True), json.dumps(row["fault"], sort_keys=True),
-        json.dumps(row["metrics"]) if row["metrics"] is not None else None, row["status"],
+        json.dumps(strict_json_value(row["metrics"]), allow_nan=False)
+        if row["metrics"] is not None else None, row["status"],
         row["error"], row["wall_time_s"]))
     con.commit()
 
