@@ -237,3 +237,13 @@ def test_scenario_round_trips_through_yaml():
     v = load_yaml(LowerLimbScenario, filename=ROOT / "diagrams/variants/lower_limb_overrange.yaml")
     assert v.human.intent_scale == [1.6, 1.0] and dataclasses.replace(
         v, human=s.human) == s
+
+
+def test_tuning_scores_the_grid_on_the_nominal_case_not_the_evaluation_case():
+    from exo_drake.experiments.lower_limb_tuning import GRIDS, nominal_case, tune
+    s = LowerLimbScenario()
+    n = nominal_case(s)
+    assert n.speed != s.speed and n.human.strength == 1.0 and n.model_mass_scale == [1.0, 1.0]
+    result = tune(s, kinds=("impedance",), progress=lambda *_: None)["impedance"]
+    assert set(result["scores"]) == set(GRIDS["impedance"][1])
+    assert result["scores"][result["value"]] == min(result["scores"].values())

@@ -97,6 +97,33 @@ UPPER_LIMB_BODY = (55.0, 0.186 * 1.70, 0.146 * 1.70)
 """Li et al. Section II-E: 55 kg, 170 cm; Winter's length fractions (upper arm 0.186 H, forearm
 0.146 H)."""
 UPPER_LIMB_EXO_MASS = (1.0, 0.8)
+UPPER_LIMB_SEGMENTS = (WINTER_UPPER_ARM, WINTER_FOREARM_HAND)
+UPPER_LIMB_RANGE = ((-1.5, 2.5), (0.0, 2.4))
+
+
+def _rods(name, joint_names, lengths, masses, **motors) -> TwoLinkParams:
+    """An exoskeleton of uniform rods (centre of mass mid-link, I = m L^2 / 12) and motors."""
+    return TwoLinkParams(name=name, joint_names=joint_names, length=tuple(lengths),
+                         mass=tuple(masses), com=tuple(L / 2 for L in lengths),
+                         inertia=tuple(m * L ** 2 / 12 for m, L in zip(masses, lengths)),
+                         **motors)
+
+
+def _with_human(exo: TwoLinkParams, segments, body_mass: float) -> TwoLinkParams:
+    """``exo`` with the human segments rigidly strapped to its links (one body per link)."""
+    m, c, i = zip(*(_combine(seg, body_mass, L, m_exo)
+                    for seg, L, m_exo in zip(segments, exo.length, exo.mass)))
+    return dataclasses.replace(exo, mass=m, com=c, inertia=i)
+
+
+def _human(name, joint_names, segments, body, limits) -> TwoLinkParams:
+    """A human limb alone: no rotor (reflected inertia 0), wide placeholder effort limits (the
+    motor control saturates), the exoskeleton's range as joint limits (not enforced)."""
+    body_mass, lengths = body[0], body[1:]
+    m, c, i = zip(*(segment_properties(seg, body_mass, L) for seg, L in zip(segments, lengths)))
+    return TwoLinkParams(name=name, joint_names=joint_names, length=tuple(lengths), mass=m,
+                         com=c, inertia=i, rotor_inertia=(0.0, 0.0), gear_ratio=(1.0, 1.0),
+                         joint_limits=limits, effort_limit=(500.0, 500.0))
 
 
 def upper_limb_params() -> TwoLinkParams:
@@ -110,38 +137,28 @@ def upper_limb_params() -> TwoLinkParams:
     0.50) kg m^2 is of the same order as these joint inertias. This is the plant of the loop with
     the human as added mass (eq 19 as printed) and the model of the active-human loop.
     """
-    body_mass, l1, l2 = UPPER_LIMB_BODY
-    m1, c1, i1 = _combine(WINTER_UPPER_ARM, body_mass, l1, UPPER_LIMB_EXO_MASS[0])
-    m2, c2, i2 = _combine(WINTER_FOREARM_HAND, body_mass, l2, UPPER_LIMB_EXO_MASS[1])
-    return dataclasses.replace(upper_limb_exo_params(), mass=(m1, m2), com=(c1, c2),
-                               inertia=(i1, i2))
+    return _with_human(upper_limb_exo_params(), UPPER_LIMB_SEGMENTS, UPPER_LIMB_BODY[0])
 
 
 def upper_limb_exo_params() -> TwoLinkParams:
     """The arm exoskeleton alone (the rods and motors of ``upper_limb_params``)."""
-    _, l1, l2 = UPPER_LIMB_BODY
-    m = UPPER_LIMB_EXO_MASS
-    return TwoLinkParams(name="upper_limb_exo", joint_names=("shoulder", "elbow"),
-                         length=(l1, l2), mass=m, com=(l1 / 2, l2 / 2),
-                         inertia=(m[0] * l1 ** 2 / 12, m[1] * l2 ** 2 / 12),
-                         rotor_inertia=(1.81e-5, 1.81e-5), gear_ratio=(100.0, 100.0),
-                         joint_limits=((-1.5, 2.5), (0.0, 2.4)), effort_limit=(40.0, 40.0))
+    return _rods("upper_limb_exo", ("shoulder", "elbow"), UPPER_LIMB_BODY[1:],
+                 UPPER_LIMB_EXO_MASS, rotor_inertia=(1.81e-5, 1.81e-5),
+                 gear_ratio=(100.0, 100.0), joint_limits=UPPER_LIMB_RANGE,
+                 effort_limit=(40.0, 40.0))
 
 
 def human_arm_params() -> TwoLinkParams:
     """The subject's upper arm and forearm-and-hand alone (Winter at 55 kg, 170 cm)."""
-    body_mass, l1, l2 = UPPER_LIMB_BODY
-    m1, c1, i1 = segment_properties(WINTER_UPPER_ARM, body_mass, l1)
-    m2, c2, i2 = segment_properties(WINTER_FOREARM_HAND, body_mass, l2)
-    return TwoLinkParams(name="human_arm", joint_names=("human_shoulder", "human_elbow"),
-                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
-                         rotor_inertia=(0.0, 0.0), gear_ratio=(1.0, 1.0),
-                         joint_limits=((-1.5, 2.5), (0.0, 2.4)), effort_limit=(500.0, 500.0))
+    return _human("human_arm", ("human_shoulder", "human_elbow"), UPPER_LIMB_SEGMENTS,
+                  UPPER_LIMB_BODY, UPPER_LIMB_RANGE)
 
 
 LOWER_LIMB_BODY = (70.0, 0.38, 0.40)
 """Zhang et al. Section 4.1: 70 kg subject, thigh 0.38 m, calf 0.40 m."""
 LOWER_LIMB_EXO_MASS = (2.0, 1.5)
+LOWER_LIMB_SEGMENTS = (WINTER_THIGH, WINTER_LEG_FOOT)
+LOWER_LIMB_RANGE = ((-0.8, 1.2), (-1.6, 0.1))
 
 
 def lower_limb_params() -> TwoLinkParams:
@@ -155,37 +172,20 @@ def lower_limb_params() -> TwoLinkParams:
     The URDF limits are wide mechanical stops; the hardware's range of motion (Section 5.1) is
     enforced by ``exo_drake.robot.safety``.
     """
-    body_mass, l1, l2 = LOWER_LIMB_BODY
-    m1, c1, i1 = _combine(WINTER_THIGH, body_mass, l1, LOWER_LIMB_EXO_MASS[0])
-    m2, c2, i2 = _combine(WINTER_LEG_FOOT, body_mass, l2, LOWER_LIMB_EXO_MASS[1])
-    return dataclasses.replace(lower_limb_exo_params(), mass=(m1, m2), com=(c1, c2),
-                               inertia=(i1, i2))
+    return _with_human(lower_limb_exo_params(), LOWER_LIMB_SEGMENTS, LOWER_LIMB_BODY[0])
 
 
 def lower_limb_exo_params() -> TwoLinkParams:
     """The exoskeleton alone (the rods and motors of ``lower_limb_params``, without the leg)."""
-    _, l1, l2 = LOWER_LIMB_BODY
-    m = LOWER_LIMB_EXO_MASS
-    return TwoLinkParams(name="lower_limb_exo", joint_names=("hip", "knee"),
-                         length=(l1, l2), mass=m, com=(l1 / 2, l2 / 2),
-                         inertia=(m[0] * l1 ** 2 / 12, m[1] * l2 ** 2 / 12),
-                         rotor_inertia=(1e-4, 1e-4), gear_ratio=(50.0, 50.0),
-                         joint_limits=((-0.8, 1.2), (-1.6, 0.1)), effort_limit=(200.0, 200.0))
+    return _rods("lower_limb_exo", ("hip", "knee"), LOWER_LIMB_BODY[1:], LOWER_LIMB_EXO_MASS,
+                 rotor_inertia=(1e-4, 1e-4), gear_ratio=(50.0, 50.0),
+                 joint_limits=LOWER_LIMB_RANGE, effort_limit=(200.0, 200.0))
 
 
 def human_leg_params() -> TwoLinkParams:
-    """The subject's thigh and leg-and-foot alone (Winter at 70 kg, Section 4.1's lengths).
-
-    Human joints have no rotor (reflected inertia 0); the joint limits are wide (the safety rules
-    act on the exoskeleton); effort limits are placeholders (the motor control saturates).
-    """
-    body_mass, l1, l2 = LOWER_LIMB_BODY
-    m1, c1, i1 = segment_properties(WINTER_THIGH, body_mass, l1)
-    m2, c2, i2 = segment_properties(WINTER_LEG_FOOT, body_mass, l2)
-    return TwoLinkParams(name="human_leg", joint_names=("human_hip", "human_knee"),
-                         length=(l1, l2), mass=(m1, m2), com=(c1, c2), inertia=(i1, i2),
-                         rotor_inertia=(0.0, 0.0), gear_ratio=(1.0, 1.0),
-                         joint_limits=((-0.8, 1.2), (-1.6, 0.1)), effort_limit=(500.0, 500.0))
+    """The subject's thigh and leg-and-foot alone (Winter at 70 kg, Section 4.1's lengths)."""
+    return _human("human_leg", ("human_hip", "human_knee"), LOWER_LIMB_SEGMENTS,
+                  LOWER_LIMB_BODY, LOWER_LIMB_RANGE)
 
 
 URDF_STYLES = ("combined", "exo", "human", "ghost")
