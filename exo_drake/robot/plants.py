@@ -2,9 +2,12 @@
 
 Both are two revolute joints about -y (x forward, z up), angles measured from the downward
 vertical, positive = flexion (the link swings forward, toward +x); joint 2 is relative to link 1.
-Each link carries the human segment and the exoskeleton link strapped to it (one rigid body: the
-straps are stiff compared with the dynamics of interest); the motors' rotor inertia, reflected
-through the gear (rotor_inertia x gear_ratio^2), adds to each joint's inertia.
+Two ways to put the human in: ``add_coupled_plant`` makes the exoskeleton and the human limb two
+chains of one plant, joined only by straps or cuffs (``exo_drake.robot.straps``), the human
+moving by its own torques; ``add_plant`` with ``upper_limb_params``/``lower_limb_params`` makes
+each link the human segment and the exoskeleton link as one rigid body (the human as added mass;
+also the controllers' model of the coupled system). The motors' rotor inertia, reflected through
+the gear (rotor_inertia x gear_ratio^2), adds to each exoskeleton joint's inertia.
 
 Closed form (the check of Drake's plant in the tests), with m_i, c_i (joint to centre of mass),
 I_i (about the centre of mass), l1 (link 1 length), J_i (reflected rotor inertia), g = 9.81:
