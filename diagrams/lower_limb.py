@@ -155,16 +155,15 @@ def _figures(out, s, logs, section5):
     sign = np.array([1.0, -1.0])   # knee flexion = -theta2
     human = "human_state" if "human_state" in logs["rbf_fvi"] else "desired"
     for j, joint in enumerate(("hip", "knee")):
-        series = [("desired gait", sign[j] * np.rad2deg(logs["rbf_fvi"]["desired"].data()[j]))]
-        series += [(f"human ({LABELS[k]})", sign[j] * np.rad2deg(logs[k][human].data()[j]))
-                   for k in CONTROLLERS]
-        series += [(f"exo ({LABELS[k]})", sign[j] * np.rad2deg(logs[k]["state"].data()[j]))
-                   for k in CONTROLLERS]
-        plot_panels(out / f"tracking_{joint}.png", t, [Panel(
-            f"{joint} flexion", "deg", series,
-            styles=[{"color": "k", "linestyle": "--", "linewidth": 2}]
-            + [{"linestyle": ":", "color": f"C{i}"} for i in range(4)]
-            + [{"color": f"C{i}"} for i in range(4)])],
+        gait = ("desired gait", sign[j] * np.rad2deg(logs["rbf_fvi"]["desired"].data()[j]))
+        dashed = {"color": "k", "linestyle": "--", "linewidth": 2}
+        plot_panels(out / f"tracking_{joint}.png", t, [
+            Panel(f"{joint} flexion of the human leg", "deg", [gait] + [
+                (LABELS[k], sign[j] * np.rad2deg(logs[k][human].data()[j])) for k in CONTROLLERS],
+                styles=[dashed]),
+            Panel(f"{joint} flexion of the exoskeleton", "deg", [gait] + [
+                (LABELS[k], sign[j] * np.rad2deg(logs[k]["state"].data()[j]))
+                for k in CONTROLLERS], styles=[dashed])],
             f"{joint.capitalize()}: human and exoskeleton (analogue of Fig. {8 if j == 0 else 10})")
     plot_panels(out / "errors.png", t, [
         Panel(f"{joint} error (exoskeleton - human)", "deg", [

@@ -50,7 +50,7 @@ def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
         ax.set_ylabel(panel.ylabel)
         ax.grid(True, alpha=0.3)
         if len(panel.series) + len(panel.hlines) > 1 or panel.shade is not None:
-            ax.legend(fontsize=8, loc="upper right", ncol=min(4, len(panel.series) + 1))
+            ax.legend(fontsize=8, loc="best", ncol=min(4, len(panel.series) + 1))
     axes[-1, 0].set_xlabel(xlabel)
     if suptitle:
         fig.suptitle(suptitle, fontsize=11)
