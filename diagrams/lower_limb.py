@@ -192,9 +192,9 @@ def _figures(out, s, logs, section5):
     if section5:
         panels = []
         for j, joint in enumerate(("hip", "knee")):
-            series = [("unloaded (no human)", section5_log(logs, "unloaded", j)),
+            series = [("unloaded (no human)", logs["unloaded"]["motor_current"].data()[j]),
                       ("loaded (human strapped)", rb["motor_current"].data()[j]),
-                      ("over-range test", section5_log(logs, "overrange", j))]
+                      ("over-range test", logs["overrange"]["motor_current"].data()[j])]
             marks = [(e["time_s"], float(np.interp(e["time_s"], t, series[2][1])), "S")
                      for e in section5["overrange"]["safety_events"] if e["joint"] == j]
             panels.append(Panel(f"{joint} motor current (RBF-FVI)", "A", series,
@@ -203,10 +203,6 @@ def _figures(out, s, logs, section5):
         plot_panels(out / "currents.png", t, panels,
                     "Motor current unloaded, loaded and in the over-range test "
                     "(analogue of Figs. 14-15)")
-
-
-def section5_log(logs, name, j):
-    return logs[name]["motor_current"].data()[j]
 
 
 if __name__ == "__main__":

@@ -35,7 +35,9 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Multiplexer,
     Sine,
+    TrajectorySource,
 )
+from pydrake.trajectories import PiecewisePolynomial
 
 from exo_drake.control.variable_impedance import (
     CONTROLLERS,
@@ -135,7 +137,6 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         posture = np.asarray(desired_posture, float)
         gait = builder.AddNamedSystem("desired_gait", ConstantVectorSource(
             np.concatenate([posture, np.zeros(2 * n)])))
-        from pydrake.trajectories import PiecewisePolynomial
         intent = PiecewisePolynomial.CubicShapePreserving(
             [0.0, s.duration_s / 2, s.duration_s], np.column_stack([posture] * 3), True)
 
@@ -268,8 +269,6 @@ def _estop_source(s: LowerLimbScenario):
     """The emergency switch: 0, or a step to 1 at ``estop_at_s``."""
     if s.estop_at_s < 0:
         return ConstantVectorSource([0.0])
-    from pydrake.systems.primitives import TrajectorySource
-    from pydrake.trajectories import PiecewisePolynomial
     t = max(s.estop_at_s, 1e-6)
     return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
         [0.0, t, t + s.duration_s + 1.0], np.array([[0.0, 1.0, 1.0]])))

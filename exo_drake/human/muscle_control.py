@@ -89,7 +89,7 @@ def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
     f0 = hill_muscle(zero, joint_angles, muscles)["force"]
     cap = np.abs(g.sum(axis=0)) * (hill_muscle(one, joint_angles, muscles)["force"] - f0)
     flexor = np.asarray(muscles.moment_arm_m) < 0                 # pulls toward +q
-    partner = [[k for k in range(n) if joint[k] == joint[i] and k != i][0] for i in range(n)]
+    partner = np.argmax((joint[:, None] == joint[None, :]) & ~np.eye(n, dtype=bool), axis=1)
     side = np.where(flexor, 1.0, -1.0)
 
     def toward(error):

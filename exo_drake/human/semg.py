@@ -22,6 +22,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
+from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
 from exo_drake.params import check_finite, check_positive, check_range
 from exo_drake.scalar import clip, quiet_for_objects
 
@@ -262,9 +263,9 @@ class ExcitationSemg(LeafSystem):
 
     raw_i(t_k) = u_i(t_k) carrier_i[k] + additive_i[k] (``semg_components``), sampled at ``fs``
     and held; u is the input ``excitation`` (n, saturated to [0, 1]). ``fault`` (an electrode
-    fault of ``exo_drake.faults``) is applied to the stored components: dropout removes the
-    channel's carrier and hum from its onset (electrode noise remains), saturation clips the
-    channel's raw value. Output ``raw_semg`` (n, mV).
+    fault of ``exo_drake.faults``) acts as it does on a recording (``apply_semg_fault``): dropout
+    leaves only electrode noise from its onset, saturation clips the channel's raw value.
+    Output ``raw_semg`` (n, mV).
     """
 
     def __init__(self, n: int, fs: float, duration_s: float, seed: int,
@@ -273,16 +274,13 @@ class ExcitationSemg(LeafSystem):
         samples = int(np.ceil(duration_s * fs)) + 2
         self._carrier, self._additive = semg_components(samples, n, fs, seed, params)
         self._clip, self._clip_from = np.full(n, np.inf), 0.0
-        if fault is not None and fault.kind in ("electrode_dropout", "electrode_saturation"):
+        if fault is not None and fault.kind in SEMG_FAULTS:
             if fault.channel >= n:
                 raise ValueError(f"fault channel={fault.channel} but there are {n} channels")
-            k = min(int(round(fault.onset_s * fs)), samples)
-            if fault.kind == "electrode_dropout":
-                self._carrier[k:, fault.channel] = 0.0
-                rng = np.random.default_rng(fault.seed)
-                self._additive[k:, fault.channel] = params.electrode_noise_mv * \
-                    rng.standard_normal(samples - k)
-            else:
+            if fault.kind == "electrode_dropout":   # as offline: electrode noise only
+                self._carrier[min(int(round(fault.onset_s * fs)), samples):, fault.channel] = 0.0
+                self._additive = apply_semg_fault(self._additive, fs, fault)
+            else:                                   # clipping depends on u: applied per sample
                 self._clip_from, self._clip[fault.channel] = fault.onset_s, fault.magnitude
         self._fs = fs
         self._u = self.DeclareVectorInputPort("excitation", n)
