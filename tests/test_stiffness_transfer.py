@@ -118,3 +118,14 @@ def test_joint_stiffness_eq18_against_numerical_jacobian():
     np.testing.assert_allclose(kj, J.T @ np.diag(kp) @ J)
     np.testing.assert_allclose(kj, kj.T)
     assert np.all(np.linalg.eigvalsh(kj) > 0)
+
+
+def test_calibrate_flags_an_axis_without_variation_and_trend_on_constant_data():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, 1, (20, 2))
+    forces = np.column_stack([a @ [3.0, 1.0], np.zeros(20)])
+    report = calibrate(a, a[:, ::-1], forces, axes=("x", "z"))
+    assert not report.good and np.isnan(report.r_squared[1])
+    assert "does not vary" in report.problems[0]
+    _, _, r2 = fit_stiffness_trend(np.arange(5.0), np.full(5, 3.0))
+    assert np.isnan(r2)

@@ -18,6 +18,7 @@ transferred stiffness never drops below the robot's own.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem_
@@ -32,18 +33,19 @@ PROTOCOL_FORCES_N = (4.0, 8.0, 12.0, 16.0)
 
 @dataclasses.dataclass(frozen=True)
 class StiffnessModel:
-    """Coefficients of eq (13): alpha (n_pairs x 3), beta (n_pairs x 3), residual r (3)."""
+    """Coefficients of eq (13): alpha (n_pairs x n_axes), beta (n_pairs x n_axes), residual r
+    (n_axes); n_axes is 3 for the paper's spatial arm, 2 for a planar one."""
 
     alpha: np.ndarray
     beta: np.ndarray
     residual: np.ndarray
 
     def forces(self, a_ago, a_anta):
-        """Eq (13): endpoint forces (..., 3) from amplitudes (..., n_pairs)."""
+        """Eq (13): endpoint forces (..., n_axes) from amplitudes (..., n_pairs)."""
         return np.asarray(a_ago) @ self.alpha - np.asarray(a_anta) @ self.beta + self.residual
 
     def stiffness(self, a_ago, a_anta, r_f=0.0):
-        """Eq (15): endpoint stiffness diagonal (..., 3)."""
+        """Eq (15): endpoint stiffness diagonal (..., n_axes)."""
         return (np.asarray(a_ago) @ np.abs(self.alpha) + np.asarray(a_anta) @ np.abs(self.beta)
                 + r_f)
 
@@ -63,14 +65,17 @@ class CalibrationReport:
     problems: tuple[str, ...]
 
 
-def calibrate(a_ago, a_anta, forces, *, min_r_squared=0.8, max_condition=1e4) -> CalibrationReport:
+def calibrate(a_ago, a_anta, forces, *, min_r_squared=0.8, max_condition=1e4,
+              axes=AXES) -> CalibrationReport:
     """Least-squares estimate of eq (13) from isometric trials.
 
     Args:
       a_ago, a_anta: (n_trials, n_pairs) preprocessed sEMG amplitudes of agonists/antagonists.
-      forces: (n_trials, 3) measured endpoint forces (N).
-    The fit is reported ``good`` when every axis has R^2 >= ``min_r_squared`` and the design
-    matrix's condition number is at most ``max_condition``; ``problems`` says what failed.
+      forces: (n_trials, n_axes) measured endpoint forces (N), n_axes = len(axes).
+      axes: the names of the force axes (the paper's x, y, z; a planar arm's two).
+    The fit is reported ``good`` when every axis has R^2 >= ``min_r_squared``, every axis's force
+    varies across the trials (a constant axis has no R^2: reported as NaN) and the design matrix's
+    condition number is at most ``max_condition``; ``problems`` says what failed.
     """
     a_ago = check_finite("a_ago", a_ago)
     a_anta = check_finite("a_anta", a_anta)
@@ -78,8 +83,9 @@ def calibrate(a_ago, a_anta, forces, *, min_r_squared=0.8, max_condition=1e4) ->
     if a_ago.ndim != 2 or a_anta.shape != a_ago.shape:
         raise ValueError(f"a_ago {a_ago.shape} and a_anta {a_anta.shape} must both be "
                          f"(n_trials, n_pairs)")
-    if forces.shape != (a_ago.shape[0], 3):
-        raise ValueError(f"forces must have shape ({a_ago.shape[0]}, 3), got {forces.shape}")
+    if forces.shape != (a_ago.shape[0], len(axes)):
+        raise ValueError(f"forces must have shape ({a_ago.shape[0]}, {len(axes)}) for axes "
+                         f"{tuple(axes)}, got {forces.shape}")
     n_trials, n = a_ago.shape
     if n_trials < 2 * n + 1:
         raise ValueError(f"{n_trials} trials cannot determine {2 * n + 1} coefficients per axis")
@@ -88,11 +94,15 @@ def calibrate(a_ago, a_anta, forces, *, min_r_squared=0.8, max_condition=1e4) ->
     pred = X @ coef
     ss_res = ((forces - pred) ** 2).sum(axis=0)
     ss_tot = ((forces - forces.mean(axis=0)) ** 2).sum(axis=0)
-    r2 = 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, np.inf)
+    varies = ss_tot > 1e-12 * max(1.0, float(ss_tot.max()))
+    r2 = np.where(varies, 1.0 - ss_res / np.where(varies, ss_tot, 1.0), np.nan)
     cond = float(np.linalg.cond(X))
     problems = []
-    for axis, value in zip(AXES, r2):
-        if value < min_r_squared:
+    for axis, value, ok in zip(axes, r2, varies):
+        if not ok:
+            problems.append(f"the force on {axis} does not vary across the trials: the protocol "
+                            f"cannot identify it")
+        elif value < min_r_squared:
             problems.append(f"R^2 on {axis} is {value:.2f} < {min_r_squared}")
     if cond > max_condition:
         problems.append(f"condition number {cond:.3g} > {max_condition:.3g}: the trials do not "
@@ -151,7 +161,9 @@ def fit_stiffness_trend(sti, stiffness):
     (alpha, beta), *_ = np.linalg.lstsq(X, stiffness, rcond=None)
     resid = stiffness - X @ [alpha, beta]
     ss_tot = ((stiffness - stiffness.mean()) ** 2).sum()
-    return float(alpha), float(beta), float(1.0 - (resid ** 2).sum() / ss_tot) if ss_tot else 1.0
+    # constant stiffness: no variance to explain, R^2 is undefined (NaN), not a perfect fit
+    r2 = float(1.0 - (resid ** 2).sum() / ss_tot) if ss_tot else math.nan
+    return float(alpha), float(beta), r2
 
 
 def planar_two_link_jacobian(q, l1: float, l2: float):
