@@ -129,3 +129,18 @@ def test_calibrate_flags_an_axis_without_variation_and_trend_on_constant_data():
     assert "does not vary" in report.problems[0]
     _, _, r2 = fit_stiffness_trend(np.arange(5.0), np.full(5, 3.0))
     assert np.isnan(r2)
+
+
+def test_joint_stiffness_from_endpoint_eq18_at_a_hand_computed_point():
+    from exo_drake.human.stiffness_transfer import JointStiffnessFromEndpoint
+    sys = JointStiffnessFromEndpoint((0.3, 0.25))
+    assert sys.ToAutoDiffXd() is not None and sys.ToSymbolic() is not None
+    ctx = sys.CreateDefaultContext()
+    q, kp = np.array([0.0, np.pi / 2]), np.array([200.0, 100.0])
+    sys.GetInputPort("endpoint_stiffness").FixValue(ctx, kp)
+    sys.GetInputPort("joint_angle").FixValue(ctx, q)
+    # q = (0, 90 deg): hand at x = 0.25, z = -0.3; J rows x: [0.3, 0], z: [0.25, 0.25]
+    J = np.array([[0.3, 0.0], [0.25, 0.25]])
+    expected = np.diag(J.T @ np.diag(kp) @ J)
+    np.testing.assert_allclose(sys.GetOutputPort("stiffness").Eval(ctx), expected, atol=1e-12)
+    np.testing.assert_allclose(sys.GetOutputPort("viscosity").Eval(ctx), 2.0 * np.sqrt(expected))

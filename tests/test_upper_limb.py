@@ -173,3 +173,17 @@ def test_excitation_semg_is_the_modulated_carrier_and_applies_electrode_faults()
 def test_bad_scenario_values_name_the_field(kw, name):
     with pytest.raises(ValueError, match=name):
         UpperLimbScenario(**kw)
+
+
+def test_eq18_stiffness_source_runs_the_calibrated_estimator_in_the_loop():
+    from exo_drake.experiments.upper_limb import initial_context
+    s = UpperLimbScenario(human_model="active", desired_offset_rad=[0.0, 1.0],
+                          stiffness_source="eq18", duration_s=2.0)
+    built = build_upper_limb(s)
+    assert built.systems["calibration"]["good"]
+    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+    m = metrics(built, result, s)
+    assert m["status"] == "ok" and m["bounded"]
+    assert np.all(np.asarray(m["stiffness_mean_relaxed_Nm_per_rad"]) > 0)
+    with pytest.raises(ValueError, match="stiffness_source"):
+        UpperLimbScenario(stiffness_source="eq18")

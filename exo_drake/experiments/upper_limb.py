@@ -39,7 +39,12 @@ from exo_drake.human.arm_chain import (
 )
 from exo_drake.human.impedance import JointImpedance
 from exo_drake.human.muscle import HillMuscles
-from exo_drake.human.stiffness_transfer import fit_stiffness_trend
+from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
+from exo_drake.human.stiffness_transfer import (
+    EndpointStiffnessEstimator,
+    JointStiffnessFromEndpoint,
+    fit_stiffness_trend,
+)
 from exo_drake.human.semg import (
     ExcitationSemg,
     MuscleActivation,
@@ -100,6 +105,11 @@ class UpperLimbScenario:
     """Upper-arm and forearm cuffs as joint-space spring-dampers (``exo_drake.robot.straps``);
     the papers give no cuff values for the arm: Zhang et al.'s K_imp = 17 N m/rad is used."""
     activation_dynamics: ActivationDynamicsParams = ActivationDynamicsParams()
+    stiffness_source: str = "eq11"
+    """What reaches the reference model (active human only): ``eq11``, K_l = alpha STI + beta
+    per joint; ``eq18``, the paper's control-law stiffness K_J = J^T K_P J, K_P from the
+    incremental estimator (16) with eq (13)'s coefficients calibrated by ``calibration``."""
+    calibration: CalibrationScenario = CalibrationScenario()
     deadzone: DeadzoneParams = DeadzoneParams(operating_range_Nm=(-10.0, 10.0))
     observer: HighGainObserverParams = HighGainObserverParams()
     reference: ReferenceModelParams = ReferenceModelParams()
@@ -114,6 +124,10 @@ class UpperLimbScenario:
         check_positive("inertia_scale", self.inertia_scale)
         check_range("rotor_inertia_scale", self.rotor_inertia_scale, 0.0)
         check_choice("human_model", self.human_model, {"eq19", "active"})
+        check_choice("stiffness_source", self.stiffness_source, {"eq11", "eq18"})
+        if self.stiffness_source == "eq18" and self.human_model != "active":
+            raise ValueError("stiffness_source='eq18' needs human_model='active' (its sEMG "
+                             "calibration runs on the simulated human)")
         check_size("desired_offset_rad", self.desired_offset_rad, 2)
         check_finite("desired_offset_rad", self.desired_offset_rad)
         check_size("mass_scale", self.mass_scale, 2)
@@ -169,10 +183,11 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         human_ports = (k.get_output_port(), c.get_output_port(), t.get_output_port())
     elif active:
         systems.update(act["systems"])
-        builder.Connect(q_true, act["systems"]["muscles"].GetInputPort("joint_angle"))
+        for port in [act["systems"]["muscles"].GetInputPort("joint_angle")] + act[
+                "joint_angle_inputs"]:
+            builder.Connect(q_true, port)
         imp = act["systems"]["joint_impedance"]
-        human_ports = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"),
-                       imp.GetOutputPort("joint_torque"))
+        human_ports = (*act["transferred"], imp.GetOutputPort("joint_torque"))
     else:
         raw, _, mvc = synthetic_recording(s.human, s.duration_s)
         human = add_human_arm(builder, s.human, s.duration_s,
@@ -326,10 +341,30 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     builder.Connect(est_act.get_output_port(), est_muscles.GetInputPort("activation"))
     imp = builder.AddNamedSystem("joint_impedance", JointImpedance(muscles, s.human.impedance))
     builder.Connect(est_muscles.GetOutputPort("muscle_torque"), imp.get_input_port())
+    systems = {}
+    transferred = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"))
+    if s.stiffness_source == "eq18":
+        cal = run_calibration(s.calibration)
+        roles = list(muscles.role)
+        ago = tuple(i for i, r in enumerate(roles) if r == "agonist")
+        anta = tuple(i for i, r in enumerate(roles) if r == "antagonist")
+        floor = np.maximum(cal["endpoint_stiffness"]["eq15_offset_r_f_N_per_m"], 1.0)
+        endpoint = builder.AddNamedSystem("endpoint_stiffness", EndpointStiffnessEstimator(
+            cal["report"].model, ago, anta, tuple(floor), 1.0 / s.human.fs, len(muscles.names)))
+        builder.Connect(processing.get_output_port(), endpoint.get_input_port())
+        to_joint = builder.AddNamedSystem("joint_stiffness_eq18", JointStiffnessFromEndpoint(
+            arm.length, s.human.impedance.nu))
+        builder.Connect(endpoint.get_output_port(), to_joint.GetInputPort("endpoint_stiffness"))
+        systems.update(endpoint_stiffness=endpoint, joint_stiffness_eq18=to_joint,
+                       calibration=cal)
+        transferred = (to_joint.GetOutputPort("stiffness"), to_joint.GetOutputPort("viscosity"))
     return {
+        "transferred": transferred, "joint_angle_inputs": [
+            systems["joint_stiffness_eq18"].GetInputPort("joint_angle")] if systems else [],
         "plant": plant, "scene_graph": scene_graph, "exo_state": exo_state,
         "exo_actuation": plant.get_actuation_input_port(exo_i), "cuff": cuff,
-        "systems": {"semg_source": semg, "semg_processing": processing, "activation": est_act,
+        "systems": systems | {"semg_source": semg, "semg_processing": processing,
+                              "activation": est_act,
                     "muscles": est_muscles, "joint_impedance": imp, "human_intent":
                     motor["intent"], "true_joint_stiffness": truth},
         "logs": {"human_state": human_state, "cuff_torque": cuff,

@@ -190,10 +190,10 @@ def EndpointStiffnessEstimator_(T):
         """Incremental endpoint stiffness from sEMG, eqs (16)-(17), sampled at ``period`` s.
 
         Input ``semg_envelope`` (n_channels); ``agonists`` / ``antagonists`` index its channels.
-        Discrete state [K_xx, K_yy, K_zz, A_previous]; each sample
+        Discrete state [K_jj per axis, A_previous]; each sample
         K <- max(K_floor, K + |alpha|^T Delta A_ago + |beta|^T Delta A_anta). Output
-        ``endpoint_stiffness`` (3, N/m): the diagonal of K_P. ``initial_stiffness`` (3, N/m) is the
-        robot's initial stiffness and the floor.
+        ``endpoint_stiffness`` (n_axes, N/m; n_axes from the model): the diagonal of K_P.
+        ``initial_stiffness`` (n_axes, N/m) is the robot's initial stiffness and the floor.
         """
 
         def _construct(self, model: StiffnessModel | None = None, agonists=(0, 2),
@@ -206,7 +206,12 @@ def EndpointStiffnessEstimator_(T):
             check_positive("period", period)
             self.args = (model, tuple(agonists), tuple(antagonists), tuple(initial_stiffness),
                          period, n_channels)
-            self._gain = np.zeros((n_channels, 3))
+            n_axes = model.alpha.shape[1]
+            if len(initial_stiffness) != n_axes:
+                raise ValueError(f"initial_stiffness={initial_stiffness!r} must have one entry "
+                                 f"per force axis of the model ({n_axes})")
+            self._axes = n_axes
+            self._gain = np.zeros((n_channels, n_axes))
             self._gain[list(agonists)] = np.abs(model.alpha)
             self._gain[list(antagonists)] = np.abs(model.beta)
             self._floor = np.asarray(initial_stiffness, dtype=float)
@@ -215,8 +220,9 @@ def EndpointStiffnessEstimator_(T):
             self._state = state
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
             self.DeclareVectorOutputPort(
-                "endpoint_stiffness", 3,
-                lambda c, o: o.SetFromVector(c.get_discrete_state(state).CopyToVector()[:3]),
+                "endpoint_stiffness", n_axes,
+                lambda c, o: o.SetFromVector(
+                    c.get_discrete_state(state).CopyToVector()[:n_axes]),
                 prerequisites_of_calc={self.discrete_state_ticket(state)})
 
         def _construct_copy(self, other, converter=None):
@@ -225,7 +231,8 @@ def EndpointStiffnessEstimator_(T):
         def _update(self, context, discrete_state):
             x = context.get_discrete_state(self._state).CopyToVector()
             u = self._u.Eval(context)
-            k = x[:3] + (u - x[3:]) @ self._gain
+            n = self._axes
+            k = x[:n] + (u - x[n:]) @ self._gain
             k = select(greater(k, self._floor), k, 0.0 * k + self._floor)
             discrete_state.set_value(self._state, np.concatenate([k, u]))
 
@@ -233,3 +240,42 @@ def EndpointStiffnessEstimator_(T):
 
 
 EndpointStiffnessEstimator = EndpointStiffnessEstimator_[None]
+
+
+@TemplateSystem.define("JointStiffnessFromEndpoint_")
+def JointStiffnessFromEndpoint_(T):
+    class Impl(LeafSystem_[T]):
+        """Eq (18) for a planar two-link arm: K_J = J^T diag(K_xx, K_zz) J at the joint angles.
+
+        Inputs ``endpoint_stiffness`` (2: K_xx, K_zz in N/m) and ``joint_angle`` (2, rad).
+        Outputs ``stiffness`` (2, N m/rad) and ``viscosity`` (2, N m s/rad). Reading: the
+        reference impedance model is diagonal per joint (eqs 23-29), so it receives the diagonal of
+        K_J; the viscosity follows eq (12)'s form, nu sqrt(K).
+        """
+
+        def _construct(self, lengths, nu=(2.0, 2.0), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            check_positive("lengths", lengths)
+            check_positive("nu", nu)
+            self.lengths, self.nu = tuple(lengths), tuple(nu)
+            self._k = self.DeclareVectorInputPort("endpoint_stiffness", 2)
+            self._q = self.DeclareVectorInputPort("joint_angle", 2)
+            deps = {self._k.ticket(), self._q.ticket()}
+            k_j = self.DeclareVectorOutputPort("stiffness", 2, self._calc,
+                                               prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort(
+                "viscosity", 2, lambda c, o: o.SetFromVector(
+                    np.asarray(self.nu) * np.sqrt(k_j.Eval(c))), prerequisites_of_calc=deps)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.lengths, other.nu, converter=converter)
+
+        def _calc(self, context, output):
+            J = planar_two_link_jacobian(self._q.Eval(context), *self.lengths)[[0, 2]]
+            k = joint_stiffness_from_endpoint(self._k.Eval(context), J)
+            output.SetFromVector(np.array([k[0, 0], k[1, 1]]))
+
+    return Impl
+
+
+JointStiffnessFromEndpoint = JointStiffnessFromEndpoint_[None]
