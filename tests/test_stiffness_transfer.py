@@ -144,3 +144,19 @@ def test_joint_stiffness_from_endpoint_eq18_at_a_hand_computed_point():
     expected = np.diag(J.T @ np.diag(kp) @ J)
     np.testing.assert_allclose(sys.GetOutputPort("stiffness").Eval(ctx), expected, atol=1e-12)
     np.testing.assert_allclose(sys.GetOutputPort("viscosity").Eval(ctx), 2.0 * np.sqrt(expected))
+
+
+def test_endpoint_truth_inverts_eq18_and_maps_torque_to_handle_force():
+    from exo_drake.human.stiffness_transfer import EndpointTruth, endpoint_stiffness_from_joint
+    J = planar_two_link_jacobian([0.4, 1.1], 0.3, 0.25)[[0, 2]]
+    k_q = np.array([3.0, 7.0])
+    k_p = endpoint_stiffness_from_joint(k_q, J)
+    np.testing.assert_allclose(J.T @ k_p @ J, np.diag(k_q), atol=1e-9)   # eq (18) undoes it
+    sys = EndpointTruth((0.3, 0.25))
+    ctx = sys.CreateDefaultContext()
+    f = np.array([2.0, -1.0])
+    sys.GetInputPort("joint_torque").FixValue(ctx, J.T @ f)
+    sys.GetInputPort("joint_stiffness").FixValue(ctx, k_q)
+    sys.GetInputPort("joint_angle").FixValue(ctx, [0.4, 1.1])
+    np.testing.assert_allclose(sys.GetOutputPort("handle_force").Eval(ctx), f, atol=1e-12)
+    np.testing.assert_allclose(sys.GetOutputPort("endpoint_stiffness").Eval(ctx), np.diag(k_p))

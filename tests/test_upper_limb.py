@@ -185,5 +185,9 @@ def test_eq18_stiffness_source_runs_the_calibrated_estimator_in_the_loop():
     m = metrics(built, result, s)
     assert m["status"] == "ok" and m["bounded"]
     assert np.all(np.asarray(m["stiffness_mean_relaxed_Nm_per_rad"]) > 0)
+    # truth beside the estimate at the endpoint, and the handle force sensor
+    assert len(m["endpoint_stiffness_correlation"]) == 2
+    assert np.all(np.asarray(m["true_endpoint_stiffness_mean_N_per_m"]) > 0)
+    assert np.all(np.isfinite(m["rms_handle_force_N"]))
     with pytest.raises(ValueError, match="stiffness_source"):
         UpperLimbScenario(stiffness_source="eq18")

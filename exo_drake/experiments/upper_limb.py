@@ -42,6 +42,7 @@ from exo_drake.human.muscle import HillMuscles
 from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
 from exo_drake.human.stiffness_transfer import (
     EndpointStiffnessEstimator,
+    EndpointTruth,
     JointStiffnessFromEndpoint,
     fit_stiffness_trend,
 )
@@ -328,6 +329,10 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     truth = builder.AddNamedSystem("true_joint_stiffness", TrueJointStiffness(muscles))
     builder.Connect(true_act.get_output_port(), truth.GetInputPort("activation"))
     builder.Connect(q_h, truth.GetInputPort("joint_angle"))
+    endpoint_truth = builder.AddNamedSystem("endpoint_truth", EndpointTruth(arm.length))
+    builder.Connect(cuff, endpoint_truth.GetInputPort("joint_torque"))
+    builder.Connect(truth.get_output_port(), endpoint_truth.GetInputPort("joint_stiffness"))
+    builder.Connect(q_h, endpoint_truth.GetInputPort("joint_angle"))
     # the robot's side: sEMG of the human's excitations -> envelope -> eq (1) -> muscles
     semg = builder.AddNamedSystem("semg_source", ExcitationSemg(
         len(muscles.names), s.human.fs, s.duration_s, s.human.seed, s.human.synthetic, fault))
@@ -372,7 +377,11 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
                  "human_activation": true_act.get_output_port(),
                  "estimated_activation": est_act.get_output_port(),
                  "human_muscle_torque": to_joints.get_output_port(),
-                 "sti": imp.GetOutputPort("sti")},
+                 "sti": imp.GetOutputPort("sti"),
+                 "handle_force": endpoint_truth.GetOutputPort("handle_force"),
+                 "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}
+        | ({"estimated_endpoint_stiffness": systems["endpoint_stiffness"].get_output_port()}
+           if systems else {}),
     }
 
 
@@ -426,6 +435,21 @@ def _human_metrics(logs, t, tight, settled) -> dict:
         "max_error_human_to_intent_rad": np.max(np.abs(
             logs["human_state"].data()[:2] - logs["desired"].data()[:2]), axis=1),
         "eq11_identified_from_truth": fits,
+        "rms_handle_force_N": np.sqrt(np.mean(logs["handle_force"].data() ** 2, axis=1)),
+        "true_endpoint_stiffness_mean_N_per_m": np.mean(
+            logs["true_endpoint_stiffness"].data().T[settled], axis=0),
+    } | (_endpoint_estimate(logs, settled) if "estimated_endpoint_stiffness" in logs else {})
+
+
+def _endpoint_estimate(logs, settled) -> dict:
+    """Eq (16)-(17)'s endpoint stiffness against the truth (K_xx, K_zz)."""
+    true_k = logs["true_endpoint_stiffness"].data().T[settled]
+    est = logs["estimated_endpoint_stiffness"].data().T[settled]
+    return {
+        "estimated_endpoint_stiffness_mean_N_per_m": est.mean(axis=0),
+        "endpoint_stiffness_correlation": [float(np.corrcoef(true_k[:, j], est[:, j])[0, 1])
+                                           for j in range(2)],
+        "endpoint_stiffness_rms_error_N_per_m": np.sqrt(np.mean((est - true_k) ** 2, axis=0)),
     }
 
 

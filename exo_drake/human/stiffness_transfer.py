@@ -21,7 +21,7 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_finite, check_positive, check_range
@@ -178,6 +178,12 @@ def planar_two_link_jacobian(q, l1: float, l2: float):
                      [l1 * np.sin(q1) + l2 * np.sin(q12), l2 * np.sin(q12)]])
 
 
+def endpoint_stiffness_from_joint(joint_stiffness, jacobian) -> np.ndarray:
+    """The inverse map of eq (18) for a square Jacobian: K_P = J^-T diag(K_q) J^-1 (full)."""
+    J_inv = np.linalg.inv(np.asarray(jacobian, float))
+    return J_inv.T @ np.diag(np.asarray(joint_stiffness, float)) @ J_inv
+
+
 def joint_stiffness_from_endpoint(endpoint_stiffness, jacobian):
     """Eq (18): K_J = J^T K_P J with K_P = diag(endpoint_stiffness) (eq 17)."""
     J = np.asarray(jacobian)
@@ -279,3 +285,31 @@ def JointStiffnessFromEndpoint_(T):
 
 
 JointStiffnessFromEndpoint = JointStiffnessFromEndpoint_[None]
+
+
+class EndpointTruth(LeafSystem):
+    """The simulated human's handle force and true endpoint stiffness, for logging (double only).
+
+    Inputs ``joint_torque`` (2: the torque the human applies to the exoskeleton's joints through
+    the cuffs, N m), ``joint_stiffness`` (2: the human's true joint stiffness, N m/rad) and
+    ``joint_angle`` (2, rad). Outputs ``handle_force`` (2: f_x, f_z in N, J^-T tau: what a
+    force/torque sensor at the handle would read if the cuffs' load went through it) and
+    ``endpoint_stiffness`` (2: K_xx, K_zz in N/m, the diagonal of J^-T K_q J^-1).
+    """
+
+    def __init__(self, lengths):
+        super().__init__()
+        check_positive("lengths", lengths)
+        self.lengths = tuple(lengths)
+        self._tau = self.DeclareVectorInputPort("joint_torque", 2)
+        self._k = self.DeclareVectorInputPort("joint_stiffness", 2)
+        self._q = self.DeclareVectorInputPort("joint_angle", 2)
+        self.DeclareVectorOutputPort("handle_force", 2, lambda c, o: o.SetFromVector(
+            np.linalg.solve(self._jacobian(c).T, self._tau.Eval(c))),
+            prerequisites_of_calc={self._tau.ticket(), self._q.ticket()})
+        self.DeclareVectorOutputPort("endpoint_stiffness", 2, lambda c, o: o.SetFromVector(
+            np.diag(endpoint_stiffness_from_joint(self._k.Eval(c), self._jacobian(c)))),
+            prerequisites_of_calc={self._k.ticket(), self._q.ticket()})
+
+    def _jacobian(self, context):
+        return planar_two_link_jacobian(self._q.Eval(context), *self.lengths)[[0, 2]]
