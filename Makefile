@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 .PHONY: demo test bench clean
 demo: $(STAMP)
 	$(BIN)/python diagrams/muscle_chain.py --out results/muscle_chain
+	$(BIN)/python diagrams/stiffness_calibration.py --out results/stiffness_calibration
 	$(BIN)/python diagrams/upper_limb.py --out results/upper_limb
 	$(BIN)/python diagrams/lower_limb.py --out results/lower_limb
 

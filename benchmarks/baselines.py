@@ -23,7 +23,7 @@ from exo_drake.robot.plants import coriolis_vector, gravity_torque, lower_limb_p
 from exo_drake.control.rbf import GaussianBasis, corner_centres
 from exo_drake.control.reference_model import factorise
 from exo_drake.human.semg import activation, semg_envelope
-from exo_drake.experiments.upper_limb import UpperLimbScenario
+from exo_drake.experiments.upper_limb import UpperLimbScenario, eq19_scenario
 from exo_drake.control.variable_impedance import LegControlLaw
 
 
@@ -35,8 +35,9 @@ def _rk4(f, t, x, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def upper_limb_numpy(s: UpperLimbScenario = UpperLimbScenario(), substeps: int = 1):
-    """Section V's loop by hand. Returns (t (N,), q (N, 2))."""
+def upper_limb_numpy(s: UpperLimbScenario | None = None, substeps: int = 1):
+    """Section V's printed loop (eq 19, ``eq19_scenario``) by hand. Returns (t (N,), q (N, 2))."""
+    s = s if s is not None else eq19_scenario()
     p = s.plant_params()
     c = s.controller
     T = c.period_s

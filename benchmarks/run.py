@@ -32,7 +32,7 @@ from exo_drake.cli_support import run_main
 from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
 from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study
 from exo_drake.simulation import simulate, write_json
-from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb
+from exo_drake.experiments.upper_limb import build_upper_limb, eq19_scenario
 from exo_drake.control.variable_impedance import CONTROLLERS
 
 AGREEMENT_RAD = 1e-6
@@ -135,7 +135,7 @@ def main(argv=None):
                            "drake": getattr(pydrake, "__version__", "unknown")},
                "note": "medians of repeated runs; realtime factor = simulated s / wall s"}
     print("closed loops: diagram against hand-written NumPy loop")
-    s = UpperLimbScenario(duration_s=upper_s)
+    s = eq19_scenario(duration_s=upper_s)   # what the NumPy loop models
     results["upper_limb_section_v"] = _compare(
         "upper limb (Section V)", upper_s,
         lambda period: build_upper_limb(s, **({"log_period_s": period} if period else {})),

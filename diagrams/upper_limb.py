@@ -37,7 +37,9 @@ def main(argv=None):
         if args.duration <= 0:
             raise ValueError(f"--duration={args.duration} must be positive")
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
-    meshcat = None if args.no_html else make_meshcat()
+    meshcat = None if args.no_html else (
+        make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3))
+        if scenario.human_model == "active" else make_meshcat())
     built = build_upper_limb(scenario, meshcat=meshcat)
     if meshcat is not None:
         start_recording(built.systems["visualizer"])
@@ -53,9 +55,13 @@ def main(argv=None):
     shade = tuple(scenario.human.tight_s)
     k = logs["stiffness"].data().T
     truth = logs["true_stiffness"].data().T if "true_stiffness" in logs else None
+    k11 = logs["eq11_stiffness"].data().T if "eq11_stiffness" in logs else None
+    eq18 = scenario.stiffness_source == "eq18"
+    label = "K_J = J^T K_P J, eq (18)" if eq18 else "K_l from sEMG, eq (11)"
     plot_panels(out / "stiffness.png", t, [
         Panel(f"Stiffness of joint {i + 1} ({j})", "N m/rad",
-              [("K_l from sEMG, eq (11) (reaches the reference model)", k[:, i])]
+              [(f"{label} (reaches the reference model)", k[:, i])]
+              + ([("K_l of eq (11)", k11[:, i])] if k11 is not None and eq18 else [])
               + ([("true: -d tau / d q of the simulated muscles", truth[:, i])]
                  if truth is not None else []), shade=shade) for i, j in enumerate(JOINTS)],
         "Human joint stiffness: estimated and true (analogue of Figs. 7-8)")

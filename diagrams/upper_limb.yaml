@@ -2,6 +2,10 @@
 # Any field of UpperLimbScenario (and its nested parameter sets) may be set here; unknown keys and
 # wrong types are rejected with a message naming the key.
 duration_s: 20.0
+human_model: active              # eq19: the human as added mass (eq 19 as printed)
+desired_offset_rad: [0.0, 1.0]    # q_d = offset + 0.5 sin t: inside the elbow's range
+stiffness_source: eq18            # K_J = J^T K_P J of eq (18); eq11: K_l
+eq11_coefficients: identified     # alpha_l, beta_l fitted to the simulated truth
 desired_amplitude_rad: 0.5        # q_d = 0.5 sin(t) on both joints
 desired_frequency_rad_s: 1.0
 disturbance_amplitude_Nm: 0.5

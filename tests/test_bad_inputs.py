@@ -78,3 +78,10 @@ def test_duplicate_keys_in_a_config_file_stop_the_script(tmp_path):
                         str(tmp_path / "o"), "--config", str(cfg)], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 2 and "duplicate key 'cycles'" in r.stderr
+
+
+@pytest.mark.parametrize("window", [[5.0, 4.0], [-1.0, 3.0], [float("nan"), 3.0]])
+def test_tight_window_must_be_ordered_and_non_negative(window):
+    from exo_drake.human.arm_chain import HumanArmParams
+    with pytest.raises(ValueError, match="tight_s"):
+        UpperLimbScenario(human=HumanArmParams(tight_s=tuple(window)))

@@ -8,14 +8,20 @@ import numpy as np
 import pytest
 
 from exo_drake.simulation import simulate
-from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb, metrics
+from exo_drake.experiments.upper_limb import (
+    UpperLimbScenario,
+    build_upper_limb,
+    eq19_scenario,
+    metrics,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.filterwarnings("ignore:.*Assumption 3")
 
 
 def run(duration=6.0, **kw):
-    s = UpperLimbScenario(duration_s=duration)
+    """The printed loop (eq 19), whose deadzone and learning-gain effects these tests pin down."""
+    s = eq19_scenario(duration_s=duration)
     for key, value in kw.items():
         part, field = key.split("__") if "__" in key else (None, key)
         s = (dataclasses.replace(s, **{field: value}) if part is None else dataclasses.replace(
@@ -69,6 +75,8 @@ def test_default_yaml_scenario_is_the_default():
     from exo_drake.params import load_yaml
     loaded = load_yaml(UpperLimbScenario, filename=ROOT / "diagrams/upper_limb.yaml")
     assert loaded == UpperLimbScenario()
+    eq19 = load_yaml(UpperLimbScenario, filename=ROOT / "diagrams/variants/upper_limb_eq19.yaml")
+    assert eq19 == eq19_scenario()
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian chromium not installed")
@@ -190,4 +198,4 @@ def test_eq18_stiffness_source_runs_the_calibrated_estimator_in_the_loop():
     assert np.all(np.asarray(m["true_endpoint_stiffness_mean_N_per_m"]) > 0)
     assert np.all(np.isfinite(m["rms_handle_force_N"]))
     with pytest.raises(ValueError, match="stiffness_source"):
-        UpperLimbScenario(stiffness_source="eq18")
+        eq19_scenario(stiffness_source="eq18")

@@ -23,6 +23,8 @@ Readings:
 - The simulated shoulder has only two muscles (PMJC, DELS); at the larger forces one of them
   saturates and the handle force falls short of the target. The fit uses the *measured* forces,
   as the paper's would, and the number of saturated trials is reported.
+- Eq (11) identified from the same trials: the true joint stiffness K_q against the STI of eq (10)
+  computed, as the robot would, from the sEMG amplitudes (eq 1, the Hill muscles at the posture).
 - True endpoint stiffness: K_x = J^-T K_q J^-1 with K_q = diag(-d tau_m / d q) of the muscles at
   the trial's activations (the geometric term of the handle force is left out). Its diagonal
   (K_xx, K_zz) is compared with eq (15), whose offset r_f the paper leaves free: it is fitted as
@@ -38,7 +40,13 @@ import numpy as np
 from exo_drake.human.arm_chain import HumanArmParams, synthetic_mvc
 from exo_drake.human.muscle_control import excitations, muscle_joint_torque, true_joint_stiffness
 from exo_drake.human.semg import activation, semg_envelope, synthetic_semg
-from exo_drake.human.stiffness_transfer import calibrate, planar_two_link_jacobian
+from exo_drake.human.impedance import joint_impedance, pair_matrices
+from exo_drake.human.muscle import hill_muscle
+from exo_drake.human.stiffness_transfer import (
+    calibrate,
+    fit_stiffness_trend,
+    planar_two_link_jacobian,
+)
 from exo_drake.params import check_positive, check_range, check_size
 from exo_drake.robot.plants import gravity_torque, human_arm_params
 
@@ -105,6 +113,8 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
     n_samples = int(round(s.trial_s * fs))
     amplitudes, measured, true_k, cocontractions = [], [], [], []
     saturated = 0
+    joint_k, sti = [], []
+    pairs = pair_matrices(muscles)
     for k, f in enumerate(s.targets()):
         c = rng.uniform(*s.cocontraction)
         u = np.clip(excitations(g + J.T @ f, c, q, muscles, shape), 0.0, 1.0)
@@ -116,7 +126,12 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
                              s.human.synthetic)
         env = semg_envelope(raw, fs, mvc, s.human.filters)
         amplitudes.append(env[n_samples // 2:].mean(axis=0))
-        K_x = J_inv.T @ np.diag(true_joint_stiffness(a, q, muscles)) @ J_inv
+        k_q = true_joint_stiffness(a, q, muscles)
+        joint_k.append(k_q)
+        a_hat = activation(np.clip(amplitudes[-1], 0.0, 1.0), shape)
+        sti.append(joint_impedance(hill_muscle(a_hat, q, muscles)["torque"], *pairs,
+                                   s.human.impedance)[1])
+        K_x = J_inv.T @ np.diag(k_q) @ J_inv
         true_k.append(np.diag(K_x))
         cocontractions.append(c)
     A = np.array(amplitudes)
@@ -126,7 +141,13 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
     r_f = (true_k - raw_index).mean(axis=0)
     est = raw_index + r_f
     corr = [float(np.corrcoef(true_k[:, j], est[:, j])[0, 1]) for j in range(2)]
+    joint_k, sti = np.array(joint_k), np.array(sti)
+    eq11 = {}
+    for j in range(2):
+        alpha, beta, r2 = fit_stiffness_trend(sti[:, j], joint_k[:, j])
+        eq11[f"joint_{j}"] = {"alpha_per_rad": alpha, "beta_Nm_per_rad": beta, "r2": r2}
     return {
+        "eq11_fit": eq11,
         "protocol": {"posture_rad": q, "trials": int(len(forces)), "axes": list(PLANE_AXES),
                      "directions": list(s.directions), "forces_N": list(s.forces_N),
                      "repetitions": s.repetitions},

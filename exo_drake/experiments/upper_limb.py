@@ -65,6 +65,7 @@ from exo_drake.params import check_choice, check_finite, check_positive, check_r
 from exo_drake.robot.plants import (
     TwoLinkParams,
     add_coupled_plant,
+    add_ghost,
     add_plant,
     human_arm_params,
     upper_limb_exo_params,
@@ -93,10 +94,10 @@ class UpperLimbScenario:
     inertia_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
     rotor_inertia_scale: float = 1.0
     use_deadzone: bool = True
-    human_model: str = "eq19"
+    human_model: str = "active"
     """``eq19``: the human as added mass on the exoskeleton's links, its sEMG open loop (eq 19 as
     printed); ``active``: a muscle-driven human arm cuffed to the exoskeleton (module docstring)."""
-    desired_offset_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    desired_offset_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 1.0])
     """Added to q_d = A sin(w t): the posture the task oscillates about (``active``: the elbow at
     1 rad keeps 0.5 sin t inside the elbow's range [0, 2.4] rad)."""
     human: HumanArmParams = HumanArmParams()
@@ -106,11 +107,14 @@ class UpperLimbScenario:
     """Upper-arm and forearm cuffs as joint-space spring-dampers (``exo_drake.robot.straps``);
     the papers give no cuff values for the arm: Zhang et al.'s K_imp = 17 N m/rad is used."""
     activation_dynamics: ActivationDynamicsParams = ActivationDynamicsParams()
-    stiffness_source: str = "eq11"
+    stiffness_source: str = "eq18"
     """What reaches the reference model (active human only): ``eq11``, K_l = alpha STI + beta
     per joint; ``eq18``, the paper's control-law stiffness K_J = J^T K_P J, K_P from the
     incremental estimator (16) with eq (13)'s coefficients calibrated by ``calibration``."""
     calibration: CalibrationScenario = CalibrationScenario()
+    eq11_coefficients: str = "identified"
+    """alpha_l, beta_l of eq (11) (active human only): ``illustrative`` (``human.impedance``) or
+    ``identified`` from the calibration trials against the simulated human's true stiffness."""
     deadzone: DeadzoneParams = DeadzoneParams(operating_range_Nm=(-10.0, 10.0))
     observer: HighGainObserverParams = HighGainObserverParams()
     reference: ReferenceModelParams = ReferenceModelParams()
@@ -126,6 +130,13 @@ class UpperLimbScenario:
         check_range("rotor_inertia_scale", self.rotor_inertia_scale, 0.0)
         check_choice("human_model", self.human_model, {"eq19", "active"})
         check_choice("stiffness_source", self.stiffness_source, {"eq11", "eq18"})
+        check_choice("eq11_coefficients", self.eq11_coefficients, {"illustrative", "identified"})
+        lo, hi = self.human.tight_s
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
+            raise ValueError(f"human.tight_s={tuple(self.human.tight_s)!r} must be (start, end) "
+                             f"with 0 <= start < end (s)")
+        if self.eq11_coefficients == "identified" and self.human_model != "active":
+            raise ValueError("eq11_coefficients='identified' needs human_model='active'")
         if self.stiffness_source == "eq18" and self.human_model != "active":
             raise ValueError("stiffness_source='eq18' needs human_model='active' (its sEMG "
                              "calibration runs on the simulated human)")
@@ -140,6 +151,15 @@ class UpperLimbScenario:
             self.mass_scale, self.inertia_scale)
         return dataclasses.replace(p, rotor_inertia=tuple(
             np.multiply(p.rotor_inertia, self.rotor_inertia_scale).tolist()))
+
+
+def eq19_scenario(**overrides) -> UpperLimbScenario:
+    """The loop before the human acted: eq (19) as printed (the human as added mass, open-loop
+    sEMG, K_l of eq (11) with the illustrative alpha, beta, q_d = 0.5 sin t about the hanging
+    posture); ``diagrams/variants/upper_limb_eq19.yaml``."""
+    return UpperLimbScenario(**({"human_model": "eq19", "desired_offset_rad": [0.0, 0.0],
+                                 "stiffness_source": "eq11",
+                                 "eq11_coefficients": "illustrative"} | overrides))
 
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
@@ -258,6 +278,11 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
         systems["visualizer"] = MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
+        if active:     # the desired pose as a translucent ghost beside the simulated arm
+            split = builder.AddNamedSystem("ghost_positions", Demultiplexer([n, 2 * n]))
+            builder.Connect(desired_state.get_output_port(), split.get_input_port())
+            systems["ghost"] = add_ghost(builder, scene_graph, human_arm_params(),
+                                         split.get_output_port(0))
 
     systems.update(observer=observer, reference_model=ref, controller=ctrl,
                    desired=desired_state)
@@ -287,6 +312,17 @@ def desired_trajectory(s: UpperLimbScenario) -> PiecewisePolynomial:
     q = np.asarray(s.desired_offset_rad, float)[:, None] + s.desired_amplitude_rad * np.sin(
         s.desired_frequency_rad_s * t)[None, :]
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(t, q)
+
+
+_CALIBRATIONS: dict = {}
+
+
+def _calibration(c: CalibrationScenario) -> dict:
+    """``run_calibration`` once per distinct protocol in a process (Monte Carlo reuses it)."""
+    key = repr(c)
+    if key not in _CALIBRATIONS:
+        _CALIBRATIONS[key] = run_calibration(c)
+    return _CALIBRATIONS[key]
 
 
 def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
@@ -344,12 +380,19 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     builder.Connect(processing.get_output_port(), est_act.get_input_port())
     est_muscles = builder.AddNamedSystem("muscles", HillMuscles(muscles))
     builder.Connect(est_act.get_output_port(), est_muscles.GetInputPort("activation"))
-    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(muscles, s.human.impedance))
+    cal = (_calibration(s.calibration) if "eq18" == s.stiffness_source
+           or s.eq11_coefficients == "identified" else None)
+    impedance = s.human.impedance
+    if s.eq11_coefficients == "identified":
+        fit = [cal["eq11_fit"][f"joint_{j}"] for j in range(2)]
+        impedance = dataclasses.replace(
+            impedance, alpha_per_rad=[max(f["alpha_per_rad"], 0.0) for f in fit],
+            beta_Nm_per_rad=[max(f["beta_Nm_per_rad"], 0.1) for f in fit])
+    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(muscles, impedance))
     builder.Connect(est_muscles.GetOutputPort("muscle_torque"), imp.get_input_port())
-    systems = {}
+    systems = {"calibration": cal} if cal is not None else {}
     transferred = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"))
     if s.stiffness_source == "eq18":
-        cal = run_calibration(s.calibration)
         roles = list(muscles.role)
         ago = tuple(i for i, r in enumerate(roles) if r == "agonist")
         anta = tuple(i for i, r in enumerate(roles) if r == "antagonist")
@@ -360,12 +403,12 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
         to_joint = builder.AddNamedSystem("joint_stiffness_eq18", JointStiffnessFromEndpoint(
             arm.length, s.human.impedance.nu))
         builder.Connect(endpoint.get_output_port(), to_joint.GetInputPort("endpoint_stiffness"))
-        systems.update(endpoint_stiffness=endpoint, joint_stiffness_eq18=to_joint,
-                       calibration=cal)
+        systems.update(endpoint_stiffness=endpoint, joint_stiffness_eq18=to_joint)
         transferred = (to_joint.GetOutputPort("stiffness"), to_joint.GetOutputPort("viscosity"))
     return {
         "transferred": transferred, "joint_angle_inputs": [
-            systems["joint_stiffness_eq18"].GetInputPort("joint_angle")] if systems else [],
+            systems["joint_stiffness_eq18"].GetInputPort("joint_angle")]
+            if "joint_stiffness_eq18" in systems else [],
         "plant": plant, "scene_graph": scene_graph, "exo_state": exo_state,
         "exo_actuation": plant.get_actuation_input_port(exo_i), "cuff": cuff,
         "systems": systems | {"semg_source": semg, "semg_processing": processing,
@@ -381,7 +424,8 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
                  "handle_force": endpoint_truth.GetOutputPort("handle_force"),
                  "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}
         | ({"estimated_endpoint_stiffness": systems["endpoint_stiffness"].get_output_port()}
-           if systems else {}),
+           if "endpoint_stiffness" in systems else {})
+        | {"eq11_stiffness": imp.GetOutputPort("stiffness")},
     }
 
 
@@ -435,6 +479,11 @@ def _human_metrics(logs, t, tight, settled) -> dict:
         "max_error_human_to_intent_rad": np.max(np.abs(
             logs["human_state"].data()[:2] - logs["desired"].data()[:2]), axis=1),
         "eq11_identified_from_truth": fits,
+        "eq11_stiffness_correlation": [
+            float(np.corrcoef(true_k[use, j], logs["eq11_stiffness"].data().T[use, j])[0, 1])
+            if use.sum() > 2 else None for j in range(2)],
+        "eq11_stiffness_rms_error_Nm_per_rad": np.sqrt(np.mean(
+            (logs["eq11_stiffness"].data().T[use] - true_k[use]) ** 2, axis=0)),
         "rms_handle_force_N": np.sqrt(np.mean(logs["handle_force"].data() ** 2, axis=1)),
         "true_endpoint_stiffness_mean_N_per_m": np.mean(
             logs["true_endpoint_stiffness"].data().T[settled], axis=0),
@@ -465,7 +514,10 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     settled = t > 1.0
     finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(tau)))
     human = _human_metrics(logs, t, tight, settled) if "true_stiffness" in logs else {}
-    return human | {
+    warnings = [] if np.any(tight) else [
+        f"human.tight_s={tuple(s.human.tight_s)} lies outside the run (0 to "
+        f"{t[-1]:.2f} s): no tight-phase metrics"]
+    return human | {"warnings": warnings} | {
         "status": result.status,
         "message": result.message,
         "duration_s": float(result.final_time_s),

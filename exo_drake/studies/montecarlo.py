@@ -241,9 +241,10 @@ def run_one(task: dict) -> dict:
         s = _scenario(task["scenario"], task["params"], task["seed"], task.get("config_yaml"))
         fault = Fault(**task["fault"])
         if task["scenario"] == "upper_limb":
-            from exo_drake.experiments.upper_limb import build_upper_limb, metrics
+            from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
             built = build_upper_limb(s, fault=fault)
-            result = simulate(built.diagram, s.duration_s, max_wall_s=_wall_budget(s.duration_s))
+            result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
+                              max_wall_s=_wall_budget(s.duration_s))
             m = metrics(built, result, s)
         else:
             from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
