@@ -10,20 +10,16 @@ finishes, Table II's.
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from exo_drake.cli_support import load_scenario, prepare_out, run_main
+from exo_drake.cli_support import experiment_parser, load_scenario, prepare_out, run_main
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.experiments.lower_limb_tuning import tune
 from exo_drake.simulation import write_json
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
-    parser.add_argument("--config", type=Path, help="YAML scenario (see diagrams/lower_limb.yaml)")
+    parser = experiment_parser(__doc__, "diagrams/lower_limb.yaml", html=False)
     args = parser.parse_args(argv)
     prepare_out(args.out)
     s = load_scenario(LowerLimbScenario, args.config)

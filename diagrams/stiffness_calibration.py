@@ -10,20 +10,16 @@ endpoint stiffness) and endpoint_stiffness.png into DIR. Exit code 2 when the fi
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from exo_drake.cli_support import load_scenario, prepare_out, run_main
+from exo_drake.cli_support import experiment_parser, load_scenario, prepare_out, run_main
 from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
 from exo_drake.figures import plt
 from exo_drake.simulation import write_json
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
-    parser.add_argument("--config", type=Path, help="YAML CalibrationScenario")
+    parser = experiment_parser(__doc__, "diagrams/stiffness_calibration.yaml", html=False)
     args = parser.parse_args(argv)
     prepare_out(args.out)
     s = load_scenario(CalibrationScenario, args.config)

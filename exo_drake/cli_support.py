@@ -15,15 +15,17 @@ def run_main(main, argv=None) -> int:
         return 2
 
 
-def experiment_parser(doc: str, example_config: str):
-    """An argument parser with the options every experiment script shares."""
+def experiment_parser(doc: str, example_config: str, html: bool = True):
+    """An argument parser with the options every experiment script shares (``--no-html`` only
+    where the script records)."""
     import argparse
     from pathlib import Path
 
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--config", type=Path, help=f"YAML scenario (see {example_config})")
-    parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
+    if html:
+        parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
     return parser
 
 

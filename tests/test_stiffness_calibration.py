@@ -45,3 +45,9 @@ def test_script_writes_calibration_json(tmp_path):
                 "endpoint_stiffness"):
         assert key in data
     assert (tmp_path / "endpoint_stiffness.png").stat().st_size > 0
+
+
+def test_shipped_yaml_is_the_default():
+    from exo_drake.params import load_yaml
+    loaded = load_yaml(CalibrationScenario, filename=ROOT / "diagrams/stiffness_calibration.yaml")
+    assert loaded == CalibrationScenario()
