@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from exo_drake.params import check_choice, check_range
+from exo_drake.params import check_choice, check_integer, check_range
 
 FAULT_KINDS = ("none", "electrode_dropout", "electrode_saturation", "sensor_noise",
                "sensor_freeze", "actuator_loss")
@@ -42,7 +42,8 @@ class Fault:
 
     def __post_init__(self):
         check_choice("kind", self.kind, set(FAULT_KINDS))
-        check_range("channel", self.channel, 0)
+        check_integer("channel", self.channel, 0)
+        check_integer("seed", self.seed, 0)
         check_range("onset_s", self.onset_s, 0.0)
         check_range("magnitude", self.magnitude, 0.0)
         if self.kind == "actuator_loss":

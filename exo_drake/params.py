@@ -18,11 +18,29 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 
+def _show(value, arr: np.ndarray | None = None) -> str:
+    """``value`` as a one-line error message shows it: in full when small, else by its shape."""
+    if arr is None:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            return repr(value)
+    if arr.size > 8:
+        return f"<{arr.size} values, shape {arr.shape}>"
+    return repr(arr.tolist()) if isinstance(value, np.ndarray) else repr(value)
+
+
 def check_finite(name: str, value) -> np.ndarray:
-    """Returns ``value`` as a float array; raises if any entry is NaN or infinite."""
-    arr = np.asarray(value, dtype=float)
+    """Returns ``value`` as a float array; raises if any entry is NaN or infinite, naming the
+    first such entry's index when ``value`` has more than a few entries."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} must be a number or a list of numbers") from None
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}={value!r} must be finite (no NaN or inf)")
+        if arr.size <= 8:
+            raise ValueError(f"{name}={_show(value, arr)} must be finite (no NaN or inf)")
+        first_non_finite(name, arr)
     return arr
 
 
@@ -34,7 +52,12 @@ def check_range(name: str, value, low=-math.inf, high=math.inf, *, low_open=Fals
     bad_high = arr >= high if high_open else arr > high
     if np.any(bad_low) or np.any(bad_high):
         lb, rb = ("(" if low_open else "["), (")" if high_open else "]")
-        raise ValueError(f"{name}={value!r} is outside the allowed range {lb}{low}, {high}{rb}")
+        where = ""
+        if arr.ndim:
+            index = tuple(int(i) for i in np.argwhere(bad_low | bad_high)[0])
+            where = f" (entry {index[0] if len(index) == 1 else index} is {arr[index]})"
+        raise ValueError(f"{name}={_show(value, arr)} is outside the allowed range "
+                         f"{lb}{low}, {high}{rb}{where}")
     return value
 
 
@@ -46,8 +69,44 @@ def check_positive(name: str, value):
 def check_size(name: str, value, size: int):
     """Raises unless ``value`` has exactly ``size`` entries."""
     if np.size(value) != size:
-        raise ValueError(f"{name}={value!r} must have {size} entries, got {np.size(value)}")
+        raise ValueError(f"{name}={_show(value)} must have {size} entries, got {np.size(value)}")
     return value
+
+
+def check_integer(name: str, value, low=None, high=None):
+    """Raises unless every entry of ``value`` is a whole number (an int, or a float such as
+    3.0), optionally within [low, high]."""
+    arr = check_finite(name, value)
+    if np.any(arr != np.round(arr)) or isinstance(value, bool):
+        raise ValueError(f"{name}={_show(value, arr)} must be a whole number")
+    check_range(name, value, -math.inf if low is None else low,
+                math.inf if high is None else high)
+    return value
+
+
+def check_shape(name: str, value, shape: tuple) -> np.ndarray:
+    """Raises unless ``value`` is a finite array of exactly ``shape`` (e.g. (2, 2))."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={_show(value)} must be a {' x '.join(map(str, shape))} array "
+                         f"of numbers") from None
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name}={_show(value, arr)} must have shape {tuple(shape)}, got "
+                         f"{arr.shape}")
+    return check_finite(name, arr)
+
+
+def first_non_finite(name: str, values) -> None:
+    """Raises naming the index and value of the first NaN or infinite entry of ``values``
+    (never the whole array)."""
+    arr = np.asarray(values, dtype=float)
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        index = tuple(int(i) for i in bad[0])
+        where = index[0] if len(index) == 1 else index
+        raise ValueError(f"{name} must be finite: entry {where} is {arr[index]} "
+                         f"({len(bad)} of {arr.size} entries are not finite)")
 
 
 def check_choice(name: str, value, choices):
@@ -61,9 +120,9 @@ def check_positive_definite(name: str, matrix) -> np.ndarray:
     """Raises unless ``matrix`` is a finite, symmetric, positive-definite square matrix."""
     m = np.atleast_2d(check_finite(name, matrix))
     if m.shape[0] != m.shape[1] or not np.allclose(m, m.T):
-        raise ValueError(f"{name}={matrix!r} must be a symmetric square matrix")
+        raise ValueError(f"{name}={_show(matrix, m)} must be a symmetric square matrix")
     if np.min(np.linalg.eigvalsh(m)) <= 0.0:
-        raise ValueError(f"{name}={matrix!r} must be positive definite "
+        raise ValueError(f"{name}={_show(matrix, m)} must be positive definite "
                          f"(smallest eigenvalue {np.min(np.linalg.eigvalsh(m)):.3g})")
     return m
 
@@ -156,9 +215,38 @@ def check_duplicate_keys(text: str, source: str = "<string>") -> None:
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
     Loader.add_multi_constructor("!", any_tag)
     try:
-        yaml.load(text, Loader=Loader)
+        return yaml.load(text, Loader=Loader)
     except yaml.YAMLError as err:
         raise ValueError(f"{source}: not valid YAML: {str(err).splitlines()[0]}") from None
+
+
+def check_yaml_shapes(cls, tree, source: str = "<string>", where: str = "") -> None:
+    """Raises ``ValueError`` naming the field where the YAML ``tree`` gives a scalar for a list,
+    a flat list for a matrix, or a scalar for a nested parameter set (before the typed loader,
+    whose messages for these are Python type errors)."""
+    if not isinstance(tree, dict) or not dataclasses.is_dataclass(cls):
+        return
+    hints = typing.get_type_hints(cls)
+    for key, value in tree.items():
+        hint = hints.get(key)
+        name = f"{where}{key}"
+        if hint is None or value is None:
+            continue                       # unknown keys: the typed loader names them
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, dict):
+                raise ValueError(f"{source}: {name}={value!r} must be a mapping of "
+                                 f"{hint.__name__} fields")
+            check_yaml_shapes(hint, value, source, f"{name}.")
+        elif typing.get_origin(hint) in (list, tuple):
+            if not isinstance(value, list):
+                raise ValueError(f"{source}: {name}={value!r} must be a list (for example "
+                                 f"[{value!r}, ...])")
+            inner = (typing.get_args(hint) or (None,))[0]
+            if typing.get_origin(inner) in (list, tuple):
+                for i, row in enumerate(value):
+                    if not isinstance(row, list):
+                        raise ValueError(f"{source}: {name}[{i}]={row!r} must be a list: "
+                                         f"{name} is a matrix, one list per row")
 
 
 def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = None,
@@ -172,7 +260,16 @@ def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = Non
         raise ValueError("load_yaml needs exactly one of filename= or data=")
     base = _to_mirror(defaults if defaults is not None else cls())
     src = filename if filename is not None else "<string>"
-    check_duplicate_keys(Path(filename).read_text() if filename is not None else data, str(src))
+    if filename is not None:
+        try:
+            text = Path(filename).read_text()
+        except OSError as err:
+            raise OSError(f"{filename}: cannot read the YAML file ({err.strerror})") from None
+    else:
+        text = data
+    tree = check_duplicate_keys(text, str(src))
+    check_yaml_shapes(cls, tree if child_name is None else (tree or {}).get(child_name),
+                      str(src))
     try:
         mirror = yaml_load_typed(schema=_mutable_mirror(cls), filename=str(filename) if filename
                                  else None, data=data, child_name=child_name, defaults=base)

@@ -60,9 +60,11 @@ class AdaptiveControllerParams:
     """False freezes the weights at their current values (linearisation with frozen weights)."""
 
     def __post_init__(self):
-        n = len(self.K2)
-        for name in ("gamma", "gamma_tau", "theta", "theta_tau", "f_bar"):
-            check_size(name, getattr(self, name), n)
+        per_joint = ("K2", "gamma", "gamma_tau", "theta", "theta_tau", "f_bar")
+        sizes = {name: int(np.size(getattr(self, name))) for name in per_joint}
+        if len(set(sizes.values())) != 1:
+            raise ValueError(f"{', '.join(per_joint)} must have one entry per joint each; "
+                             f"their lengths differ: {sizes}")
         check_range("K2", self.K2, 0.0, low_open=True)
         check_positive("gamma", self.gamma)
         check_positive("gamma_tau", self.gamma_tau)

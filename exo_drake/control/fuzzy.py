@@ -105,6 +105,13 @@ class FuzzyInference:
         if self.tables.ndim != 3 or self.tables.shape[1:] != (7, 7):
             raise ValueError(f"tables must be a list of 7 x 7 rule tables, got shape "
                              f"{self.tables.shape}")
+        if np.any((self.tables < 0) | (self.tables > 6)) or np.any(
+                self.tables != np.round(self.tables)):
+            bad = np.argwhere((self.tables < 0) | (self.tables > 6)
+                              | (self.tables != np.round(self.tables)))[0]
+            raise ValueError(f"tables[{bad[0]}][{bad[1]}][{bad[2]}]="
+                             f"{self.tables[tuple(bad)]!r} is not a set index 0..6 (NB..PB)")
+        self.tables = self.tables.astype(int)
         self.universe = np.linspace(-1.0, 1.0, resolution)
         self.output_mf = memberships(self.universe, -1.0, 1.0).T           # (7, R)
         # one_hot[t, r, s] = 1 when rule r (flattened ec-major) of table t concludes set s

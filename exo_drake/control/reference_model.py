@@ -41,7 +41,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import check_choice, check_positive_definite, check_range
+from exo_drake.params import check_choice, check_positive_definite, check_range, check_shape
 from exo_drake.scalar import positive_part, quiet_for_objects
 
 
@@ -58,6 +58,7 @@ class ReferenceModelParams:
     virtual_torque_sign: float = -1.0
 
     def __post_init__(self):
+        check_shape("M_r", self.M_r, (2, 2))
         m = check_positive_definite("M_r", self.M_r)
         if not np.allclose(m, np.diag(np.diag(m))):
             raise ValueError(f"M_r={self.M_r!r} must be diagonal: Lambda and Gamma are "

@@ -47,7 +47,8 @@ from exo_drake.human.stiffness_transfer import (
     fit_stiffness_trend,
     planar_two_link_jacobian,
 )
-from exo_drake.params import check_positive, check_range, check_size
+from exo_drake.stats import correlation
+from exo_drake.params import check_integer, check_positive, check_range, check_size
 from exo_drake.robot.plants import gravity_torque, human_arm_params
 
 PLANE_AXES = ("x", "z")
@@ -76,14 +77,14 @@ class CalibrationScenario:
                 raise ValueError(f"directions entry {d!r} is not one of +x, -x, +z, -z")
         if not self.directions:
             raise ValueError("directions must name at least one direction")
-        check_range("repetitions", self.repetitions, 1)
+        check_integer("repetitions", self.repetitions, 1)
         check_size("cocontraction", self.cocontraction, 2)
         check_range("cocontraction", self.cocontraction, 0.0, 1.0)
         if self.cocontraction[0] > self.cocontraction[1]:
             raise ValueError(f"cocontraction={self.cocontraction!r} must be (low, high)")
         check_positive("trial_s", self.trial_s)
         check_range("force_noise_N", self.force_noise_N, 0.0)
-        check_range("seed", self.seed, 0)
+        check_integer("seed", self.seed, 0)
 
     def targets(self) -> np.ndarray:
         """(n_trials, 2) target handle forces [f_x, f_z] (N)."""
@@ -140,7 +141,7 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
     raw_index = report.model.stiffness(A[:, ago], A[:, anta])
     r_f = (true_k - raw_index).mean(axis=0)
     est = raw_index + r_f
-    corr = [float(np.corrcoef(true_k[:, j], est[:, j])[0, 1]) for j in range(2)]
+    corr = [correlation(true_k[:, j], est[:, j]) for j in range(2)]
     joint_k, sti = np.array(joint_k), np.array(sti)
     eq11 = {}
     for j in range(2):

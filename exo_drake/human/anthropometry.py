@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from exo_drake.params import check_range
+
 
 @dataclasses.dataclass(frozen=True)
 class Segment:
@@ -19,6 +21,11 @@ class Segment:
     """Centre of mass from the proximal joint, fraction of segment length."""
     gyration_fraction: float
     """Radius of gyration about the centre of mass, fraction of segment length."""
+
+    def __post_init__(self):
+        check_range("mass_fraction", self.mass_fraction, 0.0, 1.0, low_open=True)
+        check_range("com_fraction", self.com_fraction, 0.0, 1.0)
+        check_range("gyration_fraction", self.gyration_fraction, 0.0, 1.0, low_open=True)
 
 
 # D. A. Winter, Biomechanics and Motor Control of Human Movement, 4th ed., Wiley 2009, Table 4.1.

@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from exo_drake.human.impedance import JointImpedance, JointImpedanceParams
 from exo_drake.human.muscle import HillMuscles, MuscleSetParams
-from exo_drake.params import check_choice, check_positive, check_range
+from exo_drake.params import check_choice, check_integer, check_positive, check_range, check_size
 from exo_drake.human.semg import (
     ActivationParams,
     MuscleActivation,
@@ -58,7 +58,10 @@ class HumanArmParams:
         check_positive("fs", self.fs)
         check_range("relaxed_level", self.relaxed_level, 0.0, 1.0)
         check_range("tight_level", self.tight_level, 0.0, 1.0)
+        check_size("mvc_error", self.mvc_error, len(self.muscles.names))
         check_range("mvc_error", self.mvc_error, -0.9, 10.0)
+        check_size("tight_s", self.tight_s, 2)
+        check_integer("seed", self.seed, 0)
         check_choice("semg_mode", self.semg_mode, {"online", "precomputed"})
 
 

@@ -35,7 +35,15 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.models import MODELS_DIR
-from exo_drake.params import check_choice, check_finite, check_positive, check_range, load_yaml
+from exo_drake.params import (
+    check_choice,
+    check_finite,
+    check_integer,
+    check_positive,
+    check_range,
+    check_size,
+    load_yaml,
+)
 from exo_drake.scalar import greater_equal, less_equal, positive_part, quiet_for_objects, select
 
 FORCE_LENGTH_Q = (-2.06, 6.16, -3.13)
@@ -85,8 +93,10 @@ class MuscleSetParams:
         if self.length_at_zero_m and len(self.length_at_zero_m) != n:
             raise ValueError(f"length_at_zero_m={self.length_at_zero_m!r} must be empty or have "
                              f"{n} entries")
-        check_range("n_joints", self.n_joints, 1)
-        check_range("joint", self.joint, 0, self.n_joints - 1)
+        if len(set(self.names)) != n:
+            raise ValueError(f"names={self.names!r} must not repeat a muscle")
+        check_integer("n_joints", self.n_joints, 1)
+        check_integer("joint", self.joint, 0, self.n_joints - 1)
         for r in self.role:
             check_choice("role", r, {"agonist", "antagonist"})
         check_positive("max_isometric_force_N", self.max_isometric_force_N)
@@ -99,6 +109,8 @@ class MuscleSetParams:
             check_positive("length_at_zero_m", self.length_at_zero_m)
         check_range("gamma", self.gamma, 0.0, 1.0, high_open=True)
         check_choice("force_length", self.force_length, {"paper", "continuous"})
+        check_size("joint_range_rad", self.joint_range_rad, 2)
+        check_finite("joint_range_rad", self.joint_range_rad)
         lo, hi = self.joint_range_rad
         if not lo < hi:
             raise ValueError(f"joint_range_rad={self.joint_range_rad!r} must be (low, high)")

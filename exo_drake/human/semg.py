@@ -23,7 +23,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
 from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
-from exo_drake.params import check_finite, check_positive, check_range
+from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
 from exo_drake.scalar import clip, quiet_for_objects
 
 MUSCLES = ("BILH", "TRIM", "PMJC", "DELS")
@@ -54,14 +54,15 @@ class SemgFilterParams:
     envelope_order: int = 2
 
     def __post_init__(self):
+        check_size("band_hz", self.band_hz, 2)
         check_positive("band_hz", self.band_hz)
-        if len(self.band_hz) != 2 or self.band_hz[0] >= self.band_hz[1]:
+        if self.band_hz[0] >= self.band_hz[1]:
             raise ValueError(f"band_hz={self.band_hz!r} must be (low, high) with low < high")
-        check_range("bandpass_order", self.bandpass_order, 1, 10)
+        check_integer("bandpass_order", self.bandpass_order, 1, 10)
         check_range("notch_hz", self.notch_hz, 0.0, low_open=True)
         check_positive("notch_quality", self.notch_quality)
         check_positive("envelope_cutoff_hz", self.envelope_cutoff_hz)
-        check_range("envelope_order", self.envelope_order, 1, 8)
+        check_integer("envelope_order", self.envelope_order, 1, 8)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,7 +202,10 @@ class SyntheticSemgParams:
 
     def __post_init__(self):
         check_positive("peak_mv", self.peak_mv)
+        check_size("band_hz", self.band_hz, 2)
         check_positive("band_hz", self.band_hz)
+        if self.band_hz[0] >= self.band_hz[1]:
+            raise ValueError(f"band_hz={self.band_hz!r} must be (low, high) with low < high")
         check_range("hum_mv", self.hum_mv, 0.0)
         check_positive("hum_hz", self.hum_hz)
         check_range("electrode_noise_mv", self.electrode_noise_mv, 0.0)
@@ -404,7 +408,7 @@ class ActivationParams:
 
     def __post_init__(self):
         check_range("shape_factor", self.shape_factor, -3.0, 0.0, low_open=True, high_open=True)
-        check_range("n_channels", self.n_channels, 1)
+        check_integer("n_channels", self.n_channels, 1)
 
 
 @quiet_for_objects

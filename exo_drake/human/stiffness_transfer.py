@@ -24,7 +24,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import check_finite, check_positive, check_range
+from exo_drake.params import check_finite, check_positive, check_range, check_shape
 from exo_drake.scalar import greater, select
 
 AXES = ("x", "y", "z")
@@ -39,6 +39,11 @@ class StiffnessModel:
     alpha: np.ndarray
     beta: np.ndarray
     residual: np.ndarray
+
+    def __post_init__(self):
+        alpha = np.atleast_2d(check_finite("alpha", self.alpha))
+        check_shape("beta", self.beta, alpha.shape)
+        check_shape("residual", self.residual, (alpha.shape[1],))
 
     def forces(self, a_ago, a_anta):
         """Eq (13): endpoint forces (..., n_axes) from amplitudes (..., n_pairs)."""

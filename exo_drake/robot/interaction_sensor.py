@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import check_choice, check_positive, check_range
+from exo_drake.params import check_choice, check_integer, check_positive, check_range
 from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics
 
 
@@ -53,7 +53,7 @@ class InteractionSensorParams:
         check_choice("source", self.source, {"estimate", "strap"})
         check_positive("period_s", self.period_s)
         check_range("noise_Nm", self.noise_Nm, 0.0)
-        check_range("seed", self.seed, 0)
+        check_integer("seed", self.seed, 0)
 
 
 @TemplateSystem.define("InteractionTorqueEstimator_")

@@ -27,6 +27,8 @@ class HighGainObserverParams:
 
     def __post_init__(self):
         check_positive("epsilon", self.epsilon)
+        if not len(self.lambda_bar):
+            raise ValueError("lambda_bar must have one entry per joint, got none")
         check_positive("lambda_bar", self.lambda_bar)
 
 

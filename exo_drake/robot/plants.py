@@ -49,7 +49,7 @@ from exo_drake.human.anthropometry import (
     segment_properties,
 )
 from exo_drake.models import MODELS_DIR
-from exo_drake.params import check_choice, check_positive, check_range
+from exo_drake.params import check_choice, check_positive, check_range, check_size
 
 GRAVITY = 9.81
 
@@ -71,9 +71,16 @@ class TwoLinkParams:
     effort_limit: tuple[float, float]
 
     def __post_init__(self):
+        for f in ("joint_names", "length", "mass", "com", "inertia", "rotor_inertia",
+                  "gear_ratio", "effort_limit", "joint_limits"):
+            check_size(f, getattr(self, f), 4 if f == "joint_limits" else 2)
         for f in ("length", "mass", "com", "inertia", "gear_ratio", "effort_limit"):
             check_positive(f, getattr(self, f))
         check_range("rotor_inertia", self.rotor_inertia, 0.0)
+        for j, (lo, hi) in enumerate(self.joint_limits):
+            if not lo < hi:
+                raise ValueError(f"joint_limits[{j}]=({lo}, {hi}) must be (low, high) with "
+                                 f"low < high (infinite bounds allowed: the joint is free)")
 
     @property
     def reflected_inertia(self) -> np.ndarray:
