@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 
 from exo_drake.control.adaptive import check_theorem1
-from exo_drake.cli_support import run_main
+from exo_drake.cli_support import prepare_out, run_main
 from exo_drake.figures import plt
 from exo_drake.robot.observers import HighGainObserverParams
 from exo_drake.params import load_yaml
@@ -88,8 +88,7 @@ def main(argv=None):
     study = load_yaml(StabilityStudy, filename=args.config) if args.config else StabilityStudy()
     warnings.filterwarnings("ignore", message=".*Assumption 3")
     s = UpperLimbScenario()
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_out(args.out)
     start = time.perf_counter()
     result = {"theorem1": theorem1(s, RELAXED_HUMAN_STIFFNESS)}
     print("linearising the default operating points")

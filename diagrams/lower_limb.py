@@ -17,7 +17,15 @@ import sys
 
 import numpy as np
 
-from exo_drake.cli_support import experiment_parser, load_scenario, run_main, prepare_out
+from exo_drake.cli_support import (
+    experiment_parser,
+    figures_or_warning,
+    load_scenario,
+    prepare_out,
+    run_main,
+    stop_unless_finished,
+    wall_budget,
+)
 from exo_drake.control.variable_impedance import CONTROLLERS, GAIN_NAMES
 from exo_drake.experiments.lower_limb import (
     SAFE_INTERACTION_TORQUE_NM,
@@ -46,38 +54,49 @@ def _paper(x):
     return f"{x}" if x is not None else "n/a"
 
 
+def _pair(m, key) -> str:
+    """'hip / knee' of a per-joint metric, 'n/a' where the run did not compute it."""
+    v = m.get(key)
+    return f"{v[0]:.2f} / {v[1]:.2f}" if v is not None else "n/a"
+
+
+def _one(m, key, j) -> str:
+    v = m.get(key)
+    return f"{v[j]:.2f}" if v is not None else "n/a"
+
+
 def comparison_table(results: dict) -> str:
     lines = ["# Sections 4-5 with an active human", "",
              "Maximum exoskeleton-human error (deg, the paper's measure), human against its "
              "intent, RMS torques and mean |interaction torque| (true strap torque), per joint "
-             "(hip / knee).", "",
-             "| controller | max error hip (paper) | max error knee (paper) | human vs intent | "
-             "RMS exo torque (N m) | RMS human torque (N m) | mean abs interaction (N m) | "
-             "stops |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "(hip / knee); n/a where a run stopped before it could be computed.", "",
+             "| controller | status | max error hip (paper) | max error knee (paper) | "
+             "human vs intent | RMS exo torque (N m) | RMS human torque (N m) | "
+             "mean abs interaction (N m) | stops |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for kind in CONTROLLERS:
         m = results[kind]
         ph, pk = PAPER_MAX_ERROR_DEG[kind]
         stops = ", ".join(f"{e['cause']} (joint {e['joint']}, {e['time_s']:.3f} s)"
                           for e in m["safety_events"]) or "none"
         lines.append(
-            f"| {LABELS[kind]} | {m['max_error_deg'][0]:.2f} ({_paper(ph)}) | "
-            f"{m['max_error_deg'][1]:.2f} ({_paper(pk)}) | "
-            f"{m['max_error_to_intent_deg'][0]:.2f} / {m['max_error_to_intent_deg'][1]:.2f} | "
-            f"{m['rms_exo_torque_Nm'][0]:.2f} / {m['rms_exo_torque_Nm'][1]:.2f} | "
-            f"{m['rms_human_torque_Nm'][0]:.2f} / {m['rms_human_torque_Nm'][1]:.2f} | "
-            f"{m['mean_abs_interaction_torque_Nm'][0]:.2f} / "
-            f"{m['mean_abs_interaction_torque_Nm'][1]:.2f} | {stops} |")
+            f"| {LABELS[kind]} | {m['status']} | {_one(m, 'max_error_deg', 0)} ({_paper(ph)}) | "
+            f"{_one(m, 'max_error_deg', 1)} ({_paper(pk)}) | "
+            f"{_pair(m, 'max_error_to_intent_deg')} | {_pair(m, 'rms_exo_torque_Nm')} | "
+            f"{_pair(m, 'rms_human_torque_Nm')} | {_pair(m, 'mean_abs_interaction_torque_Nm')} "
+            f"| {stops} |")
     lines += ["", f"Paper (hardware, RBF-FVI): mean interaction torque "
               f"{PAPER_MEAN_INTERACTION_NM[0]} / {PAPER_MEAN_INTERACTION_NM[1]} N m.", ""]
+    finished = [k for k in CONTROLLERS if results[k]["status"] == "ok"]
     for j, joint in enumerate(("hip", "knee")):
-        order = sorted(CONTROLLERS, key=lambda k: results[k]["max_error_deg"][j])
-        lines.append(f"Ordering at the {joint} by maximum error (best first): "
+        order = sorted(finished, key=lambda k: results[k]["max_error_deg"][j])
+        lines.append(f"Ordering at the {joint} by maximum error (best first, finished runs): "
                      + ", ".join(LABELS[k] for k in order) + ".")
     lines += ["Paper's ordering: RBF-FVI, FVI, impedance, torque feedback.", "",
               "Gain ranges over the run ([min, max], hip / knee):", "",
               "| controller | " + " | ".join(GAIN_NAMES) + " |",
               "| --- |" + " --- |" * len(GAIN_NAMES)]
-    for kind in CONTROLLERS:
+    for kind in finished:
         r = results[kind]["gain_ranges"]
         lines.append(f"| {LABELS[kind]} | " + " | ".join(
             f"{r[g][0][0]:.3g}..{r[g][0][1]:.3g} / {r[g][1][0]:.3g}..{r[g][1][1]:.3g}"
@@ -91,8 +110,9 @@ def _run(s, kind, out=None, record=False):
     built = build_lower_limb(s, kind, meshcat=meshcat)
     if record:
         start_recording(built.systems["visualizer"])
-    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
-    if record:
+    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
+                      max_wall_s=s.max_wall_s)
+    if record and result.status != "interrupted":
         write_recording(built.systems["visualizer"], meshcat, out / f"recording_{kind}.html")
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
     return built, metrics(built, result), logs
@@ -108,20 +128,31 @@ def main(argv=None):
         if args.cycles < 1:
             raise ValueError(f"--cycles={args.cycles} must be at least 1")
         s = dataclasses.replace(s, cycles=args.cycles)
+    s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    results, logs = {}, {}
+    results, logs, section5 = {}, {}, {}
+
+    def write_metrics():
+        write_json(out / "metrics.json", {"scenario": dataclasses.asdict(s), **results,
+                                          "section5": section5})
+
+    def stop_if_interrupted(name, m):
+        if m["status"] == "interrupted":
+            write_metrics()
+            stop_unless_finished({name: m}, out / "metrics.json")
+
     for kind in CONTROLLERS:
         print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles ({s.duration_s:.1f} s)")
         built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html)
+        stop_if_interrupted(kind, results[kind])
         if kind == "rbf_fvi":
             write_diagram_svg(built.diagram, out / "diagram.svg")
         m = results[kind]
-        print(f"  {m['status']}: max error hip {m['max_error_deg'][0]:.2f}, knee "
-              f"{m['max_error_deg'][1]:.2f} deg; stops {m['safety_stops']}; realtime factor "
+        err = m.get("max_error_deg")
+        err = f"max error hip {err[0]:.2f}, knee {err[1]:.2f} deg; " if err is not None else ""
+        print(f"  {m['status']}: {err}stops {m['safety_stops']}; realtime factor "
               f"{m['realtime_factor']:.2f}")
 
-    section5 = {}
     if s.human_model == "active":
         print("Section 5 (RBF-FVI): unloaded, over-range, emergency stop")
         variants = {
@@ -132,21 +163,21 @@ def main(argv=None):
         }
         for name, v in variants.items():
             _, section5[name], logs[name] = _run(v, "rbf_fvi")
+            stop_if_interrupted(f"section 5 {name}", section5[name])
         section5["estop"]["estop_at_s"] = variants["estop"].estop_at_s
         section5["safe_interaction_torque_Nm"] = SAFE_INTERACTION_TORQUE_NM
         for name in ("overrange", "estop"):
             m = section5[name]
             stops = [(e["cause"], e["joint"], round(e["time_s"], 3)) for e in m["safety_events"]]
-            print(f"  {name}: stops {stops}, max |interaction| "
-                  f"{np.max(m['max_abs_interaction_torque_Nm']):.2f} N m")
-    write_json(out / "metrics.json", {"scenario": dataclasses.asdict(s), **results,
-                                      "section5": section5})
+            peak = m.get("max_abs_interaction_torque_Nm")
+            peak = f", max |interaction| {np.max(peak):.2f} N m" if peak is not None else ""
+            print(f"  {name}: {m['status']}, stops {stops}{peak}")
+    write_metrics()
     (out / "comparison.md").write_text(comparison_table(results))
-    _figures(out, s, logs, section5)
+    figures_or_warning(_figures, out, s, logs, section5)
     print(f"wrote {out}")
-    failed = [k for k in CONTROLLERS if results[k]["status"] != "ok"]
-    if failed:
-        raise RuntimeError(f"runs that did not finish: {failed} (see {out / 'metrics.json'})")
+    stop_unless_finished(results | {f"section 5 {k}": m for k, m in section5.items()
+                                    if isinstance(m, dict)}, out / "metrics.json")
     return 0
 
 

@@ -19,7 +19,8 @@ from exo_drake.simulation import write_json
 
 
 def main(argv=None):
-    parser = experiment_parser(__doc__, "diagrams/stiffness_calibration.yaml", html=False)
+    parser = experiment_parser(__doc__, "diagrams/stiffness_calibration.yaml", html=False,
+                               simulates=False)
     args = parser.parse_args(argv)
     prepare_out(args.out)
     s = load_scenario(CalibrationScenario, args.config)

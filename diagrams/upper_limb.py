@@ -12,7 +12,15 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from exo_drake.cli_support import experiment_parser, load_scenario, run_main, prepare_out
+from exo_drake.cli_support import (
+    experiment_parser,
+    figures_or_warning,
+    load_scenario,
+    prepare_out,
+    run_main,
+    stop_unless_finished,
+    wall_budget,
+)
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import simulate, write_diagram_svg, write_json
@@ -34,9 +42,10 @@ def main(argv=None):
     prepare_out(args.out)
     scenario = load_scenario(UpperLimbScenario, args.config)
     if args.duration is not None:
-        if args.duration <= 0:
+        if not args.duration > 0:
             raise ValueError(f"--duration={args.duration} must be positive")
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
+    scenario = dataclasses.replace(scenario, max_wall_s=wall_budget(args, scenario.max_wall_s))
     meshcat = None if args.no_html else (
         make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3))
         if scenario.human_model == "active" else make_meshcat())
@@ -45,10 +54,25 @@ def main(argv=None):
         start_recording(built.systems["visualizer"])
     print(f"upper limb (Section V): simulating {scenario.duration_s:.1f} s")
     result = simulate(built.diagram, scenario.duration_s, progress=True,
-                      context=initial_context(built, scenario))
+                      context=initial_context(built, scenario), max_wall_s=scenario.max_wall_s)
     m = metrics(built, result, scenario)
     out = args.out
     write_json(out / "metrics.json", m)
+    if result.status == "interrupted":
+        stop_unless_finished({"the run": m}, out / "metrics.json")
+    figures_or_warning(_figures, out, scenario, built, result)
+    write_diagram_svg(built.diagram, out / "diagram.svg")
+    if meshcat is not None:
+        write_recording(built.systems["visualizer"], meshcat, out / "recording.html")
+    rms = m.get("rms_error_last5s_rad")
+    summary = (f"RMS error (last 5 s) shoulder {rms[0]:.3f}, elbow {rms[1]:.3f} rad; "
+               if rms is not None else "")
+    print(f"{result.status}: {summary}realtime factor {m['realtime_factor']:.2f}; wrote {out}")
+    stop_unless_finished({"the run": m}, out / "metrics.json")
+    return 0
+
+
+def _figures(out, scenario, built, result):
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
     t = logs["state"].sample_times()
     q, qd = logs["state"].data()[:2].T, logs["desired"].data()[:2].T
@@ -101,16 +125,6 @@ def main(argv=None):
         Panel("Observer-based estimate of z2", "rad/s", [(j, z2[:, i]) for i, j in
                                                           enumerate(JOINTS)])],
         "Estimated state z2 (analogue of Fig. 13)")
-    write_diagram_svg(built.diagram, out / "diagram.svg")
-    if meshcat is not None:
-        write_recording(built.systems["visualizer"], meshcat, out / "recording.html")
-    print(f"{result.status}: RMS error (last 5 s) shoulder {m['rms_error_last5s_rad'][0]:.3f}, "
-          f"elbow {m['rms_error_last5s_rad'][1]:.3f} rad; realtime factor "
-          f"{m['realtime_factor']:.2f}; wrote {out}")
-    if not result.ok:
-        raise RuntimeError(f"simulation {result.status}: {result.message} "
-                           f"(metrics written to {out / 'metrics.json'})")
-    return 0
 
 
 if __name__ == "__main__":

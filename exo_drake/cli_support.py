@@ -1,32 +1,123 @@
-"""Shared command-line behaviour of the scripts: one-line errors and a non-zero exit."""
+"""Shared command-line behaviour of the scripts: one-line errors, exit codes, interruption and a
+wall-time budget.
+
+Exit codes: 0 done; 2 bad input, or a simulation that did not finish (``diverged``, ``stalled``,
+``error``); 130 interrupted (SIGINT or SIGTERM), after the partial results are written.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
+
+EXIT_INTERRUPTED = 130
+
+
+class RunStopped(Exception):
+    """A run or study that did not finish; ``run_main`` prints the message and exits 130 when
+    ``status`` is ``"interrupted"``, else 2."""
+
+    def __init__(self, status: str, message: str):
+        super().__init__(message)
+        self.status = status
+
+
+@contextlib.contextmanager
+def interrupt_signals():
+    """Inside the block SIGINT and SIGTERM raise KeyboardInterrupt, so that both stop a run the
+    same orderly way, even when the process was started with SIGINT ignored (a background job of
+    a non-interactive shell). Main thread only; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
 
 
 def run_main(main, argv=None) -> int:
-    """Calls ``main(argv)``; a ValueError, OSError or RuntimeError prints one line and returns 2."""
+    """Calls ``main(argv)`` and turns every way it can end into one line and an exit code."""
     try:
-        return main(argv) or 0
+        with interrupt_signals():
+            return main(argv) or 0
+    except RunStopped as err:
+        print(f"{err.status}: {err}", file=sys.stderr)
+        return EXIT_INTERRUPTED if err.status == "interrupted" else 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (ValueError, OSError, RuntimeError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         print(f"error: {first}", file=sys.stderr)
         return 2
 
 
-def experiment_parser(doc: str, example_config: str, html: bool = True):
+def stop_unless_finished(runs: dict, written) -> None:
+    """Raises ``RunStopped`` for the first run (name -> metrics with ``status`` and ``message``)
+    that did not finish, interrupted runs first; ``written`` names where the partial results
+    are."""
+    stopped = {k: m for k, m in runs.items() if m["status"] != "ok"}
+    if not stopped:
+        return
+    first = next((k for k, m in stopped.items() if m["status"] == "interrupted"),
+                 next(iter(stopped)))
+    others = f" ({len(stopped) - 1} more did not finish)" if len(stopped) > 1 else ""
+    raise RunStopped(stopped[first]["status"], f"{first}: {stopped[first]['message']}{others}; "
+                                               f"partial results in {written}")
+
+
+def figures_or_warning(draw, *args) -> bool:
+    """Calls ``draw(*args)``; a failure prints one warning line instead of hiding the run's own
+    status behind a plotting traceback. Returns whether the figures were written."""
+    try:
+        draw(*args)
+        return True
+    except Exception as err:  # noqa: BLE001 - figures are never worth losing the result for
+        first = (str(err).strip().splitlines() or [""])[0]
+        print(f"warning: figures not written ({type(err).__name__}: {first})", file=sys.stderr)
+        return False
+
+
+def experiment_parser(doc: str, example_config: str, html: bool = True,
+                      simulates: bool = True):
     """An argument parser with the options every experiment script shares (``--no-html`` only
-    where the script records)."""
+    where the script records, ``--max-wall-s`` where it simulates)."""
     import argparse
     from pathlib import Path
 
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--config", type=Path, help=f"YAML scenario (see {example_config})")
+    if simulates:
+        add_wall_budget_option(parser)
     if html:
         parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
     return parser
+
+
+def add_wall_budget_option(parser) -> None:
+    parser.add_argument("--max-wall-s", type=float, metavar="S",
+                        help="wall-time budget of each simulation; past it the run stops with "
+                             "status 'stalled' (default: the scenario's max_wall_s)")
+
+
+def wall_budget(args, default: float) -> float:
+    """``--max-wall-s`` when given (checked), else ``default``."""
+    value = getattr(args, "max_wall_s", None)
+    if value is None:
+        return default
+    if not value > 0 or value != value or value == float("inf"):
+        raise ValueError(f"--max-wall-s={value} must be a positive, finite number of seconds")
+    return value
 
 
 def load_scenario(cls, path):

@@ -12,6 +12,10 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
+DEFAULT_MAX_WALL_S = 600.0
+"""Wall-time budget of one simulation in the scenarios and scripts unless set otherwise:
+generous (the slowest default run needs about 30 s on two cores)."""
+
 
 @dataclass
 class Built:
@@ -71,7 +75,9 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     Every ``check_every`` steps the monitor stops the run (status ``"diverged"``) when any state is
     NaN, inf or larger than ``state_bound`` in magnitude, and (status ``"stalled"``) when the run
     has taken more than ``max_wall_s`` seconds of wall time, e.g. an integrator creeping on tiny
-    steps; an exception from a system ends it with status ``"error"``.
+    steps; an exception from a system ends it with status ``"error"``, and SIGINT (or SIGTERM
+    under ``cli_support.interrupt_signals``) with status ``"interrupted"``. In every case the
+    loggers keep what was simulated until then.
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
@@ -115,12 +121,36 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
         simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
         status, message = "error", str(err).splitlines()[0]
+    except KeyboardInterrupt:
+        status, message = "interrupted", (f"interrupted at simulated "
+                                          f"t={simulator.get_context().get_time():.4f} s")
     wall = time.perf_counter() - start
     for key in ("diverged", "stalled"):
         if key in reason:
             status, message = key, reason[key]
     ctx = simulator.get_context()
     return RunResult(ctx.get_time(), status, message, wall, ctx)
+
+
+FINISHED_RUN_KEYS = ("status", "message", "warnings", "duration_s", "simulated_s",
+                     "wall_time_s", "realtime_factor", "safety_stops", "safety_events")
+
+
+def only_what_was_computed(metrics: dict, result) -> dict:
+    """``metrics`` of a run that did not finish, with every summary over the intended run (RMS,
+    means, correlations, fits) set to None and a warning saying so; maxima up to the stop
+    (keys ``max_*``) and the run's bookkeeping stay. A finished run's metrics are returned as
+    they are: a run that diverged at 9 ms must not report an RMS error over 9 ms as its own."""
+    if result.ok:
+        return metrics
+    out = {}
+    for key, value in metrics.items():
+        out[key] = value if key in FINISHED_RUN_KEYS or key.startswith("max_") else None
+    out["simulated_s"] = float(result.final_time_s)
+    out["warnings"] = list(metrics.get("warnings") or []) + [
+        f"the run stopped at t={result.final_time_s:.4f} s ({result.status}): only maxima up to "
+        f"the stop are reported; summaries of the run are null"]
+    return out
 
 
 def strict_json_value(data, where: str = "", warnings: list | None = None):

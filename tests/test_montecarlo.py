@@ -91,15 +91,16 @@ def test_run_that_raises_is_a_failed_row_with_its_message(tmp_path):
 
 
 @pytest.mark.parametrize("spec, match", [
-    (MonteCarloSpec(parameters={"mass_scale_shoulder": Gaussian(1.0, -0.1)}), "stddev"),
-    (MonteCarloSpec(parameters={"arm_length": Uniform(0.2, 0.3)}), "arm_length"),
-    (MonteCarloSpec(parameters={"mass_scale_shoulder": Uniform(1.2, 0.8)}), "min"),
-    (MonteCarloSpec(fault_probability=0.5, fault_kinds=["meteor"]), "meteor"),
-    (MonteCarloSpec(fault_probability=1.5, fault_kinds=["sensor_noise"]), "fault_probability"),
+    (dict(parameters={"mass_scale_shoulder": Gaussian(1.0, -0.1)}), "stddev"),
+    (dict(parameters={"arm_length": Uniform(0.2, 0.3)}), "arm_length"),
+    (dict(parameters={"mass_scale_shoulder": Uniform(1.2, 0.8)}), "min"),
+    (dict(fault_probability=0.5, fault_kinds=["meteor"]), "meteor"),
+    (dict(fault_probability=1.5, fault_kinds=["sensor_noise"]), "fault_probability"),
 ])
 def test_bad_specs_fail_before_any_run(tmp_path, spec, match):
+    """Refused when the spec is made (scenario-free checks) or when the study starts."""
     with pytest.raises(ValueError, match=match):
-        run_study(spec, "upper_limb", 3, tmp_path / "s", progress=False)
+        run_study(MonteCarloSpec(**spec), "upper_limb", 3, tmp_path / "s", progress=False)
     assert not (tmp_path / "s" / "results.sqlite").exists()
 
 

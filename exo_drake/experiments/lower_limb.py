@@ -48,7 +48,7 @@ from exo_drake.control.variable_impedance import (
 from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
 from exo_drake.human.gait import SPEEDS, gait_source, gait_trajectory
 from exo_drake.human.motor_control import HumanParams, add_human_motor_control
-from exo_drake.params import check_choice, check_positive, check_range, check_size
+from exo_drake.params import check_choice, check_integer, check_positive, check_range, check_size
 from exo_drake.robot.interaction_sensor import InteractionSensorParams, InteractionTorqueEstimator
 from exo_drake.robot.plants import (
     add_coupled_plant,
@@ -60,7 +60,7 @@ from exo_drake.robot.plants import (
 )
 from exo_drake.robot.safety import SafetyParams, SafetySupervisor
 from exo_drake.robot.straps import StrapParams, add_straps
-from exo_drake.simulation import Built
+from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, only_what_was_computed
 
 HUMAN_MODELS = ("active", "kinematic", "none")
 SAFE_INTERACTION_TORQUE_NM = 30.0
@@ -89,9 +89,12 @@ class LowerLimbScenario:
     """Time at which the emergency switch is pressed; negative: never."""
     controller: LegControllerParams = LegControllerParams()
     safety: SafetyParams = SafetyParams()
+    max_wall_s: float = DEFAULT_MAX_WALL_S
+    """Wall-time budget of each simulation (s); past it a run stops with status ``stalled``."""
 
     def __post_init__(self):
-        check_range("cycles", self.cycles, 1)
+        check_integer("cycles", self.cycles, 1)
+        check_positive("max_wall_s", self.max_wall_s)
         check_positive("cycle_s", self.cycle_s)
         check_choice("speed", self.speed, set(SPEEDS))
         check_choice("human_model", self.human_model, set(HUMAN_MODELS))
@@ -322,6 +325,13 @@ def metrics(built: Built, result) -> dict:
     the compensation torque per joint.
     """
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    safety = built.systems["safety"]
+    events = safety.events(result.context) if safety is not None else []
+    bookkeeping = {"status": result.status, "message": result.message,
+                   "safety_stops": len(events), "safety_events": events,
+                   "wall_time_s": result.wall_time_s, "realtime_factor": result.realtime_factor}
+    if logs["state"].num_samples() < 2:
+        return only_what_was_computed(bookkeeping, result)
     exo_q = logs["state"].data()[:2]
     human_q = logs["human_state"].data()[:2] if "human_state" in logs else logs["desired"].data()[
         :2]
@@ -331,11 +341,7 @@ def metrics(built: Built, result) -> dict:
     tau_int = logs["interaction_torque"].data().T
     tau_meas = logs["measured_interaction_torque"].data().T
     gains = logs["gains"].data().reshape(len(GAIN_NAMES), 2, -1)
-    safety = built.systems["safety"]
-    events = safety.events(result.context) if safety is not None else []
-    out = {
-        "status": result.status,
-        "message": result.message,
+    out = bookkeeping | {
         "max_error_deg": np.max(np.abs(e), axis=0),
         "rms_error_deg": _rms(e),
         "max_error_to_intent_deg": np.max(np.abs(e_intent), axis=0),
@@ -348,11 +354,7 @@ def metrics(built: Built, result) -> dict:
         "interaction_estimate_rms_error_Nm": _rms(tau_meas - tau_int),
         "gain_ranges": {name: [[float(gains[i, j].min()), float(gains[i, j].max())]
                                for j in range(2)] for i, name in enumerate(GAIN_NAMES)},
-        "safety_stops": len(events),
-        "safety_events": events,
-        "wall_time_s": result.wall_time_s,
-        "realtime_factor": result.realtime_factor,
     }
     if "motor_current" in logs:
         out["max_motor_current_A"] = np.max(logs["motor_current"].data(), axis=1)
-    return out
+    return only_what_was_computed(out, result)

@@ -73,7 +73,8 @@ from exo_drake.robot.plants import (
 )
 from exo_drake.robot.straps import StrapParams, add_straps
 from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
-from exo_drake.simulation import Built
+from exo_drake.stats import correlation
+from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, only_what_was_computed
 
 
 RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
@@ -119,9 +120,16 @@ class UpperLimbScenario:
     observer: HighGainObserverParams = HighGainObserverParams()
     reference: ReferenceModelParams = ReferenceModelParams()
     controller: AdaptiveControllerParams = AdaptiveControllerParams()
+    max_wall_s: float = DEFAULT_MAX_WALL_S
+    """Wall-time budget of the simulation (s); past it the run stops with status ``stalled``."""
 
     def __post_init__(self):
         check_positive("duration_s", self.duration_s)
+        check_positive("max_wall_s", self.max_wall_s)
+        if self.controller.n != 2:
+            raise ValueError(f"controller.K2={self.controller.K2!r} (and its other per-joint "
+                             f"lists) must have 2 entries: shoulder, elbow")
+        check_size("observer.lambda_bar", self.observer.lambda_bar, 2)
         check_range("desired_amplitude_rad", self.desired_amplitude_rad, 0.0, 1.0)
         check_positive("desired_frequency_rad_s", self.desired_frequency_rad_s)
         check_range("disturbance_amplitude_Nm", self.disturbance_amplitude_Nm, 0.0)
@@ -439,6 +447,11 @@ def _mean(rows):
     return rows.mean(axis=0) if len(rows) else None
 
 
+def _rms(rows):
+    """Column RMS, or None for an empty selection."""
+    return np.sqrt(np.mean(rows ** 2, axis=0)) if len(rows) else None
+
+
 def initial_context(built: Built, s: UpperLimbScenario):
     """A context with the arm (and the human's, if any) at rest at q_d(0) = the offset, and the
     high-gain observer at its steady state there (pi1 = q, pi2 = 0). With no offset this is the
@@ -459,8 +472,7 @@ def _human_metrics(logs, t, tight, settled) -> dict:
     true_k = logs["true_stiffness"].data().T
     est_k = logs["stiffness"].data().T
     use = settled & np.all(np.isfinite(true_k), axis=1) & np.all(np.isfinite(est_k), axis=1)
-    corr = [float(np.corrcoef(true_k[use, j], est_k[use, j])[0, 1]) if use.sum() > 2 else None
-            for j in range(2)]
+    corr = [correlation(true_k[use, j], est_k[use, j]) for j in range(2)]
     sti = logs["sti"].data().T
     fits = {}
     for j in range(2):
@@ -474,19 +486,18 @@ def _human_metrics(logs, t, tight, settled) -> dict:
         "true_stiffness_mean_tight_Nm_per_rad": _mean(true_k[tight]),
         "true_stiffness_mean_relaxed_Nm_per_rad": _mean(true_k[~tight & settled]),
         "stiffness_estimate_correlation": corr,
-        "stiffness_estimate_rms_error_Nm_per_rad": np.sqrt(np.mean(
-            (est_k[use] - true_k[use]) ** 2, axis=0)),
+        "stiffness_estimate_rms_error_Nm_per_rad": _rms(est_k[use] - true_k[use]),
         "max_error_human_to_intent_rad": np.max(np.abs(
             logs["human_state"].data()[:2] - logs["desired"].data()[:2]), axis=1),
         "eq11_identified_from_truth": fits,
         "eq11_stiffness_correlation": [
-            float(np.corrcoef(true_k[use, j], logs["eq11_stiffness"].data().T[use, j])[0, 1])
-            if use.sum() > 2 else None for j in range(2)],
-        "eq11_stiffness_rms_error_Nm_per_rad": np.sqrt(np.mean(
-            (logs["eq11_stiffness"].data().T[use] - true_k[use]) ** 2, axis=0)),
+            correlation(true_k[use, j], logs["eq11_stiffness"].data().T[use, j])
+            for j in range(2)],
+        "eq11_stiffness_rms_error_Nm_per_rad": _rms(
+            logs["eq11_stiffness"].data().T[use] - true_k[use]),
         "rms_handle_force_N": np.sqrt(np.mean(logs["handle_force"].data() ** 2, axis=1)),
-        "true_endpoint_stiffness_mean_N_per_m": np.mean(
-            logs["true_endpoint_stiffness"].data().T[settled], axis=0),
+        "true_endpoint_stiffness_mean_N_per_m": _mean(
+            logs["true_endpoint_stiffness"].data().T[settled]),
     } | (_endpoint_estimate(logs, settled) if "estimated_endpoint_stiffness" in logs else {})
 
 
@@ -495,17 +506,20 @@ def _endpoint_estimate(logs, settled) -> dict:
     true_k = logs["true_endpoint_stiffness"].data().T[settled]
     est = logs["estimated_endpoint_stiffness"].data().T[settled]
     return {
-        "estimated_endpoint_stiffness_mean_N_per_m": est.mean(axis=0),
-        "endpoint_stiffness_correlation": [float(np.corrcoef(true_k[:, j], est[:, j])[0, 1])
+        "estimated_endpoint_stiffness_mean_N_per_m": _mean(est),
+        "endpoint_stiffness_correlation": [correlation(true_k[:, j], est[:, j])
                                            for j in range(2)],
-        "endpoint_stiffness_rms_error_N_per_m": np.sqrt(np.mean((est - true_k) ** 2, axis=0)),
+        "endpoint_stiffness_rms_error_N_per_m": _rms(est - true_k),
     }
 
 
 def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
-    """The experiment's figures of merit from a finished (or stopped) run."""
+    """The experiment's figures of merit from a finished run; of a stopped one, only what its
+    data support (``simulation.only_what_was_computed``)."""
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
     t = logs["state"].sample_times()
+    if t.size < 2:
+        return only_what_was_computed(_bookkeeping(result), result)
     e = (logs["state"].data()[:2] - logs["desired"].data()[:2]).T
     tau = logs["torque_command"].data().T
     k = logs["stiffness"].data().T
@@ -517,10 +531,7 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     warnings = [] if np.any(tight) else [
         f"human.tight_s={tuple(s.human.tight_s)} lies outside the run (0 to "
         f"{t[-1]:.2f} s): no tight-phase metrics"]
-    return human | {"warnings": warnings} | {
-        "status": result.status,
-        "message": result.message,
-        "duration_s": float(result.final_time_s),
+    return only_what_was_computed(human | {"warnings": warnings} | _bookkeeping(result) | {
         "rms_error_rad": np.sqrt(np.mean(e ** 2, axis=0)),
         "max_error_rad": np.max(np.abs(e), axis=0),
         "rms_error_last5s_rad": np.sqrt(np.mean(e[last] ** 2, axis=0)),
@@ -528,6 +539,10 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
         "bounded": bool(result.ok and finite and np.max(np.abs(e)) < 1.5),
         "stiffness_mean_tight_Nm_per_rad": _mean(k[tight]),
         "stiffness_mean_relaxed_Nm_per_rad": _mean(k[~tight & settled]),
-        "wall_time_s": result.wall_time_s,
-        "realtime_factor": result.realtime_factor,
-    }
+    }, result)
+
+
+def _bookkeeping(result) -> dict:
+    return {"status": result.status, "message": result.message,
+            "duration_s": float(result.final_time_s), "wall_time_s": result.wall_time_s,
+            "realtime_factor": result.realtime_factor}

@@ -9,7 +9,10 @@ nor the order. Draws happen in the parent; a worker gets plain numbers, builds t
 
 Results go to SQLite (``results.sqlite``), one row per run committed as it finishes; a run that
 raises or diverges is a row with status ``failed`` and its reason. ``resume=True`` runs only the
-missing rows, so a study killed at any point (even SIGKILL) ends with exactly N rows.
+missing rows, so a study killed at any point (even SIGKILL) ends with exactly N rows. SIGINT and
+SIGTERM are handled in order: the workers ignore SIGINT, the parent commits every run that has
+finished, cancels the queued ones, stops the running workers and raises ``StudyInterrupted``; an
+interrupted run is never recorded as failed (``--resume`` runs it again).
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ from pydrake.common import RandomGenerator
 from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscrete
 
 from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
-from exo_drake.params import check_choice, check_range, load_yaml
+from exo_drake.cli_support import RunStopped, prepare_out, interrupt_signals
+from exo_drake.params import check_choice, check_positive, check_range, load_yaml
 from exo_drake.simulation import strict_json_value
 
 Distribution = typing.Union[Deterministic, Gaussian, Uniform, UniformDiscrete]
@@ -112,6 +116,16 @@ class MonteCarloSpec:
     fault_onset_s: Distribution = dataclasses.field(default_factory=lambda: Deterministic(1.0))
     fault_magnitude: dict[str, Distribution] = dataclasses.field(default_factory=dict)
     fault_bias: Distribution = dataclasses.field(default_factory=lambda: Deterministic(0.0))
+
+    def __post_init__(self):
+        """What can be checked without the scenario (``validate_spec`` checks the rest)."""
+        check_range("fault_probability", self.fault_probability, 0.0, 1.0)
+        for name, d in self.parameters.items():
+            _check_distribution(name, d)
+        for kind, d in self.fault_magnitude.items():
+            _check_distribution(f"fault_magnitude.{kind}", d)
+        _check_distribution("fault_onset_s", self.fault_onset_s)
+        _check_distribution("fault_bias", self.fault_bias)
 
 
 def _check_distribution(name: str, d):
@@ -224,9 +238,10 @@ def _plain(x):
     return x
 
 
-def _wall_budget(duration_s: float) -> float:
-    """Wall time after which a run counts as stalled: 20x a normal run, at least a minute."""
-    return max(60.0, 20.0 * duration_s)
+def _wall_budget(s) -> float:
+    """Wall time after which a run counts as stalled: 20x the simulated time, at least a minute,
+    at most the scenario's own ``max_wall_s``."""
+    return min(s.max_wall_s, max(60.0, 20.0 * s.duration_s))
 
 
 def run_one(task: dict) -> dict:
@@ -244,14 +259,16 @@ def run_one(task: dict) -> dict:
             from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
             built = build_upper_limb(s, fault=fault)
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                              max_wall_s=_wall_budget(s.duration_s))
+                              max_wall_s=_wall_budget(s))
             m = metrics(built, result, s)
         else:
             from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
             built = build_lower_limb(s, task["controller"], fault=fault)
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                              max_wall_s=_wall_budget(s.duration_s))
+                              max_wall_s=_wall_budget(s))
             m = metrics(built, result)
+        if result.status == "interrupted":    # not a result: --resume runs it again
+            raise KeyboardInterrupt(result.message)
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})
         if result.ok:
             out["status"] = "ok"
@@ -273,7 +290,37 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 
 
+def check_store(db_path: Path) -> None:
+    """Raises ValueError (one line, naming the file) unless ``db_path`` is absent or a readable
+    results store; the file is opened read-only and left untouched."""
+    if not db_path.exists():
+        return
+    problem = None
+    if db_path.stat().st_size == 0:
+        problem = "the file is empty"
+    else:
+        try:
+            con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True)
+            try:
+                check = con.execute("PRAGMA quick_check").fetchone()[0]
+                if check != "ok":
+                    problem = f"integrity check: {check}"
+                else:
+                    tables = {n for (n,) in con.execute(
+                        "SELECT name FROM sqlite_master WHERE type = 'table'")}
+                    if tables and not {"study", "runs"} <= tables:
+                        problem = f"it holds tables {sorted(tables)}, not a study"
+            finally:
+                con.close()
+        except sqlite3.DatabaseError as err:
+            problem = str(err)
+    if problem:
+        raise ValueError(f"{db_path} is not a readable results store ({problem}); it was left "
+                         f"untouched: move it away or choose another --out")
+
+
 def _open(db_path: Path, identity: dict, resume: bool) -> sqlite3.Connection:
+    check_store(db_path)
     con = sqlite3.connect(db_path)
     con.executescript(SCHEMA)
     stored = dict(con.execute("SELECT key, value FROM study").fetchall())
@@ -303,20 +350,37 @@ def _insert(con: sqlite3.Connection, row: dict):
 
 def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *,
               workers: int = 1, scheduler: str | None = None, resume: bool = False,
-              seed: int = 0, config_yaml: str | None = None, progress: bool = True) -> Path:
-    """Runs (or finishes) a study; returns the path of ``results.sqlite``."""
+              seed: int = 0, config_yaml: str | None = None, progress: bool = True,
+              connect_timeout_s: float = 10.0) -> Path:
+    """Runs (or finishes) a study; returns the path of ``results.sqlite``.
+
+    Everything is checked before anything is written to ``out``: the spec, the scenario YAML
+    (``config_yaml``), the results store, and the scheduler (``check_scheduler``). SIGINT or
+    SIGTERM cancels the pending runs, keeps every finished one and raises
+    ``StudyInterrupted`` ("interrupted: k of N runs kept; --resume finishes the study").
+    """
     validate_spec(spec, scenario)
     check_range("runs", runs, 1)
     check_range("workers", workers, 1)
+    check_range("seed", seed, 0)
+    if seed != int(seed):
+        raise ValueError(f"seed={seed!r} must be a whole number")
+    seeds = run_seeds(int(seed), runs)
+    try:
+        _scenario(scenario, {}, seeds[0], config_yaml)
+    except ValueError as err:
+        raise ValueError(f"scenario config: {err}") from None
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    db_path = out / "results.sqlite"
+    check_store(db_path)
+    if scheduler:
+        check_scheduler(scheduler, connect_timeout_s)
+    prepare_out(out)
     identity = {"scenario": scenario, "runs": str(runs), "seed": str(seed),
                 "spec": _spec_text(spec),
                 "config": config_yaml or ""}
-    db_path = out / "results.sqlite"
     con = _open(db_path, identity, resume)
     done = {r for (r,) in con.execute("SELECT run_index FROM runs")}
-    seeds = run_seeds(seed, runs)
     tasks = []
     for i in range(runs):
         if i in done:
@@ -329,40 +393,147 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
         from tqdm import tqdm
         bar = tqdm(total=runs, initial=len(done), unit="run", desc=f"{scenario} study")
     failed = con.execute("SELECT COUNT(*) FROM runs WHERE status = 'failed'").fetchone()[0]
+    recorded = set()
 
     def record(row):
         nonlocal failed
+        if row["run_index"] in recorded:
+            return
+        recorded.add(row["run_index"])
         _insert(con, row)
         failed += row["status"] != "ok"
         if bar is not None:
             bar.set_postfix(failed=failed)
             bar.update(1)
 
+    interrupted = False
     try:
-        if not tasks:
-            pass  # nothing left: a resumed study that had finished
-        elif scheduler:
-            from dask.distributed import Client
-            from dask.distributed import as_completed as dask_completed
-            with Client(scheduler) as client:
-                futures = client.map(run_one, tasks, pure=False)
-                by_key = {f.key: task for f, task in zip(futures, tasks)}
-                for fut in dask_completed(futures):
-                    record(_result_or_failure(fut, by_key[fut.key]))
-        elif workers == 1:
-            for task in tasks:
-                record(run_one(task))
-        else:
-            with _single_threaded_children(), ProcessPoolExecutor(
-                    max_workers=workers, mp_context=get_context("spawn")) as ex:
-                futures = {ex.submit(run_one, task): task for task in tasks}
-                for fut in as_completed(futures):
-                    record(_result_or_failure(fut, futures[fut]))
+        with interrupt_signals():
+            if not tasks:
+                pass  # nothing left: a resumed study that had finished
+            elif scheduler:
+                _run_on_dask(scheduler, tasks, record, connect_timeout_s)
+            elif workers == 1:
+                for task in tasks:
+                    record(run_one(task))
+            else:
+                _run_on_processes(workers, tasks, record)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         if bar is not None:
             bar.close()
+        kept = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
         con.close()
+    if interrupted:
+        raise StudyInterrupted(f"{kept} of {runs} runs kept; --resume finishes the study")
     return db_path
+
+
+class StudyInterrupted(RunStopped):
+    """A study stopped by SIGINT or SIGTERM after committing every finished run."""
+
+    def __init__(self, message: str):
+        super().__init__("interrupted", message)
+
+
+def _ignore_sigint():
+    """Worker processes leave SIGINT to the parent, which cancels and commits in order."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_on_processes(workers: int, tasks: list, record) -> None:
+    import multiprocessing
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                             initializer=_ignore_sigint)
+    futures = {}
+    try:
+        with _single_threaded_children():    # the workers start during the submissions
+            futures = {ex.submit(run_one, task): task for task in tasks}
+        for fut in as_completed(futures):
+            record(_result_or_failure(fut, futures[fut]))
+        ex.shutdown()
+    except KeyboardInterrupt:
+        for fut, task in futures.items():      # finished meanwhile: kept, not thrown away
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
+                record(fut.result())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for child in multiprocessing.active_children():
+            child.terminate()
+        for child in multiprocessing.active_children():
+            child.join(timeout=5)
+        raise
+
+
+def _run_on_dask(scheduler: str, tasks: list, record, timeout_s: float) -> None:
+    from dask.distributed import Client
+    from dask.distributed import as_completed as dask_completed
+    with Client(scheduler, timeout=timeout_s) as client:
+        futures = client.map(run_one, tasks, pure=False)
+        by_key = {f.key: task for f, task in zip(futures, tasks)}
+        try:
+            for fut in dask_completed(futures):
+                record(_result_or_failure(fut, by_key[fut.key]))
+        except KeyboardInterrupt:
+            for fut in futures:
+                if fut.status == "finished":
+                    record(fut.result())
+            client.cancel(futures)
+            raise
+
+
+def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
+    """Raises ValueError (one line) unless a Dask scheduler answers at ``address`` within
+    ``timeout_s``, handshake included: something else on the port (a web server, a silent
+    socket) or nothing at all is refused before the study writes anything.
+
+    Over TCP the probe reads the handshake a Dask listener sends first: an 8-byte frame length
+    and a small msgpack map naming ``pickle-protocol``; other protocols go to Dask's own
+    connect, bounded by the same timeout.
+    """
+    import socket
+    import struct
+    from urllib.parse import urlsplit
+
+    check_positive("connect_timeout_s", timeout_s)
+    url = urlsplit(address if "://" in address else f"tcp://{address}")
+    if url.scheme != "tcp":
+        return
+    try:
+        host, port = url.hostname, url.port
+    except ValueError as err:
+        raise ValueError(f"--scheduler={address!r}: {err}") from None
+    if not host or port is None:
+        raise ValueError(f"--scheduler={address!r} must be tcp://HOST:PORT")
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            sock.settimeout(timeout_s)
+            header = _recv_exactly(sock, 8)
+            (length,) = struct.unpack("Q", header)
+            if length > 1 << 20:
+                raise ValueError("the first frame is not a Dask handshake")
+            payload = _recv_exactly(sock, length)
+            if b"pickle-protocol" not in payload:
+                raise ValueError("the first frame is not a Dask handshake")
+    except socket.timeout:
+        raise ValueError(f"--scheduler={address!r}: no Dask handshake within {timeout_s:g} s "
+                         f"(is a Dask scheduler listening there?)") from None
+    except ValueError as err:
+        raise ValueError(f"--scheduler={address!r} is not a Dask scheduler ({err})") from None
+    except OSError as err:
+        raise ValueError(f"--scheduler={address!r} cannot be reached "
+                         f"({err.strerror or err})") from None
+
+
+def _recv_exactly(sock, n: int) -> bytes:
+    data = b""
+    while len(data) < n:
+        chunk = sock.recv(n - len(data))
+        if not chunk:
+            raise ValueError("the connection closed during the handshake")
+        data += chunk
+    return data
 
 
 @contextlib.contextmanager
