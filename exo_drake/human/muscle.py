@@ -34,6 +34,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.kernels import kernel
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import (
     check_choice,
@@ -120,7 +121,7 @@ class MuscleSetParams:
     def arrays(self) -> dict:
         """The per-muscle lists as float arrays, built once (hot path of ``hill_muscle``)."""
         l_opt = np.asarray(self.optimal_fiber_length_m, dtype=float)
-        return {"joint": np.asarray(self.joint), "b0": self.b0,
+        return {"joint": np.asarray(self.joint, dtype=np.int64), "b0": self.b0,
                 "b1": np.asarray(self.moment_arm_m, dtype=float),
                 "l_s": np.asarray(self.tendon_slack_length_m, dtype=float), "l_opt": l_opt,
                 "h": l_opt * np.sin(self.pennation_at_optimal_rad),
@@ -165,35 +166,65 @@ def load_muscle_set(path: str | Path = MODELS_DIR / "upper_limb_muscles.yaml") -
 
 def force_length(l, form: str = "paper"):
     """Eq (4): active normalised force-length curve, any scalar type."""
+    arr = np.atleast_1d(np.asarray(l, dtype=object if _is_object(l) else float))
+    out = force_length_kernel(arr, form == "continuous")
+    return out if np.ndim(l) else out[0]
+
+
+def _is_object(x) -> bool:
+    return np.asarray(x).dtype == object
+
+
+def as_array(x) -> np.ndarray:
+    """Float array, or the object array of Drake scalars as it is."""
+    x = np.asarray(x)
+    return x if x.dtype == object else x.astype(float, copy=False)
+
+
+@kernel
+def force_length_kernel(l, continuous):
+    """Eq (4) on an array ``l``; ``continuous`` clips the quadratic at zero instead of cutting
+    it outside ``FIBER_RANGE``."""
     q0, q1, q2 = FORCE_LENGTH_Q
     quad = q0 + q1 * l + q2 * l * l
-    zero = 0.0 * l
-    if form == "continuous":
+    if continuous:
         return positive_part(quad)
+    zero = 0.0 * l
     inside = select(greater_equal(l, FIBER_RANGE[0]), quad, zero)
     return select(less_equal(l, FIBER_RANGE[1]), inside, zero)
 
 
+@kernel
+def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
+    """Eqs (2)-(8) on arrays: (force F_mt, fibre length l_m, normalised length l, cos psi)."""
+    theta = q[joint]
+    l_mt = b0 + b1 * theta                                               # (7)
+    along = positive_part(l_mt - l_s)                                    # (6), rigid tendon;
+    l_m = np.sqrt(along * along + h * h + 1e-12)                         # slack: no force
+    cos_psi = along / l_m                                                # (3)+(6); 1 um floor
+    l_norm = l_m / (l_opt * (gamma * (1.0 - a) + 1.0))                   # (5)
+    f_l = force_length_kernel(l_norm, continuous)                        # (4)
+    f_p = np.exp(10.0 * l_norm - 15.0)
+    return f_max * (f_l * a + f_p) * cos_psi, l_m, l_norm, cos_psi       # (2)
+
+
+def hill_arguments(activation, joint_angles, params: MuscleSetParams) -> tuple:
+    """``hill_kernel``'s arguments for ``params`` (activation and angles as arrays)."""
+    arr = params.arrays
+    return (as_array(activation), as_array(joint_angles), arr["joint"], arr["b0"], arr["b1"],
+            arr["l_s"], arr["l_opt"], arr["h"], arr["f_max"], float(params.gamma),
+            params.force_length == "continuous")
+
+
 @quiet_for_objects
 def hill_muscle(activation, joint_angles, params: MuscleSetParams):
-    """Eqs (2)-(8) for every muscle at once, any scalar type.
+    """Eqs (2)-(8) for every muscle at once, any scalar type (``hill_kernel``).
 
     Returns a dict of arrays (one entry per muscle): ``force`` F_mt (N), ``torque`` tau_i (N m),
     ``moment_arm`` (m), ``fiber_length`` l_m (m), ``normalized_length`` l, ``pennation_cos``.
     """
-    a = np.asarray(activation)
-    arr = params.arrays
-    theta = np.asarray(joint_angles)[arr["joint"]]
-    b1, l_s, l_opt, h = arr["b1"], arr["l_s"], arr["l_opt"], arr["h"]
-    l_mt = arr["b0"] + b1 * theta                                        # (7)
-    along = l_mt - l_s                                                   # (6), rigid tendon
-    along = positive_part(along)                                         # slack tendon: no force
-    l_m = np.sqrt(along * along + h * h + 1e-12)                         # (3)+(6); 1 um floor
-    cos_psi = along / l_m                                                # (3)
-    l_norm = l_m / (l_opt * (params.gamma * (1.0 - a) + 1.0))            # (5)
-    f_l = force_length(l_norm, params.force_length)                      # (4)
-    f_p = np.exp(10.0 * l_norm - 15.0)
-    force = arr["f_max"] * (f_l * a + f_p) * cos_psi                     # (2)
+    force, l_m, l_norm, cos_psi = hill_kernel(*hill_arguments(activation, joint_angles, params))
+    b1 = params.arrays["b1"]
     return {"force": force, "torque": force * b1, "moment_arm": b1, "fiber_length": l_m,
             "normalized_length": l_norm, "pennation_cos": cos_psi}
 
@@ -231,6 +262,8 @@ def HillMuscles_(T):
             deps = {self._act.ticket(), self._q.ticket()}
             self._force = self.DeclareVectorOutputPort(
                 "muscle_force", n, self._calc_force, prerequisites_of_calc=deps)
+            self._constants = hill_arguments(np.zeros(n), np.zeros(self.params.n_joints),
+                                             self.params)[2:]
             b1 = np.asarray(self.params.moment_arm_m, dtype=float)
             self.DeclareVectorOutputPort(
                 "muscle_torque", n, lambda c, o: o.SetFromVector(b1 * self._force.Eval(c)),
@@ -240,8 +273,8 @@ def HillMuscles_(T):
             Impl._construct(self, other.params, converter=converter)
 
         def _calc_force(self, context, output):
-            output.SetFromVector(hill_muscle(self._act.Eval(context), self._q.Eval(context),
-                                             self.params)["force"])
+            a, q = self._act.Eval(context), self._q.Eval(context)
+            output.SetFromVector(hill_kernel(a, q, *self._constants)[0])
 
     return Impl
 

@@ -35,7 +35,14 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDif
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.human.muscle import MuscleSetParams, hill_muscle
+from exo_drake.human.muscle import (
+    MuscleSetParams,
+    as_array,
+    hill_arguments,
+    hill_kernel,
+    hill_muscle,
+)
+from exo_drake.kernels import kernel
 from exo_drake.params import check_positive
 from exo_drake.scalar import clip, greater, quiet_for_objects, select
 
@@ -73,7 +80,42 @@ def inverse_activation(a, shape_factor: float):
     return np.log(1.0 + np.asarray(a) * (np.exp(shape_factor) - 1.0)) / shape_factor
 
 
-@quiet_for_objects
+def excitation_constants(muscles: MuscleSetParams) -> tuple:
+    """The muscle set's arrays that ``excitations_kernel`` takes after its three signals:
+    ``hill_kernel``'s constants, then G (``joint_torque_matrix``), each muscle's partner on
+    its joint, and its side (+1 flexor, pulls toward +q; -1 extensor)."""
+    n = len(muscles.names)
+    joint = np.asarray(muscles.joint)
+    partner = np.argmax((joint[:, None] == joint[None, :]) & ~np.eye(n, dtype=bool), axis=1)
+    side = np.where(np.asarray(muscles.moment_arm_m) < 0, 1.0, -1.0)
+    return (hill_arguments(np.zeros(n), np.zeros(muscles.n_joints), muscles)[2:]
+            + (joint_torque_matrix(muscles), partner.astype(np.int64), side))
+
+
+@kernel
+def toward_kernel(error, side, joint, cap):
+    """Activation each muscle adds for a joint-torque error on its side."""
+    e = side * error[joint]
+    return select(greater(e, 0.0), e, 0.0 * e) / cap
+
+
+@kernel
+def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
+                       continuous, g, partner, side, shape_factor, corrections):
+    """``excitations`` on arrays (its docstring; constants from ``excitation_constants``)."""
+    zero = 0.0 * b1
+    f0 = hill_kernel(zero, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+    f1 = hill_kernel(zero + 1.0, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+    cap = np.abs(g.sum(axis=0)) * (f1 - f0)
+    d = demand - g @ f0                                           # demand net of passive
+    base = cocontraction * clip(cap[partner] / cap, 0.0, 1.0)     # c min(cap) / cap_i
+    a = clip(base + toward_kernel(d, side, joint, cap), 0.0, 1.0)
+    for _ in range(corrections):
+        force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+        a = clip(a + toward_kernel(demand - g @ force, side, joint, cap), 0.0, 1.0)
+    return np.log(1.0 + a * (np.exp(shape_factor) - 1.0)) / shape_factor    # inverse of (1)
+
+
 def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
                 shape_factor: float, corrections: int = 2):
     """The excitation of every muscle for a joint-torque demand (module docstring).
@@ -82,28 +124,9 @@ def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
     evaluated at the activations found) to the muscle on the error's side, which removes most of
     the drift that eq (5)'s activation-dependent optimal length causes.
     """
-    n = len(muscles.names)
-    g = joint_torque_matrix(muscles)
-    joint = np.asarray(muscles.joint)
-    zero, one = np.zeros(n), np.ones(n)
-    f0 = hill_muscle(zero, joint_angles, muscles)["force"]
-    cap = np.abs(g.sum(axis=0)) * (hill_muscle(one, joint_angles, muscles)["force"] - f0)
-    flexor = np.asarray(muscles.moment_arm_m) < 0                 # pulls toward +q
-    partner = np.argmax((joint[:, None] == joint[None, :]) & ~np.eye(n, dtype=bool), axis=1)
-    side = np.where(flexor, 1.0, -1.0)
-
-    def toward(error):
-        """Activation each muscle adds for a joint-torque error on its side."""
-        e = side * error[joint]
-        return select(greater(e, 0.0), e, 0.0 * e) / cap
-
-    d = np.asarray(demand) - g @ f0                               # demand net of passive
-    base = cocontraction * clip(cap[partner] / cap, 0.0, 1.0)     # c min(cap) / cap_i
-    a = clip(base + toward(d), 0.0, 1.0)
-    for _ in range(corrections):
-        error = np.asarray(demand) - muscle_joint_torque(a, joint_angles, muscles)
-        a = clip(a + toward(error), 0.0, 1.0)
-    return inverse_activation(a, shape_factor)
+    return excitations_kernel(as_array(demand), cocontraction, as_array(joint_angles),
+                              *excitation_constants(muscles), float(shape_factor),
+                              int(corrections))
 
 
 @TemplateSystem.define("MuscleExcitation_")
@@ -121,6 +144,7 @@ def MuscleExcitation_(T):
             self.muscles = muscles if muscles is not None else MuscleSetParams()
             self.shape_factor = shape_factor
             nj, n = self.muscles.n_joints, len(self.muscles.names)
+            self._constants = excitation_constants(self.muscles)
             self._tau = self.DeclareVectorInputPort("torque_demand", nj)
             self._c = self.DeclareVectorInputPort("cocontraction", 1)
             self._q = self.DeclareVectorInputPort("joint_angle", nj)
@@ -131,9 +155,9 @@ def MuscleExcitation_(T):
             Impl._construct(self, other.muscles, other.shape_factor, converter=converter)
 
         def _calc(self, context, output):
-            output.SetFromVector(excitations(self._tau.Eval(context), self._c.Eval(context)[0],
-                                             self._q.Eval(context), self.muscles,
-                                             self.shape_factor))
+            output.SetFromVector(excitations_kernel(
+                self._tau.Eval(context), self._c.Eval(context)[0], self._q.Eval(context),
+                *self._constants, float(self.shape_factor), 2))
 
     return Impl
 

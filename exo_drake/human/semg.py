@@ -431,8 +431,9 @@ def MuscleActivation_(T):
             LeafSystem_[T].__init__(self, converter)
             self.params = params
             n = params.n_channels
-            self.DeclareVectorInputPort("semg_envelope", n)
-            self.DeclareVectorOutputPort("activation", n, self._calc)
+            u = self.DeclareVectorInputPort("semg_envelope", n)
+            self.DeclareVectorOutputPort("activation", n, self._calc,
+                                         prerequisites_of_calc={u.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)

@@ -1,0 +1,106 @@
+"""Compiled float kernels made from the same source as the scalar-generic equations.
+
+An equation decorated with ``@kernel`` is written once, in the subset that both NumPy object
+arrays (Drake's AutoDiffXd and symbolic Expression) and numba's nopython mode understand: NumPy
+ufuncs and arithmetic, integer-array indexing, tuples, and the branch helpers of
+``exo_drake.scalar`` (``select``, ``greater``, ``clip``, ``positive_part``, ...), which get numba
+implementations here. Called with plain numbers and float arrays it runs numba's compiled
+version; any object array (or Drake scalar) runs the plain Python function, so AutoDiff and
+symbolic conversion see exactly the same equations. A kernel may call another kernel.
+
+Without numba (``pip install numba``; a dependency, so normally present) or with
+``EXO_DRAKE_NO_JIT=1`` in the environment, every call runs the plain function.
+
+Compiled code is cached on disk (numba's ``cache=True``: next to the source when that is
+writable, else numba's per-user cache; ``NUMBA_CACHE_DIR`` overrides), so a new process (a
+Monte Carlo worker, a test) loads it instead of compiling again.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+
+import numpy as np
+
+from exo_drake import scalar
+
+try:
+    if os.environ.get("EXO_DRAKE_NO_JIT"):
+        raise ImportError("EXO_DRAKE_NO_JIT is set")
+    import numba
+    from numba.extending import overload
+except ImportError:  # plain Python everywhere
+    numba = None
+
+KERNELS: list = []
+"""Every kernel defined so far."""
+
+
+def _all_float(args) -> bool:
+    """True when no argument is an object array or a Drake scalar (the compiled path)."""
+    for a in args:
+        t = type(a)
+        if t is np.ndarray:
+            if a.dtype == object:
+                return False
+        elif not (t is float or t is int or t is bool or t is str or isinstance(a, np.generic)):
+            return False
+    return True
+
+
+def kernel(fn):
+    """Makes ``fn`` (positional parameters only) a kernel: compiled for floats, plain Python for
+    Drake's AutoDiff and symbolic scalars, run quietly (NumPy raises spurious floating-point
+    flags in object loops over symbolic expressions) (module docstring)."""
+    names = list(inspect.signature(fn).parameters)
+    args = ", ".join(names)
+    compiled = numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
+    # the dispatcher and numba's overload factory need fn's exact parameter names
+    namespace = {"_all_float": _all_float, "compiled": compiled, "fn": fn, "np": np}
+    exec(f"def {fn.__name__}({args}):\n"
+         f"    if _all_float(({args},)):\n"
+         f"        return compiled({args})\n"
+         f"    with np.errstate(all='ignore'):\n"
+         f"        return fn({args})\n"
+         f"def factory({args}):\n"
+         f"    return fn\n", namespace)
+    dispatch = namespace[fn.__name__]
+    dispatch.__doc__, dispatch.__module__ = fn.__doc__, fn.__module__
+    dispatch.__qualname__, dispatch.__wrapped__ = fn.__qualname__, fn
+    dispatch.compiled, dispatch.generic = (compiled if numba is not None else None), fn
+    if numba is not None:
+        overload(dispatch)(namespace["factory"])
+    KERNELS.append(dispatch)
+    return dispatch
+
+
+if numba is not None:
+    # numba implementations of exo_drake.scalar's branch helpers: the float meaning of each
+    @overload(scalar.select)
+    def _select(condition, if_true, if_false):
+        return lambda condition, if_true, if_false: np.where(condition, if_true, if_false)
+
+    @overload(scalar.greater)
+    def _greater(a, b):
+        return lambda a, b: a > b
+
+    @overload(scalar.less)
+    def _less(a, b):
+        return lambda a, b: a < b
+
+    @overload(scalar.greater_equal)
+    def _greater_equal(a, b):
+        return lambda a, b: a >= b
+
+    @overload(scalar.less_equal)
+    def _less_equal(a, b):
+        return lambda a, b: a <= b
+
+    @overload(scalar.clip)
+    def _clip(x, low, high):
+        return lambda x, low, high: np.minimum(np.maximum(x, low), high)
+
+    @overload(scalar.positive_part)
+    def _positive_part(x):
+        return lambda x: np.maximum(x, 0.0)

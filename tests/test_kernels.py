@@ -1,0 +1,86 @@
+"""Compiled kernels equal their own plain-Python source, and Drake scalars take the plain path."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+from exo_drake.human.muscle import (
+    MuscleSetParams,
+    force_length_kernel,
+    hill_arguments,
+    hill_kernel,
+    hill_muscle,
+)
+from exo_drake.human.muscle_control import excitation_constants, excitations_kernel
+from exo_drake.kernels import KERNELS, numba
+
+needs_numba = pytest.mark.skipif(numba is None, reason="numba not installed")
+
+
+def _points(seed=0, n=25):
+    rng = np.random.default_rng(seed)
+    return [(rng.uniform(0.0, 1.0, 4), rng.uniform([-0.5, 0.0], [1.5, 2.3])) for _ in range(n)]
+
+
+@needs_numba
+@pytest.mark.parametrize("continuous", [False, True])
+def test_compiled_hill_equals_its_python_source(continuous):
+    p = MuscleSetParams(force_length="continuous" if continuous else "paper")
+    for a, q in _points():
+        args = hill_arguments(a, q, p)
+        for got, want in zip(hill_kernel.compiled(*args), hill_kernel.generic(*args)):
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-12)
+
+
+@needs_numba
+def test_compiled_force_length_cuts_outside_the_fibre_range():
+    l = np.array([0.3, 0.49, 0.5, 1.0, 1.5, 1.51, 2.0])
+    np.testing.assert_allclose(force_length_kernel.compiled(l, False),
+                               force_length_kernel.generic(l, False), atol=1e-15)
+    assert force_length_kernel.compiled(l, False)[[0, 1, 5, 6]].tolist() == [0.0] * 4
+
+
+@needs_numba
+def test_compiled_excitations_equal_their_python_source():
+    p = MuscleSetParams()
+    consts = excitation_constants(p)
+    rng = np.random.default_rng(3)
+    for _, q in _points(1):
+        demand, c = rng.uniform(-8.0, 8.0, 2), float(rng.uniform(0.0, 0.3))
+        got = excitations_kernel.compiled(demand, c, q, *consts, -1.5, 2)
+        want = excitations_kernel.generic(demand, c, q, *consts, -1.5, 2)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
+
+
+def test_autodiff_takes_the_python_path_and_differentiates():
+    """An AutoDiff activation goes through the plain source; its gradient matches a central
+    difference of the (compiled) float path."""
+    p = MuscleSetParams()
+    a, q = np.array([0.3, 0.2, 0.5, 0.4]), np.array([0.4, 1.1])
+    force = hill_muscle(InitializeAutoDiff(a).reshape(-1), q, p)["force"]
+    grad = ExtractGradient(force)
+    h = 1e-6
+    fd = np.column_stack([(hill_muscle(a + h * e, q, p)["force"]
+                           - hill_muscle(a - h * e, q, p)["force"]) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6)
+
+
+def test_every_kernel_keeps_its_python_source():
+    assert len(KERNELS) >= 4
+    for k in KERNELS:
+        assert callable(k.generic) and k.__doc__
+
+
+def test_without_jit_the_same_numbers_come_out():
+    code = ("import numpy as np; from exo_drake.human.muscle import hill_muscle, "
+            "MuscleSetParams; print(repr(hill_muscle(np.full(4, 0.3), np.array([0.5, 1.2]), "
+            "MuscleSetParams())['force'].tolist()))")
+    env = dict(os.environ, EXO_DRAKE_NO_JIT="1")
+    plain = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, check=True, timeout=120).stdout
+    here = hill_muscle(np.full(4, 0.3), np.array([0.5, 1.2]), MuscleSetParams())["force"]
+    np.testing.assert_allclose(eval(plain), here, rtol=1e-13)
