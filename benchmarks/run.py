@@ -26,13 +26,14 @@ import pydrake
 from pydrake.common.schema import Deterministic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from baselines import lower_limb_numpy, upper_limb_numpy
+from baselines import lower_limb_numpy, upper_limb_numpy, upper_limb_numpy_competent
 
 from exo_drake.cli_support import run_main
 from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
 from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study
 from exo_drake.simulation import simulate, write_json
-from exo_drake.experiments.upper_limb import build_upper_limb, eq19_scenario
+from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb, eq19_scenario
+from exo_drake.experiments.upper_limb import initial_context as upper_initial_context
 from exo_drake.control.variable_impedance import CONTROLLERS
 
 AGREEMENT_RAD = 1e-6
@@ -48,28 +49,39 @@ def _diagram_run(build, duration, context_fn=None):
     return result.wall_time_s, log.sample_times(), log.data()[:2].T
 
 
-def _compare(name, duration, build, numpy_fn, context_fn, repeats):
+def _compare(name, duration, build, baselines: dict, context_fn, repeats):
     """Timed runs use the experiment's own logging (every 10 ms / 5 ms); a separate run logs the
-    joint angles at every 1 ms sample for the agreement check."""
+    joint angles at every 1 ms sample for the agreement check against every NumPy loop in
+    ``baselines`` (label -> function returning (t, q))."""
     _, t_diagram, q_diagram = _diagram_run(lambda: build(1e-3), duration, context_fn)
     walls = [_diagram_run(lambda: build(None), duration, context_fn)[0] for _ in range(repeats)]
-    numpy_walls = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        t_np, q_np = numpy_fn()
-        numpy_walls.append(time.perf_counter() - start)
-    k = np.searchsorted(t_np, t_diagram[:-1] - 1e-9)
-    diff = float(np.max(np.abs(q_diagram[:-1] - q_np[k])))
-    if diff > AGREEMENT_RAD:
-        raise RuntimeError(f"{name}: diagram and NumPy loop differ by {diff:.3g} rad")
     rtf_d = duration / statistics.median(walls)
-    rtf_n = duration / statistics.median(numpy_walls)
-    row = {"simulated_s": duration, "diagram_realtime_factor": rtf_d,
-           "numpy_realtime_factor": rtf_n, "ratio_diagram_over_numpy": rtf_d / rtf_n,
-           "max_trajectory_difference_rad": diff, "repeats": repeats}
-    print(f"  {name}: diagram {rtf_d:.2f}x real time, NumPy {rtf_n:.2f}x, ratio "
-          f"{rtf_d / rtf_n:.2f}, trajectories within {diff:.1e} rad")
+    row = {"simulated_s": duration, "diagram_realtime_factor": rtf_d, "repeats": repeats}
+    for label, numpy_fn in baselines.items():
+        numpy_walls = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            t_np, q_np = numpy_fn()
+            numpy_walls.append(time.perf_counter() - start)
+        k = np.searchsorted(t_np, t_diagram[:-1] - 1e-9)
+        diff = float(np.max(np.abs(q_diagram[:-1] - q_np[k])))
+        if diff > AGREEMENT_RAD:
+            raise RuntimeError(f"{name}: diagram and {label} NumPy loop differ by {diff:.3g} rad")
+        rtf_n = duration / statistics.median(numpy_walls)
+        row[f"{label}_numpy_realtime_factor"] = rtf_n
+        row[f"ratio_diagram_over_{label}_numpy"] = rtf_d / rtf_n
+        row[f"max_trajectory_difference_{label}_rad"] = diff
+        print(f"  {name}: diagram {rtf_d:.2f}x real time, {label} NumPy {rtf_n:.2f}x, ratio "
+              f"{rtf_d / rtf_n:.2f}, trajectories within {diff:.1e} rad")
     return row
+
+
+def _diagram_only(name, duration, build, context_fn, repeats):
+    """A loop with no NumPy counterpart yet: its real-time factor alone."""
+    walls = [_diagram_run(lambda: build(None), duration, context_fn)[0] for _ in range(repeats)]
+    rtf = duration / statistics.median(walls)
+    print(f"  {name}: diagram {rtf:.2f}x real time (no NumPy loop of it)")
+    return {"simulated_s": duration, "diagram_realtime_factor": rtf, "repeats": repeats}
 
 
 def _throughput(runs, duration, workers, scheduler=None):
@@ -135,18 +147,24 @@ def main(argv=None):
                            "drake": getattr(pydrake, "__version__", "unknown")},
                "note": "medians of repeated runs; realtime factor = simulated s / wall s"}
     print("closed loops: diagram against hand-written NumPy loop")
-    s = eq19_scenario(duration_s=upper_s)   # what the NumPy loop models
-    results["upper_limb_section_v"] = _compare(
-        "upper limb (Section V)", upper_s,
+    s = eq19_scenario(duration_s=upper_s)   # what the NumPy loops model
+    results["upper_limb_section_v_eq19"] = _compare(
+        "upper limb (Section V, eq 19 as printed)", upper_s,
         lambda period: build_upper_limb(s, **({"log_period_s": period} if period else {})),
-        lambda: upper_limb_numpy(s), None, repeats)
+        {"naive": lambda: upper_limb_numpy(s), "competent": lambda: upper_limb_numpy_competent(s)},
+        None, repeats)
+    active = UpperLimbScenario(duration_s=upper_s)
+    results["upper_limb_section_v_active_human"] = _diagram_only(
+        "upper limb (Section V, the active human: the default)", upper_s,
+        lambda period: build_upper_limb(active), lambda built: upper_initial_context(built, active),
+        repeats)
     L = LowerLimbScenario(cycles=cycles, human_model="kinematic")   # what the NumPy loop models
     for kind in CONTROLLERS:
         results[f"lower_limb_{kind}"] = _compare(
             f"lower limb, {kind}", L.duration_s,
             lambda period, kind=kind: build_lower_limb(
                 L, kind, **({"log_period_s": period} if period else {})),
-            lambda kind=kind: lower_limb_numpy(L, kind),
+            {"naive": lambda kind=kind: lower_limb_numpy(L, kind)},
             lambda built: initial_context(built, L), repeats)
     results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)
     print("fuzzy inference: " + ", ".join(f"{k} {v:.3g}" for k, v in fz.items()
@@ -184,15 +202,22 @@ def main(argv=None):
 def markdown(r: dict) -> str:
     lines = [f"Machine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, Python "
              f"{r['machine']['python']}. Medians of repeated runs.", "",
-             "| closed loop | simulated | diagram (x real time) | NumPy loop (x real time) | "
-             "ratio | trajectories agree within |", "| --- | --- | --- | --- | --- | --- |"]
+             "| closed loop | simulated | diagram (x real time) | naive NumPy (x real time) | "
+             "ratio | competent NumPy (x real time) | ratio | trajectories agree within |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+    def cell(v, key, fmt="{:.2f}"):
+        return fmt.format(v[key]) if key in v else "-"
     for key, value in r.items():
         if isinstance(value, dict) and "diagram_realtime_factor" in value:
+            diffs = [v for k, v in value.items() if k.startswith("max_trajectory_difference")]
             lines.append(f"| {key} | {value['simulated_s']:g} s | "
                          f"{value['diagram_realtime_factor']:.2f} | "
-                         f"{value['numpy_realtime_factor']:.2f} | "
-                         f"{value['ratio_diagram_over_numpy']:.2f} | "
-                         f"{value['max_trajectory_difference_rad']:.1e} rad |")
+                         f"{cell(value, 'naive_numpy_realtime_factor')} | "
+                         f"{cell(value, 'ratio_diagram_over_naive_numpy')} | "
+                         f"{cell(value, 'competent_numpy_realtime_factor')} | "
+                         f"{cell(value, 'ratio_diagram_over_competent_numpy')} | "
+                         + (f"{max(diffs):.1e} rad |" if diffs else "- |"))
     fz = r.get("fuzzy_inference", {})
     lines += ["", "Fuzzy inference (49 rules, 2 inputs):", ""] + [
         f"- {k.replace('_', ' ')}: {v:.3g}" for k, v in fz.items() if isinstance(v, float)]
