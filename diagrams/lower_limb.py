@@ -36,7 +36,7 @@ from exo_drake.experiments.lower_limb import (
 )
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.recording import make_meshcat, start_recording, write_recording
-from exo_drake.simulation import simulate, write_diagram_svg, write_json
+from exo_drake.simulation import find_logs, simulate, write_diagram_svg, write_json
 
 PAPER_MAX_ERROR_DEG = {"torque_feedback": (7.8, 15.1), "impedance": (4.3, None),
                        "fvi": (3.2, 9.2), "rbf_fvi": (2.4, 2.2)}
@@ -114,7 +114,7 @@ def _run(s, kind, out=None, record=False):
                       max_wall_s=s.max_wall_s)
     if record and result.status != "interrupted":
         write_recording(built.systems["visualizer"], meshcat, out / f"recording_{kind}.html")
-    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    logs = find_logs(built, result.context)
     return built, metrics(built, result), logs
 
 

@@ -30,6 +30,7 @@ from exo_drake.human.semg import MUSCLES, cocontraction_profile
 from exo_drake.stats import correlation
 from exo_drake.simulation import (
     DEFAULT_MAX_WALL_S,
+    find_logs,
     only_what_was_computed,
     simulate,
     write_diagram_svg,
@@ -67,7 +68,7 @@ def main(argv=None):
     built = build_muscle_chain(params, args.duration)
     print(f"muscle chain: simulating {args.duration:.1f} s of sEMG at {params.fs:g} Hz")
     result = simulate(built.diagram, args.duration, progress=True, max_wall_s=max_wall_s)
-    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    logs = find_logs(built, result.context)
     t = logs["envelope"].sample_times()
     data = {k: log.data().T for k, log in logs.items()}
     profile = cocontraction_profile(t, params.tight_s, params.relaxed_level, params.tight_level)

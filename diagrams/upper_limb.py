@@ -23,7 +23,7 @@ from exo_drake.cli_support import (
 )
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.recording import make_meshcat, start_recording, write_recording
-from exo_drake.simulation import simulate, write_diagram_svg, write_json
+from exo_drake.simulation import find_logs, simulate, write_diagram_svg, write_json
 from exo_drake.experiments.upper_limb import (
     TORQUE_PER_AMP_NM,
     UpperLimbScenario,
@@ -73,7 +73,7 @@ def main(argv=None):
 
 
 def _figures(out, scenario, built, result):
-    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    logs = find_logs(built, result.context)
     t = logs["state"].sample_times()
     q, qd = logs["state"].data()[:2].T, logs["desired"].data()[:2].T
     shade = tuple(scenario.human.tight_s)

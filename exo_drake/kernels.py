@@ -37,6 +37,13 @@ KERNELS: list = []
 """Every kernel defined so far."""
 
 
+def as_array(x) -> np.ndarray:
+    """``x`` as a float array (at least 1-D), or as the object array of Drake scalars it is:
+    the form kernels take (numba's 0-d arrays do not mix with scalars)."""
+    x = np.atleast_1d(np.asarray(x))
+    return x if x.dtype == object else x.astype(float, copy=False)
+
+
 def _all_float(args) -> bool:
     """True when no argument is an object array or a Drake scalar (the compiled path)."""
     for a in args:

@@ -46,6 +46,35 @@ class RunResult:
         return self.final_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
+class _CommonLog:
+    """A logger's samples up to a given time (the interface of Drake's ``VectorLog`` the
+    experiments read: ``sample_times``, ``data``, ``num_samples``)."""
+
+    def __init__(self, log, t_end: float):
+        t = log.sample_times()
+        keep = int(np.searchsorted(t, t_end, side="right"))
+        self._t, self._d = t[:keep], log.data()[:, :keep]
+
+    def sample_times(self) -> np.ndarray:
+        return self._t
+
+    def data(self) -> np.ndarray:
+        return self._d
+
+    def num_samples(self) -> int:
+        return self._t.size
+
+
+def find_logs(built: Built, context) -> dict:
+    """Every logger's log in ``context``, cut at the last time every logger has reached: a run
+    stopped in the middle of a publish (an interrupt, a divergence) can leave one logger a sample
+    ahead of the others."""
+    logs = {k: v.FindLog(context) for k, v in built.loggers.items()}
+    ends = [log.sample_times()[-1] if log.num_samples() else -math.inf for log in logs.values()]
+    t_end = min(ends) if ends else -math.inf
+    return {k: _CommonLog(log, t_end) for k, log in logs.items()}
+
+
 def full_state(context) -> np.ndarray:
     """[continuous state; every discrete group] of a (root) context, any scalar type."""
     parts = [context.get_continuous_state_vector().CopyToVector()]
@@ -120,7 +149,11 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     try:
         simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
-        status, message = "error", str(err).splitlines()[0]
+        if "KeyboardInterrupt" in str(err):     # raised inside a system, wrapped by C++
+            status, message = "interrupted", (f"interrupted at simulated "
+                                              f"t={simulator.get_context().get_time():.4f} s")
+        else:
+            status, message = "error", str(err).splitlines()[0]
     except KeyboardInterrupt:
         status, message = "interrupted", (f"interrupted at simulated "
                                           f"t={simulator.get_context().get_time():.4f} s")

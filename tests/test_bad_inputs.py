@@ -327,7 +327,7 @@ def test_a_signal_to_a_script_writes_partial_metrics_and_exits_130(tmp_path, arg
     time.sleep(1.5)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err
+    assert proc.returncode == 130 and "Traceback" not in err, err
     assert _last_line(err).startswith("interrupted:")
     data = json.loads((out / "metrics.json").read_text())
     runs = [data] if "status" in data else [v for v in data.values()
@@ -449,7 +449,7 @@ def test_sigint_to_a_study_keeps_finished_runs_and_resume_ends_with_exactly_n(tm
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     kept = len(read_rows(db))
-    assert proc.returncode == 130 and "Traceback" not in err
+    assert proc.returncode == 130 and "Traceback" not in err, err
     assert _last_line(err) == f"interrupted: {kept} of 6 runs kept; --resume finishes the study"
     assert 1 <= kept < 6
     r = subprocess.run([PY, *cmd, "--resume"], capture_output=True, text=True, timeout=300)

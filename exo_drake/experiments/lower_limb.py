@@ -60,7 +60,7 @@ from exo_drake.robot.plants import (
 )
 from exo_drake.robot.safety import SafetyParams, SafetySupervisor
 from exo_drake.robot.straps import StrapParams, add_straps
-from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, only_what_was_computed
+from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what_was_computed
 
 HUMAN_MODELS = ("active", "kinematic", "none")
 SAFE_INTERACTION_TORQUE_NM = 30.0
@@ -324,7 +324,7 @@ def metrics(built: Built, result) -> dict:
     error is reported beside it; ``gain_ranges`` gives [min, max] of each controller gain and of
     the compensation torque per joint.
     """
-    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    logs = find_logs(built, result.context)
     safety = built.systems["safety"]
     events = safety.events(result.context) if safety is not None else []
     bookkeeping = {"status": result.status, "message": result.message,

@@ -74,7 +74,7 @@ from exo_drake.robot.plants import (
 from exo_drake.robot.straps import StrapParams, add_straps
 from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
 from exo_drake.stats import correlation
-from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, only_what_was_computed
+from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what_was_computed
 
 
 RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
@@ -516,7 +516,7 @@ def _endpoint_estimate(logs, settled) -> dict:
 def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     """The experiment's figures of merit from a finished run; of a stopped one, only what its
     data support (``simulation.only_what_was_computed``)."""
-    logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
+    logs = find_logs(built, result.context)
     t = logs["state"].sample_times()
     if t.size < 2:
         return only_what_was_computed(_bookkeeping(result), result)

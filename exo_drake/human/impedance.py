@@ -23,8 +23,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.human.muscle import MuscleSetParams
+from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_size
-from exo_drake.scalar import quiet_for_objects
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,17 +54,31 @@ def pair_matrices(muscles: MuscleSetParams):
     return ago, anta
 
 
-@quiet_for_objects
 def joint_impedance(muscle_torque, ago, anta, params: JointImpedanceParams):
     """Eqs (9)-(12) for any scalar type: returns (tau_joint, STI, K_l, C_l) per joint.
 
     ``muscle_torque`` has the muscles on its last axis (a vector, or one row per sample).
     """
-    s_ago = np.abs(muscle_torque @ ago.T)
-    s_anta = np.abs(muscle_torque @ anta.T)
+    return joint_impedance_kernel(as_array(muscle_torque), *impedance_constants(
+        ago, anta, params))
+
+
+def impedance_constants(ago, anta, params: JointImpedanceParams) -> tuple:
+    """``joint_impedance_kernel``'s arguments after the muscle torques."""
+    return (np.ascontiguousarray(np.asarray(ago, dtype=float).T),
+            np.ascontiguousarray(np.asarray(anta, dtype=float).T),
+            np.asarray(params.alpha_per_rad, dtype=float),
+            np.asarray(params.beta_Nm_per_rad, dtype=float), np.asarray(params.nu, dtype=float))
+
+
+@kernel
+def joint_impedance_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu):
+    """Eqs (9)-(12) on arrays (``ago_t``, ``anta_t``: the transposed pair matrices)."""
+    s_ago = np.abs(muscle_torque @ ago_t)
+    s_anta = np.abs(muscle_torque @ anta_t)
     sti = s_ago + s_anta
-    stiffness = np.asarray(params.alpha_per_rad) * sti + np.asarray(params.beta_Nm_per_rad)
-    return s_ago - s_anta, sti, stiffness, np.asarray(params.nu) * np.sqrt(stiffness)
+    stiffness = alpha * sti + beta
+    return s_ago - s_anta, sti, stiffness, nu * np.sqrt(stiffness)
 
 
 @TemplateSystem.define("JointImpedance_")
@@ -86,7 +100,7 @@ def JointImpedance_(T):
             if len(params.alpha_per_rad) != nj:
                 raise ValueError(f"alpha_per_rad={params.alpha_per_rad!r} must have one entry per "
                                  f"joint ({nj})")
-            self._ago, self._anta = pair_matrices(self.muscles)
+            self._constants = impedance_constants(*pair_matrices(self.muscles), self.params)
             self._tau = self.DeclareVectorInputPort("muscle_torque", len(self.muscles.names))
             self._all = self.DeclareVectorOutputPort(
                 "impedance_all", 4 * nj, self._calc_all,
@@ -100,8 +114,8 @@ def JointImpedance_(T):
             Impl._construct(self, other.muscles, other.params, converter=converter)
 
         def _calc_all(self, context, output):
-            output.SetFromVector(np.concatenate(joint_impedance(
-                self._tau.Eval(context), self._ago, self._anta, self.params)))
+            output.SetFromVector(np.concatenate(joint_impedance_kernel(
+                self._tau.Eval(context), *self._constants)))
 
         def _make_slice(self, k, nj):
             def calc(context, output):

@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.kernels import kernel
+from exo_drake.kernels import as_array, kernel
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import (
     check_choice,
@@ -166,19 +166,8 @@ def load_muscle_set(path: str | Path = MODELS_DIR / "upper_limb_muscles.yaml") -
 
 def force_length(l, form: str = "paper"):
     """Eq (4): active normalised force-length curve, any scalar type."""
-    arr = np.atleast_1d(np.asarray(l, dtype=object if _is_object(l) else float))
-    out = force_length_kernel(arr, form == "continuous")
+    out = force_length_kernel(as_array(l), form == "continuous")
     return out if np.ndim(l) else out[0]
-
-
-def _is_object(x) -> bool:
-    return np.asarray(x).dtype == object
-
-
-def as_array(x) -> np.ndarray:
-    """Float array, or the object array of Drake scalars as it is."""
-    x = np.asarray(x)
-    return x if x.dtype == object else x.astype(float, copy=False)
 
 
 @kernel

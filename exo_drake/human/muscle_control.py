@@ -37,12 +37,11 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.human.muscle import (
     MuscleSetParams,
-    as_array,
     hill_arguments,
     hill_kernel,
     hill_muscle,
 )
-from exo_drake.kernels import kernel
+from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_positive
 from exo_drake.scalar import clip, greater, quiet_for_objects, select
 
@@ -165,6 +164,13 @@ def MuscleExcitation_(T):
 MuscleExcitation = MuscleExcitation_[None]
 
 
+@kernel
+def activation_step_kernel(u, a, rise, fall):
+    """One exact step of the activation dynamics (module docstring): rise when u > a."""
+    rate = select(greater(u, a), rise + 0.0 * a, fall + 0.0 * a)
+    return a + rate * (u - a)
+
+
 @TemplateSystem.define("ActivationDynamics_")
 def ActivationDynamics_(T):
     class Impl(LeafSystem_[T]):
@@ -187,10 +193,9 @@ def ActivationDynamics_(T):
             Impl._construct(self, other.n, other.params, converter=converter)
 
         def _update(self, context, discrete_state):
-            u = self._u.Eval(context)
             a = context.get_discrete_state(self._a).CopyToVector()
-            rate = select(greater(u, a), self._rise + 0.0 * a, self._fall + 0.0 * a)
-            discrete_state.set_value(self._a, a + rate * (u - a))
+            discrete_state.set_value(self._a, activation_step_kernel(
+                self._u.Eval(context), a, self._rise, self._fall))
 
     return Impl
 

@@ -23,8 +23,9 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
 from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
+from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
-from exo_drake.scalar import clip, quiet_for_objects
+from exo_drake.scalar import clip
 
 MUSCLES = ("BILH", "TRIM", "PMJC", "DELS")
 """Paper 1's four muscles: biceps long head, triceps medial head, pectoralis major clavicular
@@ -411,10 +412,16 @@ class ActivationParams:
         check_integer("n_channels", self.n_channels, 1)
 
 
-@quiet_for_objects
 def activation(u, shape_factor: float):
     """Eq (1) for any scalar type; u is saturated to [0, 1] first (documented saturation)."""
-    u = clip(np.asarray(u), 0.0, 1.0)
+    out = activation_kernel(as_array(u), float(shape_factor))
+    return out if np.ndim(u) else out[0]
+
+
+@kernel
+def activation_kernel(u, shape_factor):
+    """Eq (1) on an array of any shape."""
+    u = clip(u, 0.0, 1.0)
     return (np.exp(shape_factor * u) - 1.0) / (np.exp(shape_factor) - 1.0)
 
 
@@ -439,8 +446,8 @@ def MuscleActivation_(T):
             Impl._construct(self, other.params, converter=converter)
 
         def _calc(self, context, output):
-            u = self.get_input_port(0).Eval(context)
-            output.SetFromVector(activation(u, self.params.shape_factor))
+            output.SetFromVector(activation_kernel(self.get_input_port(0).Eval(context),
+                                                   float(self.params.shape_factor)))
 
     return Impl
 

@@ -26,8 +26,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_size
-from exo_drake.scalar import greater_equal, less_equal, quiet_for_objects, select
+from exo_drake.scalar import greater_equal, less_equal, select
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,28 +52,30 @@ class DeadzoneParams:
         check_positive("smoothness", self.smoothness)
 
 
-def _slope_right(tau, b):
-    return 1.0 - 0.3 * np.sin(tau), (1.0 - 0.3 * np.sin(tau)) * (tau - b)
-
-
-def _slope_left(tau, b):
-    return 0.8 - 0.2 * np.cos(tau), (0.8 - 0.2 * np.cos(tau)) * (tau - b)
-
-
-@quiet_for_objects
 def deadzone(tau, params: DeadzoneParams):
     """Eq (20) elementwise for any scalar type."""
-    tau = np.asarray(tau)
-    b_l, b_r = np.asarray(params.b_left), np.asarray(params.b_right)
-    _, right = _slope_right(tau, b_r)
-    _, left = _slope_left(tau, b_l)
-    if params.smooth:
-        k = params.smoothness
+    return deadzone_kernel(as_array(tau), *deadzone_constants(params))
+
+
+def deadzone_constants(params: DeadzoneParams) -> tuple:
+    """``deadzone_kernel``'s arguments after the torque."""
+    return (np.asarray(params.b_left, dtype=float), np.asarray(params.b_right, dtype=float),
+            bool(params.smooth), float(params.smoothness))
+
+
+@kernel
+def deadzone_kernel(tau, b_l, b_r, smooth, k):
+    """Eq (20) on an array: g_r(tau) (tau - b_r) right of b_r, g_l(tau) (tau - b_l) left of b_l,
+    zero between; ``smooth`` replaces the corners by softplus ramps of sharpness ``k``."""
+    g_r = 1.0 - 0.3 * np.sin(tau)
+    g_l = 0.8 - 0.2 * np.cos(tau)
+    if smooth:
         ramp_r = np.log(1.0 + np.exp(k * (tau - b_r))) / k
         ramp_l = np.log(1.0 + np.exp(k * (b_l - tau))) / k
-        return _slope_right(tau, b_r)[0] * ramp_r - _slope_left(tau, b_l)[0] * ramp_l
+        return g_r * ramp_r - g_l * ramp_l
     zero = 0.0 * tau
-    return select(greater_equal(tau, b_r), right, select(less_equal(tau, b_l), left, zero))
+    return select(greater_equal(tau, b_r), g_r * (tau - b_r),
+                  select(less_equal(tau, b_l), g_l * (tau - b_l), zero))
 
 
 def deadzone_slope(tau, params: DeadzoneParams) -> np.ndarray:
@@ -138,9 +141,10 @@ def Deadzone_(T):
             self.params = params
             n = len(params.b_left)
             self._u = self.DeclareVectorInputPort("torque_command", n)
+            constants = deadzone_constants(params)
             self.DeclareVectorOutputPort(
                 "applied_torque", n, lambda c, o: o.SetFromVector(
-                    deadzone(self._u.Eval(c), self.params)),
+                    deadzone_kernel(self._u.Eval(c), *constants)),
                 prerequisites_of_calc={self._u.ticket()})
 
         def _construct_copy(self, other, converter=None):

@@ -458,11 +458,15 @@ def _run_on_processes(workers: int, tasks: list, record) -> None:
         for fut, task in futures.items():      # finished meanwhile: kept, not thrown away
             if fut.done() and not fut.cancelled() and fut.exception() is None:
                 record(fut.result())
-        ex.shutdown(wait=False, cancel_futures=True)
+        # Stop the workers, then join the pool's manager thread, which marks every queued run
+        # broken (those runs are simply not recorded). Cancelling futures first, or leaving the
+        # join to the interpreter's exit hook, trips races in CPython 3.11's pool
+        # (InvalidStateError on a cancelled future; "Bad file descriptor" at exit).
         for child in multiprocessing.active_children():
             child.terminate()
         for child in multiprocessing.active_children():
             child.join(timeout=5)
+        ex.shutdown(wait=True)
         raise
 
 
