@@ -76,6 +76,18 @@ def kernel(fn):
     dispatch.__doc__, dispatch.__module__ = fn.__doc__, fn.__module__
     dispatch.__qualname__, dispatch.__wrapped__ = fn.__qualname__, fn
     dispatch.compiled, dispatch.generic = (compiled if numba is not None else None), fn
+
+    def quiet(*a):
+        with np.errstate(all="ignore"):
+            return fn(*a)
+
+    def for_scalar(T):
+        """The callable a ``LeafSystem_[T]`` should hold: the compiled kernel for float (no
+        per-call type check), the quiet plain function for Drake's other scalar types."""
+        if T is float:
+            return compiled if numba is not None else fn
+        return quiet
+    dispatch.for_scalar = for_scalar
     if numba is not None:
         overload(dispatch)(namespace["factory"])
     KERNELS.append(dispatch)

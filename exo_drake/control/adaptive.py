@@ -35,8 +35,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_positive, check_range, check_size
-from exo_drake.control.rbf import GaussianBasis, corner_centres
-from exo_drake.scalar import quiet_for_objects
+from exo_drake.control.rbf import GaussianBasis, basis_kernel, corner_centres
+from exo_drake.kernels import as_array, kernel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,35 +82,64 @@ class AdaptiveControllerParams:
         return len(self.K2)
 
 
+ROBUST_FORMS = ("printed", "signed", "none")
+
+
 def robust_term(z2_hat, p: AdaptiveControllerParams):
-    f_bar = np.asarray(p.f_bar)
-    if p.robust_form == "printed":
+    """The robust term of eq (45) in the reading ``p.robust_form`` (module docstring)."""
+    return robust_kernel(as_array(z2_hat), np.asarray(p.f_bar, dtype=float),
+                         ROBUST_FORMS.index(p.robust_form), float(p.boundary_layer))
+
+
+@kernel
+def robust_kernel(z2_hat, f_bar, form, boundary):
+    """``form``: 0 printed (+f_bar), 1 signed (-f_bar tanh(z2 / boundary)), 2 none."""
+    if form == 0:
         return f_bar + 0.0 * z2_hat
-    if p.robust_form == "signed":
-        return -f_bar * np.tanh(z2_hat / p.boundary_layer)
+    if form == 1:
+        return -f_bar * np.tanh(z2_hat / boundary)
     return 0.0 * z2_hat
 
 
-@quiet_for_objects
+def law_constants(p: AdaptiveControllerParams, basis: GaussianBasis,
+                  basis_tau: GaussianBasis) -> tuple:
+    """``control_law_kernel``'s arguments after the signals and weights."""
+    f = lambda v: np.asarray(v, dtype=float)  # noqa: E731
+    return (*basis.kernel_arguments, *basis_tau.kernel_arguments, f(p.K2), f(p.f_bar), ROBUST_FORMS.index(p.robust_form),
+            float(p.boundary_layer), f(p.gamma), f(p.theta), f(p.gamma_tau), f(p.theta_tau),
+            float(p.period_s), bool(p.use_nn), bool(p.use_deadzone_compensation),
+            bool(p.learning))
+
+
+@kernel
+def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq,
+                       scale, centres_tau, c_sq_tau, scale_tau, K2, f_bar, robust, boundary,
+                       gamma, theta, gamma_tau, theta_tau, period, use_nn, use_dz, learning):
+    """Eq (45) and the Euler step of (46)-(47) on arrays (constants from ``law_constants``)."""
+    z2_hat = x2_hat - qr_dot
+    tau = -z1 - K2 * z2_hat + robust_kernel(z2_hat, f_bar, robust, boundary)
+    W_next, W_tau_next = W, W_tau
+    if use_nn:
+        s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), centres, c_sq, scale)
+        tau = tau + W.T @ s
+        if learning:
+            W_next = W - period * gamma * (np.outer(s, z2_hat) + theta * W)
+    if use_dz:
+        s_tau = basis_kernel(np.concatenate((tau_prev, x1, x2_hat)), centres_tau, c_sq_tau,
+                             scale_tau)
+        tau = tau + W_tau.T @ s_tau
+        if learning:
+            W_tau_next = W_tau - period * gamma_tau * (np.outer(s_tau, z2_hat)
+                                                       + theta_tau * W_tau)
+    return tau, W_next, W_tau_next
+
+
 def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basis_tau,
                 p: AdaptiveControllerParams):
     """Eq (45) and the Euler step of (46)-(47); returns (tau, W_next, W_tau_next)."""
-    z2_hat = x2_hat - qr_dot
-    tau = -z1 - np.asarray(p.K2) * z2_hat + robust_term(z2_hat, p)
-    W_next, W_tau_next = W, W_tau
-    if p.use_nn:
-        s = basis(np.concatenate([x1, x2_hat, qr_dot, qr_ddot]))
-        tau = tau + W.T @ s
-        if p.learning:
-            W_next = W - p.period_s * np.asarray(p.gamma) * (np.outer(s, z2_hat)
-                                                             + np.asarray(p.theta) * W)
-    if p.use_deadzone_compensation:
-        s_tau = basis_tau(np.concatenate([tau_prev, x1, x2_hat]))
-        tau = tau + W_tau.T @ s_tau
-        if p.learning:
-            W_tau_next = W_tau - p.period_s * np.asarray(p.gamma_tau) * (
-                np.outer(s_tau, z2_hat) + np.asarray(p.theta_tau) * W_tau)
-    return tau, W_next, W_tau_next
+    signals = [as_array(v) for v in (x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev)]
+    return control_law_kernel(*signals, as_array(W), as_array(W_tau),
+                              *law_constants(p, basis, basis_tau))
 
 
 @TemplateSystem.define("AdaptiveNeuralController_")
@@ -132,6 +161,8 @@ def AdaptiveNeuralController_(T):
             self.basis = GaussianBasis(corner_centres(4 * n, p.centre_value), p.rbf_width)
             self.basis_tau = GaussianBasis(corner_centres(3 * n, p.centre_value), p.rbf_width)
             self._sizes = (n, self.basis.size * n, self.basis_tau.size * n)
+            self._constants = law_constants(p, self.basis, self.basis_tau)
+            self._law = control_law_kernel.for_scalar(T)
             self._ports = [self.DeclareVectorInputPort(name, n) for name in
                            ("joint_angle", "velocity_estimate", "qr_dot", "qr_ddot", "z1")]
             self._state = self.DeclareDiscreteState(sum(self._sizes))
@@ -157,8 +188,7 @@ def AdaptiveNeuralController_(T):
         def _update(self, context, discrete_state):
             tau_prev, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
             inputs = [port.Eval(context) for port in self._ports]
-            tau, W, W_tau = control_law(*inputs, tau_prev, W, W_tau, self.basis,
-                                        self.basis_tau, self.params)
+            tau, W, W_tau = self._law(*inputs, tau_prev, W, W_tau, *self._constants)
             discrete_state.set_value(self._state, np.concatenate(
                 [tau, W.reshape(-1, order="F"), W_tau.reshape(-1, order="F")]))
 

@@ -11,7 +11,8 @@ import itertools
 import numpy as np
 
 from exo_drake.params import check_finite, check_positive
-from exo_drake.scalar import is_float_array
+from exo_drake.kernels import as_array, kernel
+from exo_drake.scalar import positive_part
 
 
 def corner_centres(dim: int, value: float = 0.5) -> np.ndarray:
@@ -56,10 +57,18 @@ class GaussianBasis:
     def dim(self) -> int:
         return self.centres.shape[1]
 
+    @property
+    def kernel_arguments(self) -> tuple:
+        """(centres, ||c_j||^2, -1 / (2 b^2)): ``basis_kernel``'s arguments after z."""
+        return self.centres, self._c_sq, self._scale
+
     def __call__(self, z) -> np.ndarray:
         """S(z) for one input vector z (d,), any Drake scalar type; returns (N,)."""
-        z = np.asarray(z)
-        if is_float_array(z):
-            d2 = z @ z - 2.0 * (self.centres @ z) + self._c_sq
-            return np.exp(self._scale * np.maximum(d2, 0.0))
-        return gaussian(z, self.centres, self.width)[0]
+        return basis_kernel(as_array(z), *self.kernel_arguments)
+
+
+@kernel
+def basis_kernel(z, centres, c_sq, scale):
+    """All nodes exp(scale ||z - c_j||^2) with the distance expanded as z.z - 2 c_j.z + c_j.c_j
+    (module docstring; floored at zero against rounding)."""
+    return np.exp(scale * positive_part(z @ z - 2.0 * (centres @ z) + c_sq))

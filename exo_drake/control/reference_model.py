@@ -42,7 +42,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_positive_definite, check_range, check_shape
-from exo_drake.scalar import positive_part, quiet_for_objects
+from exo_drake.kernels import as_array, kernel
+from exo_drake.scalar import positive_part
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,14 +74,46 @@ class ReferenceModelParams:
         return np.diag(np.asarray(self.M_r, dtype=float))
 
 
-@quiet_for_objects
+ETA_FORMS = ("printed", "interaction", "tracking")
+
+
 def factorise(damping, stiffness, mass, root: str = "larger"):
     """(Lambda, Gamma) per joint with Lambda + Gamma = C/M and Gamma Lambda = K/M (any scalar)."""
+    return factorise_kernel(as_array(damping), as_array(stiffness), as_array(mass),
+                            root == "larger")
+
+
+@kernel
+def factorise_kernel(damping, stiffness, mass, larger):
+    """``factorise`` on arrays; ``larger``: Lambda takes the larger root."""
     c_m = damping / mass
     k_m = stiffness / mass
     disc = np.sqrt(positive_part(c_m * c_m - 4.0 * k_m))
     big, small = 0.5 * (c_m + disc), 0.5 * (c_m - disc)
-    return (big, small) if root == "larger" else (small, big)
+    if larger:
+        return big, small
+    return small, big
+
+
+@kernel
+def matching_kernel(q, v, d, k, c, f, eta_l, m, sign, eta_form, larger):
+    """Eqs (23)-(29) in one pass: [q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma]
+    (``eta_form`` indexes ``ETA_FORMS``)."""
+    n = q.shape[0]
+    qd, qd_dot, qd_ddot = d[:n], d[n:2 * n], d[2 * n:]
+    f_r = sign * f
+    lam, gam = factorise_kernel(c, k, m, larger)
+    if eta_form == 0:
+        eta = f_r + m * qd_ddot + c * qd_dot + k * qd
+    elif eta_form == 1:
+        eta = f_r
+    else:
+        eta = 0.0 * f_r
+    eta_l_dot = eta / m - gam * eta_l                                      # (27)
+    e, e_dot = q - qd, v - qd_dot
+    qr_dot = qd_dot - lam * e - eta_l
+    qr_ddot = qd_ddot - lam * e_dot - eta_l_dot
+    return np.concatenate((qr_dot, qr_ddot, e, v - qr_dot, lam, eta_l_dot, gam))
 
 
 @TemplateSystem.define("ReferenceImpedanceModel_")
@@ -104,6 +137,7 @@ def ReferenceImpedanceModel_(T):
             self.params = params
             n = len(params.mass_diagonal)
             self._n = n
+            self._matching = matching_kernel.for_scalar(T)
             self._q = self.DeclareVectorInputPort("joint_angle", n)
             self._v = self.DeclareVectorInputPort("velocity_estimate", n)
             self._d = self.DeclareVectorInputPort("desired_state", 3 * n)
@@ -137,27 +171,12 @@ def ReferenceImpedanceModel_(T):
 
         def _calc_all(self, context, output):
             """[q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma] in one pass."""
-            n, p = self._n, self.params
-            m = p.mass_diagonal
-            q, v = self._q.Eval(context), self._v.Eval(context)
-            d = self._d.Eval(context)
-            qd, qd_dot, qd_ddot = d[:n], d[n:2 * n], d[2 * n:]
-            k, c = self._k.Eval(context), self._c.Eval(context)
-            f_r = p.virtual_torque_sign * self._f.Eval(context)
-            eta_l = self.eta_l(context)
-            lam, gam = factorise(c, k, m, p.lambda_root)
-            if p.eta_form == "printed":
-                eta = f_r + m * qd_ddot + c * qd_dot + k * qd
-            elif p.eta_form == "interaction":
-                eta = f_r
-            else:
-                eta = 0.0 * f_r
-            eta_l_dot = eta / m - gam * eta_l                      # (27)
-            e, e_dot = q - qd, v - qd_dot
-            qr_dot = qd_dot - lam * e - eta_l
-            qr_ddot = qd_ddot - lam * e_dot - eta_l_dot
-            output.SetFromVector(np.concatenate([qr_dot, qr_ddot, e, v - qr_dot, lam,
-                                                 eta_l_dot, gam]))
+            p = self.params
+            output.SetFromVector(self._matching(
+                self._q.Eval(context), self._v.Eval(context), self._d.Eval(context),
+                self._k.Eval(context), self._c.Eval(context), self._f.Eval(context),
+                self.eta_l(context), p.mass_diagonal, float(p.virtual_torque_sign),
+                ETA_FORMS.index(p.eta_form), p.lambda_root == "larger"))
 
         def eta_l(self, context):
             if self._eta is None:

@@ -101,6 +101,7 @@ def JointImpedance_(T):
                 raise ValueError(f"alpha_per_rad={params.alpha_per_rad!r} must have one entry per "
                                  f"joint ({nj})")
             self._constants = impedance_constants(*pair_matrices(self.muscles), self.params)
+            self._impedance = joint_impedance_kernel.for_scalar(T)
             self._tau = self.DeclareVectorInputPort("muscle_torque", len(self.muscles.names))
             self._all = self.DeclareVectorOutputPort(
                 "impedance_all", 4 * nj, self._calc_all,
@@ -114,7 +115,7 @@ def JointImpedance_(T):
             Impl._construct(self, other.muscles, other.params, converter=converter)
 
         def _calc_all(self, context, output):
-            output.SetFromVector(np.concatenate(joint_impedance_kernel(
+            output.SetFromVector(np.concatenate(self._impedance(
                 self._tau.Eval(context), *self._constants)))
 
         def _make_slice(self, k, nj):

@@ -251,6 +251,7 @@ def HillMuscles_(T):
             deps = {self._act.ticket(), self._q.ticket()}
             self._force = self.DeclareVectorOutputPort(
                 "muscle_force", n, self._calc_force, prerequisites_of_calc=deps)
+            self._hill = hill_kernel.for_scalar(T)
             self._constants = hill_arguments(np.zeros(n), np.zeros(self.params.n_joints),
                                              self.params)[2:]
             b1 = np.asarray(self.params.moment_arm_m, dtype=float)
@@ -263,7 +264,7 @@ def HillMuscles_(T):
 
         def _calc_force(self, context, output):
             a, q = self._act.Eval(context), self._q.Eval(context)
-            output.SetFromVector(hill_kernel(a, q, *self._constants)[0])
+            output.SetFromVector(self._hill(a, q, *self._constants)[0])
 
     return Impl
 

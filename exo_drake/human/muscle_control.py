@@ -144,6 +144,7 @@ def MuscleExcitation_(T):
             self.shape_factor = shape_factor
             nj, n = self.muscles.n_joints, len(self.muscles.names)
             self._constants = excitation_constants(self.muscles)
+            self._excitations = excitations_kernel.for_scalar(T)
             self._tau = self.DeclareVectorInputPort("torque_demand", nj)
             self._c = self.DeclareVectorInputPort("cocontraction", 1)
             self._q = self.DeclareVectorInputPort("joint_angle", nj)
@@ -154,7 +155,7 @@ def MuscleExcitation_(T):
             Impl._construct(self, other.muscles, other.shape_factor, converter=converter)
 
         def _calc(self, context, output):
-            output.SetFromVector(excitations_kernel(
+            output.SetFromVector(self._excitations(
                 self._tau.Eval(context), self._c.Eval(context)[0], self._q.Eval(context),
                 *self._constants, float(self.shape_factor), 2))
 
@@ -184,6 +185,7 @@ def ActivationDynamics_(T):
             self.n, self.params = n, params
             self._u = self.DeclareVectorInputPort("excitation", n)
             self._a = self.DeclareDiscreteState(n)
+            self._step = activation_step_kernel.for_scalar(T)
             self._rise = 1.0 - np.exp(-params.period_s / params.activation_time_s)
             self._fall = 1.0 - np.exp(-params.period_s / params.deactivation_time_s)
             self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
@@ -194,7 +196,7 @@ def ActivationDynamics_(T):
 
         def _update(self, context, discrete_state):
             a = context.get_discrete_state(self._a).CopyToVector()
-            discrete_state.set_value(self._a, activation_step_kernel(
+            discrete_state.set_value(self._a, self._step(
                 self._u.Eval(context), a, self._rise, self._fall))
 
     return Impl

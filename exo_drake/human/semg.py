@@ -438,6 +438,7 @@ def MuscleActivation_(T):
             LeafSystem_[T].__init__(self, converter)
             self.params = params
             n = params.n_channels
+            self._activation = activation_kernel.for_scalar(T)
             u = self.DeclareVectorInputPort("semg_envelope", n)
             self.DeclareVectorOutputPort("activation", n, self._calc,
                                          prerequisites_of_calc={u.ticket()})
@@ -446,7 +447,7 @@ def MuscleActivation_(T):
             Impl._construct(self, other.params, converter=converter)
 
         def _calc(self, context, output):
-            output.SetFromVector(activation_kernel(self.get_input_port(0).Eval(context),
+            output.SetFromVector(self._activation(self.get_input_port(0).Eval(context),
                                                    float(self.params.shape_factor)))
 
     return Impl

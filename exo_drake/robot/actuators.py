@@ -141,10 +141,10 @@ def Deadzone_(T):
             self.params = params
             n = len(params.b_left)
             self._u = self.DeclareVectorInputPort("torque_command", n)
-            constants = deadzone_constants(params)
+            constants, dz = deadzone_constants(params), deadzone_kernel.for_scalar(T)
             self.DeclareVectorOutputPort(
                 "applied_torque", n, lambda c, o: o.SetFromVector(
-                    deadzone_kernel(self._u.Eval(c), *constants)),
+                    dz(self._u.Eval(c), *constants)),
                 prerequisites_of_calc={self._u.ticket()})
 
         def _construct_copy(self, other, converter=None):
