@@ -56,6 +56,68 @@ def test_compiled_excitations_equal_their_python_source():
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
 
 
+def _law_args(rng):
+    from exo_drake.control.adaptive import AdaptiveControllerParams, law_constants
+    from exo_drake.control.rbf import GaussianBasis, corner_centres
+    p = AdaptiveControllerParams()
+    basis = GaussianBasis(corner_centres(8, 0.5), 1.0)
+    basis_tau = GaussianBasis(corner_centres(6, 0.5), 1.0)
+    signals = [rng.normal(size=2) for _ in range(6)]
+    W = np.asfortranarray(rng.normal(size=(256, 2)) * 0.1)
+    W_tau = np.asfortranarray(rng.normal(size=(64, 2)) * 0.1)
+    return (*signals, W, W_tau, *law_constants(p, basis, basis_tau))
+
+
+def _matching_args(rng):
+    q, v = rng.normal(size=2), rng.normal(size=2)
+    return (q, v, rng.normal(size=6), rng.uniform(5, 50, 2), rng.uniform(1, 10, 2),
+            rng.normal(size=2), rng.normal(size=2), np.array([0.47, 0.18]), -1.0,
+            int(rng.integers(3)), bool(rng.integers(2)))
+
+
+def _impedance_args(rng):
+    from exo_drake.human.impedance import JointImpedanceParams, impedance_constants, \
+        pair_matrices
+    return (rng.normal(size=4) * 5, *impedance_constants(*pair_matrices(MuscleSetParams()),
+                                                         JointImpedanceParams()))
+
+
+def _deadzone_args(rng):
+    from exo_drake.robot.actuators import DeadzoneParams, deadzone_constants
+    return (rng.uniform(-3, 3, 2), *deadzone_constants(DeadzoneParams(smooth=bool(
+        rng.integers(2)))))
+
+
+def _kernel(path):
+    import importlib
+    module, name = path.rsplit(".", 1)
+    return getattr(importlib.import_module(f"exo_drake.{module}"), name)
+
+
+KERNEL_CASES = [
+    ("control.adaptive.control_law_kernel", _law_args),
+    ("control.reference_model.matching_kernel", _matching_args),
+    ("human.impedance.joint_impedance_kernel", _impedance_args),
+    ("robot.actuators.deadzone_kernel", _deadzone_args),
+    ("human.semg.activation_kernel", lambda rng: (rng.uniform(-0.2, 1.2, 4), -1.5)),
+    ("human.muscle_control.activation_step_kernel",
+     lambda rng: (rng.uniform(0, 1, 4), rng.uniform(0, 1, 4), 0.064, 0.020)),
+]
+
+
+@needs_numba
+@pytest.mark.parametrize("path, make", KERNEL_CASES)
+def test_every_compiled_kernel_equals_its_python_source(path, make):
+    k = _kernel(path)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        args = make(rng)
+        got, want = k.compiled(*args), k.generic(*args)
+        for g, w in zip(*(x if isinstance(x, tuple) else (x,) for x in (got, want))):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-12)
+        assert k.for_scalar(float) is k.compiled and k.for_scalar(object) is not k.compiled
+
+
 def test_autodiff_takes_the_python_path_and_differentiates():
     """An AutoDiff activation goes through the plain source; its gradient matches a central
     difference of the (compiled) float path."""
