@@ -6,6 +6,12 @@ Same equations and parameters as the diagrams (the same numeric functions: ``act
 continuous parts (limb, high-gain observer, coupling, disturbance) integrated by classical RK4 with
 the torque held over each step. Each function returns (sample times, joint angles) at the 1 kHz
 samples, for the agreement check against the diagram.
+
+Two kinds: the *naive* loops (``upper_limb_numpy``, ``lower_limb_numpy``) call the library's
+equations step by step, as a first script would (those equations are numba kernels now, so these
+loops got faster with the library); the *competent* ones (``*_competent``) are written for speed
+in plain NumPy and Python scalars, as a performance-minded engineer would (``upper_limb_numpy_
+competent`` entirely by hand; ``lower_limb_numpy_competent`` keeps the library's controller step).
 """
 
 from __future__ import annotations
@@ -277,6 +283,77 @@ def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
         k2 = f(t + T / 2, [xi + T / 2 * ki for xi, ki in zip(x, k1)], u1, u2)
         k3 = f(t + T / 2, [xi + T / 2 * ki for xi, ki in zip(x, k2)], u1, u2)
         k4 = f(t + T, [xi + T * ki for xi, ki in zip(x, k3)], u1, u2)
+        x = [xi + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+             for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+    return times, qs
+
+
+def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
+    """Section 4's loop with the plant written for speed: the gait sampled once at every RK4
+    stage time, the leg's dynamics in scalar closed form (2 x 2 inverse), constants hoisted. The
+    controller is still the library's ``LegControlLaw.step`` (fuzzy inference, networks): this
+    loop isolates the plant and integration from the controller. Returns (t (N,), q (N, 2))."""
+    import dataclasses
+
+    plant = lower_limb_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
+    model = lower_limb_params().scaled(s.model_mass_scale, s.model_inertia_scale)
+    law = LegControlLaw(dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp), model)
+    T = s.controller.period_s
+    n_steps = int(round(s.duration_s / T))
+    traj = gait_trajectory(s.speed, s.cycle_s, s.cycles)
+    half = np.arange(2 * n_steps + 1) * (T / 2)              # every RK4 stage time
+    gait = np.array(traj.vector_values(half)).T               # (2N + 1, 2)
+    gait_dot = np.array(traj.derivative(1).vector_values(half)).T
+    gait_ddot = np.array(traj.derivative(2).vector_values(half)).T
+    k_imp, f1, f2 = s.k_imp, *s.friction_Nms
+    amp, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
+    dist1, dist2 = amp * np.sin(w * half), amp * np.sin(w * half + 1.0)
+    m1, m2 = plant.mass
+    c1, c2 = plant.com
+    i1, i2 = plant.inertia
+    l1 = plant.length[0]
+    j1, j2 = plant.reflected_inertia
+    a11 = i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1
+    a12, a22, bb = i2 + m2 * c2 * c2, i2 + m2 * c2 * c2 + j2, m2 * l1 * c2
+    g1, g2 = GRAVITY * (m1 * c1 + m2 * l1), GRAVITY * m2 * c2
+    lower = np.asarray(s.safety.lower_rad) - s.safety.margin_rad
+    upper = np.asarray(s.safety.upper_rad) + s.safety.margin_rad
+    brake, torque_limit = s.safety.brake_damping_Nms, s.safety.torque_limit_Nm
+    x = [*gait[0], *gait_dot[0]]
+    state = law.initial_state()
+    tau = np.zeros(2)
+    latched = np.zeros(2, dtype=bool)
+    times, qs = np.empty(n_steps), np.empty((n_steps, 2))
+
+    def f(i, x, u1, u2, hold1, hold2):
+        q1, q2, v1, v2 = x
+        if hold1:
+            u1 = -brake * v1
+        if hold2:
+            u2 = -brake * v2
+        cq, sq = math.cos(q2), math.sin(q2)
+        m11, m12 = a11 + 2.0 * bb * cq, a12 + bb * cq
+        hv = bb * sq
+        s1, s12 = math.sin(q1), math.sin(q1 + q2)
+        r1 = (u1 + k_imp * (gait[i, 0] - q1) - f1 * v1 + dist1[i]
+              + hv * (2.0 * v1 * v2 + v2 * v2) - g1 * s1 - g2 * s12)
+        r2 = u2 + k_imp * (gait[i, 1] - q2) - f2 * v2 + dist2[i] - hv * v1 * v1 - g2 * s12
+        det = m11 * a22 - m12 * m12
+        return (v1, v2, (a22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
+
+    for k in range(n_steps):
+        q, v = np.array(x[:2]), np.array(x[2:])
+        times[k], qs[k] = k * T, q
+        i = 2 * k
+        desired = np.concatenate([gait[i], gait_dot[i], gait_ddot[i]])
+        tau_int = k_imp * (gait[i] - q)
+        latched |= (q < lower) | (q > upper) | (np.abs(tau) > torque_limit)
+        tau, state = law.step(state, q, v, desired, tau_int)
+        u1, u2, h1, h2 = float(tau[0]), float(tau[1]), bool(latched[0]), bool(latched[1])
+        k1 = f(i, x, u1, u2, h1, h2)
+        k2 = f(i + 1, [xi + T / 2 * ki for xi, ki in zip(x, k1)], u1, u2, h1, h2)
+        k3 = f(i + 1, [xi + T / 2 * ki for xi, ki in zip(x, k2)], u1, u2, h1, h2)
+        k4 = f(i + 2, [xi + T * ki for xi, ki in zip(x, k3)], u1, u2, h1, h2)
         x = [xi + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
              for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
     return times, qs

@@ -26,7 +26,12 @@ import pydrake
 from pydrake.common.schema import Deterministic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from baselines import lower_limb_numpy, upper_limb_numpy, upper_limb_numpy_competent
+from baselines import (
+    lower_limb_numpy,
+    lower_limb_numpy_competent,
+    upper_limb_numpy,
+    upper_limb_numpy_competent,
+)
 
 from exo_drake.cli_support import run_main
 from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
@@ -164,7 +169,8 @@ def main(argv=None):
             f"lower limb, {kind}", L.duration_s,
             lambda period, kind=kind: build_lower_limb(
                 L, kind, **({"log_period_s": period} if period else {})),
-            {"naive": lambda kind=kind: lower_limb_numpy(L, kind)},
+            {"naive": lambda kind=kind: lower_limb_numpy(L, kind),
+             "competent": lambda kind=kind: lower_limb_numpy_competent(L, kind)},
             lambda built: initial_context(built, L), repeats)
     results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)
     print("fuzzy inference: " + ", ".join(f"{k} {v:.3g}" for k, v in fz.items()

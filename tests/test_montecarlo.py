@@ -1,5 +1,6 @@
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -64,8 +65,11 @@ def test_killed_study_resumes_to_exactly_n_rows(tmp_path):
     db = out / "results.sqlite"
     deadline = time.time() + 120
     while time.time() < deadline:
-        if db.exists() and 1 <= len(read_rows(db)) < 6:
-            break
+        try:                         # the store may exist a moment before its tables do
+            if db.exists() and 1 <= len(read_rows(db)) < 6:
+                break
+        except sqlite3.Error:
+            pass
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
