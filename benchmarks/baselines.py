@@ -155,6 +155,20 @@ def lower_limb_numpy(s: LowerLimbScenario, kind: str):
     return times, qs
 
 
+def _two_link_coefficients(p):
+    """The constants of the closed-form two-link dynamics: M = [[a11 + 2 bb cos q2,
+    a12 + bb cos q2], [a12 + bb cos q2, a22]], C v = bb sin q2 [-(2 v1 v2 + v2^2), v1^2],
+    G = [g1 sin q1 + g2 sin(q1 + q2), g2 sin(q1 + q2)] (``exo_drake.robot.plants``)."""
+    m1, m2 = p.mass
+    c1, c2 = p.com
+    i1, i2 = p.inertia
+    l1 = p.length[0]
+    j1, j2 = p.reflected_inertia
+    a11 = i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1
+    a12, a22, bb = i2 + m2 * c2 * c2, i2 + m2 * c2 * c2 + j2, m2 * l1 * c2
+    return a11, a12, a22, bb, GRAVITY * (m1 * c1 + m2 * l1), GRAVITY * m2 * c2
+
+
 def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
     """Section V's printed loop as a performance-minded engineer writes it by hand.
 
@@ -193,14 +207,7 @@ def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
     sign, eta_form, zero2 = r.virtual_torque_sign, r.eta_form, np.zeros(2)
     eps = s.observer.epsilon
     lb1, lb2 = s.observer.lambda_bar
-    m1, m2 = p.mass
-    c1, c2 = p.com
-    i1, i2 = p.inertia
-    l1 = p.length[0]
-    j1, j2 = p.reflected_inertia
-    a11 = i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1
-    a12, a22, bb = i2 + m2 * c2 * c2, i2 + m2 * c2 * c2 + j2, m2 * l1 * c2
-    g1, g2 = GRAVITY * (m1 * c1 + m2 * l1), GRAVITY * m2 * c2
+    a11, a12, a22, bb, g1, g2 = _two_link_coefficients(p)
     d_amp, d_w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
     a_d, w_d = s.desired_amplitude_rad, s.desired_frequency_rad_s
     K2, f_bar, bl = np.asarray(c.K2), np.asarray(c.f_bar), c.boundary_layer
@@ -308,14 +315,7 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
     k_imp, f1, f2 = s.k_imp, *s.friction_Nms
     amp, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
     dist1, dist2 = amp * np.sin(w * half), amp * np.sin(w * half + 1.0)
-    m1, m2 = plant.mass
-    c1, c2 = plant.com
-    i1, i2 = plant.inertia
-    l1 = plant.length[0]
-    j1, j2 = plant.reflected_inertia
-    a11 = i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1
-    a12, a22, bb = i2 + m2 * c2 * c2, i2 + m2 * c2 * c2 + j2, m2 * l1 * c2
-    g1, g2 = GRAVITY * (m1 * c1 + m2 * l1), GRAVITY * m2 * c2
+    a11, a12, a22, bb, g1, g2 = _two_link_coefficients(plant)
     lower = np.asarray(s.safety.lower_rad) - s.safety.margin_rad
     upper = np.asarray(s.safety.upper_rad) + s.safety.margin_rad
     brake, torque_limit = s.safety.brake_damping_Nms, s.safety.torque_limit_Nm
