@@ -44,13 +44,15 @@ def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
         for tm, ym, label in panel.marks:
             ax.plot([tm], [ym], "ro", markersize=6)
             ax.annotate(label, (tm, ym), textcoords="offset points", xytext=(6, 6), color="r")
-        if panel.shade is not None:
-            ax.axvspan(*panel.shade, color="0.9", zorder=0, label="co-contraction")
+        if panel.shade is not None and len(t):
+            lo, hi = max(panel.shade[0], t[0]), min(panel.shade[1], t[-1])   # within the run
+            if lo < hi:
+                ax.axvspan(lo, hi, color="0.9", zorder=0, label="co-contraction")
         ax.set_title(panel.title, fontsize=10, loc="left")
         ax.set_ylabel(panel.ylabel)
         ax.grid(True, alpha=0.3)
         if len(panel.series) + len(panel.hlines) > 1 or panel.shade is not None:
-            ax.legend(fontsize=8, loc="best", ncol=min(4, len(panel.series) + 1))
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     axes[-1, 0].set_xlabel(xlabel)
     if suptitle:
         fig.suptitle(suptitle, fontsize=11)
