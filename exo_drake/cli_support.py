@@ -115,7 +115,7 @@ def wall_budget(args, default: float) -> float:
     value = getattr(args, "max_wall_s", None)
     if value is None:
         return default
-    if not value > 0 or value != value or value == float("inf"):
+    if not 0.0 < value < float("inf"):
         raise ValueError(f"--max-wall-s={value} must be a positive, finite number of seconds")
     return value
 

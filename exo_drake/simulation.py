@@ -148,15 +148,13 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     status, message = "ok", ""
     try:
         simulator.AdvanceTo(duration_s)
-    except RuntimeError as err:
-        if "KeyboardInterrupt" in str(err):     # raised inside a system, wrapped by C++
-            status, message = "interrupted", (f"interrupted at simulated "
-                                              f"t={simulator.get_context().get_time():.4f} s")
+    except (RuntimeError, KeyboardInterrupt) as err:
+        # a KeyboardInterrupt raised inside a system may come back wrapped by C++
+        if isinstance(err, KeyboardInterrupt) or "KeyboardInterrupt" in str(err):
+            status = "interrupted"
+            message = f"interrupted at simulated t={simulator.get_context().get_time():.4f} s"
         else:
             status, message = "error", str(err).splitlines()[0]
-    except KeyboardInterrupt:
-        status, message = "interrupted", (f"interrupted at simulated "
-                                          f"t={simulator.get_context().get_time():.4f} s")
     wall = time.perf_counter() - start
     for key in ("diverged", "stalled"):
         if key in reason:

@@ -320,7 +320,7 @@ def check_store(db_path: Path) -> None:
 
 
 def _open(db_path: Path, identity: dict, resume: bool) -> sqlite3.Connection:
-    check_store(db_path)
+    """The study's store (already ``check_store``d by ``run_study``), its identity checked."""
     con = sqlite3.connect(db_path)
     con.executescript(SCHEMA)
     stored = dict(con.execute("SELECT key, value FROM study").fetchall())
