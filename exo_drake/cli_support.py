@@ -26,15 +26,19 @@ class RunStopped(Exception):
 
 @contextlib.contextmanager
 def interrupt_signals():
-    """Inside the block SIGINT and SIGTERM raise KeyboardInterrupt, so that both stop a run the
-    same orderly way, even when the process was started with SIGINT ignored (a background job of
-    a non-interactive shell). Main thread only; elsewhere a no-op."""
+    """Inside the block SIGINT and SIGTERM stop a running simulation at its next step (status
+    ``interrupted``, ``simulation.defer_interrupt``) and otherwise raise KeyboardInterrupt, so
+    that both signals stop a run the same orderly way, even when the process was started with
+    SIGINT ignored (a background job of a non-interactive shell). Main thread only; elsewhere a
+    no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    from exo_drake.simulation import defer_interrupt
 
     def handler(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        if not defer_interrupt():          # a running simulation stops at its next step
+            raise KeyboardInterrupt(f"signal {signum}")
 
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -17,6 +17,29 @@ DEFAULT_MAX_WALL_S = 600.0
 generous (the slowest default run needs about 30 s on two cores)."""
 
 
+_RUNNING = [0]
+_INTERRUPT_PENDING: list = []
+
+
+def defer_interrupt() -> bool:
+    """For a signal handler: True when a simulation is running, which then stops at its next
+    step with status ``"interrupted"`` (the handler must not raise: an exception raised at an
+    arbitrary point inside compiled or C++ code comes back as a SystemError); False when no
+    simulation runs and the handler should raise KeyboardInterrupt itself."""
+    if _RUNNING[0]:
+        _INTERRUPT_PENDING.append(True)
+        return True
+    return False
+
+
+def _caused_by_interrupt(err: BaseException) -> bool:
+    while err is not None:
+        if isinstance(err, KeyboardInterrupt) or "KeyboardInterrupt" in str(err):
+            return True
+        err = err.__cause__ or err.__context__
+    return False
+
+
 @dataclass
 class Built:
     """A built diagram and handles to the systems and loggers a script needs."""
@@ -122,6 +145,9 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     calls = [0]
 
     def monitor(root_context):
+        if _INTERRUPT_PENDING:
+            reason["interrupted"] = f"interrupted at simulated t={root_context.get_time():.4f} s"
+            return EventStatus.ReachedTermination(diagram, reason["interrupted"])
         calls[0] += 1
         if calls[0] % check_every:
             return EventStatus.Succeeded()
@@ -146,17 +172,25 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     simulator.set_monitor(monitor)
     simulator.Initialize()
     status, message = "ok", ""
+    _INTERRUPT_PENDING.clear()
+    _RUNNING[0] += 1
     try:
         simulator.AdvanceTo(duration_s)
-    except (RuntimeError, KeyboardInterrupt) as err:
-        # a KeyboardInterrupt raised inside a system may come back wrapped by C++
-        if isinstance(err, KeyboardInterrupt) or "KeyboardInterrupt" in str(err):
+    except (RuntimeError, SystemError, KeyboardInterrupt) as err:
+        # Python's own SIGINT handler raises wherever it lands: inside a system the interrupt
+        # comes back wrapped by C++ (RuntimeError) or by compiled code (SystemError)
+        if _caused_by_interrupt(err):
             status = "interrupted"
             message = f"interrupted at simulated t={simulator.get_context().get_time():.4f} s"
-        else:
+        elif isinstance(err, RuntimeError):
             status, message = "error", str(err).splitlines()[0]
+        else:
+            raise
+    finally:
+        _RUNNING[0] -= 1
     wall = time.perf_counter() - start
-    for key in ("diverged", "stalled"):
+    _INTERRUPT_PENDING.clear()
+    for key in ("diverged", "stalled", "interrupted"):
         if key in reason:
             status, message = key, reason[key]
     ctx = simulator.get_context()

@@ -35,3 +35,29 @@ def test_outputs(tmp_path):
     assert svg.suffix == ".svg" and svg.read_text().lstrip().startswith("<?xml")
     path = write_json(tmp_path / "m.json", {"a": np.array([1.0, 2.0]), "b": np.float64(3)})
     assert path.read_text().replace(" ", "").replace("\n", "") == '{"a":[1.0,2.0],"b":3.0}'
+
+
+def test_a_signal_during_a_simulation_stops_it_at_the_next_step():
+    """Under interrupt_signals the handler never raises inside the simulation (an exception at
+    an arbitrary point of compiled or C++ code would come back as a SystemError): the monitor
+    ends the run with status interrupted and the loggers keep what was simulated."""
+    import os
+    import signal
+    import threading
+
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput, Sine
+
+    from exo_drake.cli_support import interrupt_signals
+    from exo_drake.simulation import simulate
+
+    builder = DiagramBuilder()
+    sine = builder.AddSystem(Sine(1.0, 1.0, 0.0, 1))
+    LogVectorOutput(sine.get_output_port(0), builder, 1e-3)
+    diagram = builder.Build()
+    timer = threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT))
+    with interrupt_signals():
+        timer.start()
+        result = simulate(diagram, 1e6, max_step_s=1e-4)
+    assert result.status == "interrupted" and 0.0 < result.final_time_s < 1e6
+    assert "interrupted at simulated t=" in result.message
