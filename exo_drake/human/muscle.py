@@ -197,12 +197,16 @@ def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
     return f_max * (f_l * a + f_p) * cos_psi, l_m, l_norm, cos_psi       # (2)
 
 
+def hill_constants(params: MuscleSetParams) -> tuple:
+    """``hill_kernel``'s arguments after the activation and the joint angles."""
+    arr = params.arrays
+    return (arr["joint"], arr["b0"], arr["b1"], arr["l_s"], arr["l_opt"], arr["h"],
+            arr["f_max"], float(params.gamma), params.force_length == "continuous")
+
+
 def hill_arguments(activation, joint_angles, params: MuscleSetParams) -> tuple:
     """``hill_kernel``'s arguments for ``params`` (activation and angles as arrays)."""
-    arr = params.arrays
-    return (as_array(activation), as_array(joint_angles), arr["joint"], arr["b0"], arr["b1"],
-            arr["l_s"], arr["l_opt"], arr["h"], arr["f_max"], float(params.gamma),
-            params.force_length == "continuous")
+    return (as_array(activation), as_array(joint_angles), *hill_constants(params))
 
 
 @quiet_for_objects
@@ -252,8 +256,7 @@ def HillMuscles_(T):
             self._force = self.DeclareVectorOutputPort(
                 "muscle_force", n, self._calc_force, prerequisites_of_calc=deps)
             self._hill = hill_kernel.for_scalar(T)
-            self._constants = hill_arguments(np.zeros(n), np.zeros(self.params.n_joints),
-                                             self.params)[2:]
+            self._constants = hill_constants(self.params)
             b1 = np.asarray(self.params.moment_arm_m, dtype=float)
             self.DeclareVectorOutputPort(
                 "muscle_torque", n, lambda c, o: o.SetFromVector(b1 * self._force.Eval(c)),

@@ -37,7 +37,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.human.muscle import (
     MuscleSetParams,
-    hill_arguments,
+    hill_constants,
     hill_kernel,
     hill_muscle,
 )
@@ -87,7 +87,7 @@ def excitation_constants(muscles: MuscleSetParams) -> tuple:
     joint = np.asarray(muscles.joint)
     partner = np.argmax((joint[:, None] == joint[None, :]) & ~np.eye(n, dtype=bool), axis=1)
     side = np.where(np.asarray(muscles.moment_arm_m) < 0, 1.0, -1.0)
-    return (hill_arguments(np.zeros(n), np.zeros(muscles.n_joints), muscles)[2:]
+    return (hill_constants(muscles)
             + (joint_torque_matrix(muscles), partner.astype(np.int64), side))
 
 
