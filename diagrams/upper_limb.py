@@ -1,10 +1,12 @@
 """Li et al. 2017 Section V: sEMG-driven adaptive impedance control of the upper-limb exoskeleton.
 
-    python diagrams/upper_limb.py --out DIR [--duration S] [--config FILE] [--no-html]
+    python diagrams/upper_limb.py --out DIR [--duration S] [--config FILE] [--no-html] [--modular]
 
 Writes metrics.json, stiffness.png, tracking.png, errors.png, torques.png, z2_estimate.png,
 diagram.svg and (unless --no-html) recording.html into DIR; with the active human
-(``human_model: active``) also cuffs.png and muscles.png.
+(``human_model: active``) also cuffs.png and muscles.png. The robot's 1 kHz chain runs as one
+fused update (``exo_drake.control.fused``: the same trajectories, faster); ``--modular`` builds
+one system per block instead (what diagram.svg then shows block by block).
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ JOINTS = ("shoulder", "elbow")
 def main(argv=None):
     parser = experiment_parser(__doc__, "diagrams/upper_limb.yaml")
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    parser.add_argument("--modular", action="store_true",
+                        help="one system per block instead of the fused fast path")
     args = parser.parse_args(argv)
     prepare_out(args.out)
     scenario = load_scenario(UpperLimbScenario, args.config)
@@ -49,7 +53,7 @@ def main(argv=None):
     meshcat = None if args.no_html else (
         make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3))
         if scenario.human_model == "active" else make_meshcat())
-    built = build_upper_limb(scenario, meshcat=meshcat)
+    built = build_upper_limb(scenario, meshcat=meshcat, fast=not args.modular)
     if meshcat is not None:
         start_recording(built.systems["visualizer"])
     print(f"upper limb (Section V): simulating {scenario.duration_s:.1f} s")

@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import check_choice, check_positive, check_range, check_size
+from exo_drake.params import check_choice, check_positive, check_range
 from exo_drake.control.rbf import GaussianBasis, basis_kernel, corner_centres
 from exo_drake.kernels import as_array, kernel
 
@@ -105,10 +105,10 @@ def law_constants(p: AdaptiveControllerParams, basis: GaussianBasis,
                   basis_tau: GaussianBasis) -> tuple:
     """``control_law_kernel``'s arguments after the signals and weights."""
     f = lambda v: np.asarray(v, dtype=float)  # noqa: E731
-    return (*basis.kernel_arguments, *basis_tau.kernel_arguments, f(p.K2), f(p.f_bar), ROBUST_FORMS.index(p.robust_form),
-            float(p.boundary_layer), f(p.gamma), f(p.theta), f(p.gamma_tau), f(p.theta_tau),
-            float(p.period_s), bool(p.use_nn), bool(p.use_deadzone_compensation),
-            bool(p.learning))
+    return (*basis.kernel_arguments, *basis_tau.kernel_arguments, f(p.K2), f(p.f_bar),
+            ROBUST_FORMS.index(p.robust_form), float(p.boundary_layer), f(p.gamma), f(p.theta),
+            f(p.gamma_tau), f(p.theta_tau), float(p.period_s), bool(p.use_nn),
+            bool(p.use_deadzone_compensation), bool(p.learning))
 
 
 @kernel
@@ -132,6 +132,29 @@ def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, cent
             W_tau_next = W_tau - period * gamma_tau * (np.outer(s_tau, z2_hat)
                                                        + theta_tau * W_tau)
     return tau, W_next, W_tau_next
+
+
+def controller_bases(p: AdaptiveControllerParams) -> tuple[GaussianBasis, GaussianBasis]:
+    """The Gaussian bases S (on Z_hat, 4n inputs) and S_tau (on Z_tau_hat, 3n inputs)."""
+    return (GaussianBasis(corner_centres(4 * p.n, p.centre_value), p.rbf_width),
+            GaussianBasis(corner_centres(3 * p.n, p.centre_value), p.rbf_width))
+
+
+def split_weights(flat, nodes: int, nodes_tau: int, n: int) -> tuple:
+    """(W (nodes x n), W_tau (nodes_tau x n)) from [W, W_tau] stacked column-major."""
+    return (np.reshape(flat[:nodes * n], (nodes, n), order="F"),
+            np.reshape(flat[nodes * n:], (nodes_tau, n), order="F"))
+
+
+def stack_weights(W, W_tau) -> np.ndarray:
+    """The inverse of ``split_weights``."""
+    return np.concatenate([W.reshape(-1, order="F"), W_tau.reshape(-1, order="F")])
+
+
+def weight_norms(W, W_tau) -> np.ndarray:
+    """[||W||_F, ||W_tau||_F] (any scalar type)."""
+    # + tiny: the derivative of sqrt at 0 is infinite; the norm is a diagnostic only
+    return np.array([np.sqrt(np.sum(W * W) + 1e-300), np.sqrt(np.sum(W_tau * W_tau) + 1e-300)])
 
 
 def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basis_tau,
@@ -158,8 +181,7 @@ def AdaptiveNeuralController_(T):
             LeafSystem_[T].__init__(self, converter)
             self.params = p = params
             n = p.n
-            self.basis = GaussianBasis(corner_centres(4 * n, p.centre_value), p.rbf_width)
-            self.basis_tau = GaussianBasis(corner_centres(3 * n, p.centre_value), p.rbf_width)
+            self.basis, self.basis_tau = controller_bases(p)
             self._sizes = (n, self.basis.size * n, self.basis_tau.size * n)
             self._constants = law_constants(p, self.basis, self.basis_tau)
             self._law = control_law_kernel.for_scalar(T)
@@ -180,23 +202,18 @@ def AdaptiveNeuralController_(T):
 
         def unpack(self, x):
             """(tau, W, W_tau) from the discrete state vector."""
-            n, nw, _ = self._sizes
-            W = np.reshape(x[n:n + nw], (self.basis.size, n), order="F")
-            W_tau = np.reshape(x[n + nw:], (self.basis_tau.size, n), order="F")
-            return x[:n], W, W_tau
+            n = self._sizes[0]
+            return (x[:n], *split_weights(x[n:], self.basis.size, self.basis_tau.size, n))
 
         def _update(self, context, discrete_state):
             tau_prev, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
             inputs = [port.Eval(context) for port in self._ports]
             tau, W, W_tau = self._law(*inputs, tau_prev, W, W_tau, *self._constants)
-            discrete_state.set_value(self._state, np.concatenate(
-                [tau, W.reshape(-1, order="F"), W_tau.reshape(-1, order="F")]))
+            discrete_state.set_value(self._state, np.concatenate([tau, stack_weights(W, W_tau)]))
 
         def _calc_norms(self, context, output):
             _, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
-            # + tiny: the derivative of sqrt at 0 is infinite; the norm is a diagnostic only
-            output.SetFromVector(np.array([np.sqrt(np.sum(W * W) + 1e-300),
-                                           np.sqrt(np.sum(W_tau * W_tau) + 1e-300)]))
+            output.SetFromVector(weight_norms(W, W_tau))
 
     return Impl
 

@@ -95,6 +95,12 @@ def factorise_kernel(damping, stiffness, mass, larger):
     return small, big
 
 
+def matching_constants(p: ReferenceModelParams) -> tuple:
+    """``matching_kernel``'s arguments after the signals and eta_l."""
+    return (p.mass_diagonal, float(p.virtual_torque_sign), ETA_FORMS.index(p.eta_form),
+            p.lambda_root == "larger")
+
+
 @kernel
 def matching_kernel(q, v, d, k, c, f, eta_l, m, sign, eta_form, larger):
     """Eqs (23)-(29) in one pass: [q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma]
@@ -114,6 +120,15 @@ def matching_kernel(q, v, d, k, c, f, eta_l, m, sign, eta_form, larger):
     qr_dot = qd_dot - lam * e - eta_l
     qr_ddot = qd_ddot - lam * e_dot - eta_l_dot
     return np.concatenate((qr_dot, qr_ddot, e, v - qr_dot, lam, eta_l_dot, gam))
+
+
+@kernel
+def eta_step_kernel(eta_l, eta_l_dot, gam, period):
+    """Exact zero-order-hold step of (27) over ``period``: eta_l' = -Gamma eta_l + u with
+    u = eta / M_r = eta_l' + Gamma eta_l held over the step."""
+    u = eta_l_dot + gam * eta_l
+    decay = np.exp(-gam * period)
+    return decay * eta_l + (1.0 - decay) / gam * u
 
 
 @TemplateSystem.define("ReferenceImpedanceModel_")
@@ -138,6 +153,8 @@ def ReferenceImpedanceModel_(T):
             n = len(params.mass_diagonal)
             self._n = n
             self._matching = matching_kernel.for_scalar(T)
+            self._eta_step = eta_step_kernel.for_scalar(T)
+            self._constants = matching_constants(params)
             self._q = self.DeclareVectorInputPort("joint_angle", n)
             self._v = self.DeclareVectorInputPort("velocity_estimate", n)
             self._d = self.DeclareVectorInputPort("desired_state", 3 * n)
@@ -171,12 +188,10 @@ def ReferenceImpedanceModel_(T):
 
         def _calc_all(self, context, output):
             """[q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma] in one pass."""
-            p = self.params
             output.SetFromVector(self._matching(
                 self._q.Eval(context), self._v.Eval(context), self._d.Eval(context),
                 self._k.Eval(context), self._c.Eval(context), self._f.Eval(context),
-                self.eta_l(context), p.mass_diagonal, float(p.virtual_torque_sign),
-                ETA_FORMS.index(p.eta_form), p.lambda_root == "larger"))
+                self.eta_l(context), *self._constants))
 
         def eta_l(self, context):
             if self._eta is None:
@@ -184,15 +199,11 @@ def ReferenceImpedanceModel_(T):
             return context.get_discrete_state(self._eta).CopyToVector()
 
         def _update(self, context, discrete_state):
-            """Exact ZOH step of (27): eta_l' = -Gamma eta_l + u, u = eta / M_r held."""
-            n, T = self._n, self.params.period_s
+            n = self._n
             quantities = self._quantities.Eval(context)
-            eta_l = self.eta_l(context)
-            gam = quantities[6 * n:7 * n]
-            u = quantities[5 * n:6 * n] + gam * eta_l
-            decay = np.exp(-gam * T)
-            gain = (1.0 - decay) / gam
-            discrete_state.set_value(self._eta, decay * eta_l + gain * u)
+            discrete_state.set_value(self._eta, self._eta_step(
+                self.eta_l(context), quantities[5 * n:6 * n], quantities[6 * n:7 * n],
+                float(self.params.period_s)))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self._eta is not None:

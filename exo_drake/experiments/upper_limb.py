@@ -31,13 +31,14 @@ from pydrake.trajectories import PiecewisePolynomial
 from exo_drake.robot.actuators import Deadzone, DeadzoneParams
 from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
+from exo_drake.control.fused import FusedUpperLimbController, check_fusable
 from exo_drake.human.arm_chain import (
     HumanArmParams,
-    add_human_arm,
+    add_impedance_estimate,
+    add_semg_envelope,
     synthetic_mvc,
     synthetic_recording,
 )
-from exo_drake.human.impedance import JointImpedance
 from exo_drake.human.muscle import HillMuscles
 from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
 from exo_drake.human.stiffness_transfer import (
@@ -172,7 +173,7 @@ def eq19_scenario(**overrides) -> UpperLimbScenario:
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
                      log_period_s: float = 0.01, human_source=None, desired_posture=None,
-                     fault: Fault = Fault()) -> Built:
+                     fault: Fault = Fault(), fast: bool = False) -> Built:
     """Builds the closed loop; returns the diagram, named systems and loggers.
 
     ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualise the arm on. ``human_source``:
@@ -180,7 +181,16 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     viscosity nu sqrt(K) (eq 12) and zero torque (the relaxed level; for linearisation, where
     the sampled sEMG chain is not wanted); default: the full chain. ``desired_posture``: hold
     q_d at this posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
+    ``fast``: the robot's 1 kHz chain (the sEMG impedance estimate, reference model, controller
+    and deadzone) as one fused update (``exo_drake.control.fused``): the same trajectories to
+    round-off, several times faster; the default modular diagram is the one to inspect, convert
+    and linearise. Not with ``human_source="constant"`` (there is no sEMG chain to fuse).
     """
+    if fast and human_source == "constant":
+        raise ValueError("fast=True fuses the sEMG chain, which human_source='constant' "
+                         "replaces: build the modular diagram (fast=False)")
+    if fast:
+        check_fusable(s.reference, s.controller)
     builder = DiagramBuilder()
     n = 2
     active = s.human_model == "active" and human_source != "constant"
@@ -203,6 +213,18 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         builder.Connect(q_true, sensor.get_input_port())
         q_port = sensor.get_output_port()
         systems["sensor_fault"] = sensor
+    if active:
+        systems.update(act["systems"])
+        for port in act["joint_angle_inputs"]:
+            builder.Connect(q_true, port)
+        envelope, impedance, transferred = act["envelope"], act["impedance"], act["transferred"]
+    elif human_source != "constant":
+        raw, _, mvc = synthetic_recording(s.human, s.duration_s)
+        source, processing = add_semg_envelope(builder, s.human, s.duration_s,
+                                               raw=apply_semg_fault(raw, s.human.fs, fault),
+                                               mvc=mvc)
+        systems.update(semg_source=source, semg_processing=processing)
+        envelope, impedance, transferred = processing.get_output_port(), s.human.impedance, None
     if human_source == "constant":
         k_l = np.asarray(RELAXED_HUMAN_STIFFNESS)
         k = builder.AddNamedSystem("human_stiffness", ConstantVectorSource(k_l))
@@ -210,22 +232,17 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
             np.asarray(s.human.impedance.nu) * np.sqrt(k_l)))
         t = builder.AddNamedSystem("human_torque", ConstantVectorSource([0.0, 0.0]))
         human_ports = (k.get_output_port(), c.get_output_port(), t.get_output_port())
-    elif active:
-        systems.update(act["systems"])
-        for port in [act["systems"]["muscles"].GetInputPort("joint_angle")] + act[
-                "joint_angle_inputs"]:
-            builder.Connect(q_true, port)
-        imp = act["systems"]["joint_impedance"]
-        human_ports = (*act["transferred"], imp.GetOutputPort("joint_torque"))
-    else:
-        raw, _, mvc = synthetic_recording(s.human, s.duration_s)
-        human = add_human_arm(builder, s.human, s.duration_s,
-                              raw=apply_semg_fault(raw, s.human.fs, fault), mvc=mvc)
-        builder.Connect(q_true, human["muscles"].GetInputPort("joint_angle"))
-        imp = human["joint_impedance"]
-        human_ports = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"),
-                       imp.GetOutputPort("joint_torque"))
-        systems.update(human)
+    elif not fast:
+        est = add_impedance_estimate(builder, envelope, s.human.activation, s.human.muscles,
+                                     impedance)
+        builder.Connect(q_true, est["muscles"].GetInputPort("joint_angle"))
+        systems.update(est)
+        estimate = {"activation": est["activation"].get_output_port()} | {
+            name: est["joint_impedance"].GetOutputPort(port) for name, port in (
+                ("joint_torque", "joint_torque"), ("sti", "sti"),
+                ("eq11_stiffness", "stiffness"), ("eq11_viscosity", "viscosity"))}
+        human_ports = (*(transferred or (estimate["eq11_stiffness"],
+                                         estimate["eq11_viscosity"])), estimate["joint_torque"])
 
     if desired_posture is None:
         desired = builder.AddNamedSystem("desired_trajectory", Sine(
@@ -248,18 +265,42 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
 
     observer = builder.AddSystem(HighGainObserver(s.observer))
     builder.Connect(q_port, observer.get_input_port())
-    ref = builder.AddNamedSystem("reference_model", ReferenceImpedanceModel(s.reference))
-    builder.Connect(q_port, ref.GetInputPort("joint_angle"))
-    builder.Connect(observer.get_output_port(), ref.GetInputPort("velocity_estimate"))
-    builder.Connect(desired_state.get_output_port(), ref.GetInputPort("desired_state"))
-    for port, name in zip(human_ports, ("stiffness", "viscosity", "joint_torque")):
-        builder.Connect(port, ref.GetInputPort(name))
-
-    ctrl = builder.AddNamedSystem("controller", AdaptiveNeuralController(s.controller))
-    builder.Connect(q_port, ctrl.GetInputPort("joint_angle"))
-    builder.Connect(observer.get_output_port(), ctrl.GetInputPort("velocity_estimate"))
-    for name in ("qr_dot", "qr_ddot", "z1"):
-        builder.Connect(ref.GetOutputPort(name), ctrl.GetInputPort(name))
+    if fast:
+        ctrl = builder.AddNamedSystem("controller", FusedUpperLimbController(
+            s.human.muscles, s.human.activation, impedance, s.reference, s.controller,
+            s.deadzone if s.use_deadzone else None, transferred is not None))
+        for port, name in ((q_port, "joint_angle"), (observer.get_output_port(),
+                           "velocity_estimate"), (desired_state.get_output_port(),
+                           "desired_state"), (envelope, "semg_envelope"),
+                           (q_true, "muscle_joint_angle")):
+            builder.Connect(port, ctrl.GetInputPort(name))
+        for port, name in zip(transferred or (), ("stiffness", "viscosity")):
+            builder.Connect(port, ctrl.GetInputPort(name))
+        estimate = {name: ctrl.GetOutputPort(name) for name in (
+            "activation", "joint_torque", "sti", "eq11_stiffness", "eq11_viscosity")}
+        human_ports = (transferred[0] if transferred else estimate["eq11_stiffness"], None,
+                       estimate["joint_torque"])
+        ref = ctrl
+        applied = ctrl.GetOutputPort("applied_torque")
+    else:
+        ref = builder.AddNamedSystem("reference_model", ReferenceImpedanceModel(s.reference))
+        builder.Connect(q_port, ref.GetInputPort("joint_angle"))
+        builder.Connect(observer.get_output_port(), ref.GetInputPort("velocity_estimate"))
+        builder.Connect(desired_state.get_output_port(), ref.GetInputPort("desired_state"))
+        for port, name in zip(human_ports, ("stiffness", "viscosity", "joint_torque")):
+            builder.Connect(port, ref.GetInputPort(name))
+        ctrl = builder.AddNamedSystem("controller", AdaptiveNeuralController(s.controller))
+        builder.Connect(q_port, ctrl.GetInputPort("joint_angle"))
+        builder.Connect(observer.get_output_port(), ctrl.GetInputPort("velocity_estimate"))
+        for name in ("qr_dot", "qr_ddot", "z1"):
+            builder.Connect(ref.GetOutputPort(name), ctrl.GetInputPort(name))
+        applied = ctrl.GetOutputPort("torque_command")
+        if s.use_deadzone:
+            dz = builder.AddNamedSystem("deadzone", Deadzone(s.deadzone))
+            builder.Connect(applied, dz.get_input_port())
+            applied = dz.get_output_port()
+            systems["deadzone"] = dz
+        systems["reference_model"] = ref
 
     disturbance = builder.AddNamedSystem("disturbance", Sine(
         [-s.disturbance_amplitude_Nm] * n, [s.disturbance_frequency_rad_s] * n,
@@ -267,13 +308,6 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     total = builder.AddNamedSystem("applied_plus_disturbance", Adder(3 if active else 2, n))
     if active:
         builder.Connect(act["cuff"], total.get_input_port(2))
-    if s.use_deadzone:
-        dz = builder.AddNamedSystem("deadzone", Deadzone(s.deadzone))
-        builder.Connect(ctrl.GetOutputPort("torque_command"), dz.get_input_port())
-        applied = dz.get_output_port()
-        systems["deadzone"] = dz
-    else:
-        applied = ctrl.GetOutputPort("torque_command")
     if fault.kind == "actuator_loss":
         actuator = builder.AddNamedSystem("actuator_fault", SignalFault(n, fault, s.duration_s))
         builder.Connect(applied, actuator.get_input_port())
@@ -292,8 +326,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
             systems["ghost"] = add_ghost(builder, scene_graph, human_arm_params(),
                                          split.get_output_port(0))
 
-    systems.update(observer=observer, reference_model=ref, controller=ctrl,
-                   desired=desired_state)
+    systems.update(observer=observer, controller=ctrl, desired=desired_state)
+    if active:
+        extra_logs |= {"estimated_activation": estimate["activation"], "sti": estimate["sti"],
+                       "eq11_stiffness": estimate["eq11_stiffness"]}
     loggers = {k: LogVectorOutput(port, builder, log_period_s) for k, port in extra_logs.items()}
     loggers |= {
         "state": LogVectorOutput(exo_state, builder, log_period_s),
@@ -384,10 +420,6 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     processing = builder.AddSystem(SemgProcessing(s.human.fs, len(muscles.names),
                                                   synthetic_mvc(s.human), s.human.filters))
     builder.Connect(semg.get_output_port(), processing.get_input_port())
-    est_act = builder.AddNamedSystem("activation", MuscleActivation(s.human.activation))
-    builder.Connect(processing.get_output_port(), est_act.get_input_port())
-    est_muscles = builder.AddNamedSystem("muscles", HillMuscles(muscles))
-    builder.Connect(est_act.get_output_port(), est_muscles.GetInputPort("activation"))
     cal = (_calibration(s.calibration) if "eq18" == s.stiffness_source
            or s.eq11_coefficients == "identified" else None)
     impedance = s.human.impedance
@@ -396,10 +428,8 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
         impedance = dataclasses.replace(
             impedance, alpha_per_rad=[max(f["alpha_per_rad"], 0.0) for f in fit],
             beta_Nm_per_rad=[max(f["beta_Nm_per_rad"], 0.1) for f in fit])
-    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(muscles, impedance))
-    builder.Connect(est_muscles.GetOutputPort("muscle_torque"), imp.get_input_port())
     systems = {"calibration": cal} if cal is not None else {}
-    transferred = (imp.GetOutputPort("stiffness"), imp.GetOutputPort("viscosity"))
+    transferred = None
     if s.stiffness_source == "eq18":
         roles = list(muscles.role)
         ago = tuple(i for i, r in enumerate(roles) if r == "agonist")
@@ -414,26 +444,22 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
         systems.update(endpoint_stiffness=endpoint, joint_stiffness_eq18=to_joint)
         transferred = (to_joint.GetOutputPort("stiffness"), to_joint.GetOutputPort("viscosity"))
     return {
+        "envelope": processing.get_output_port(), "impedance": impedance,
         "transferred": transferred, "joint_angle_inputs": [
             systems["joint_stiffness_eq18"].GetInputPort("joint_angle")]
             if "joint_stiffness_eq18" in systems else [],
         "plant": plant, "scene_graph": scene_graph, "exo_state": exo_state,
         "exo_actuation": plant.get_actuation_input_port(exo_i), "cuff": cuff,
         "systems": systems | {"semg_source": semg, "semg_processing": processing,
-                              "activation": est_act,
-                    "muscles": est_muscles, "joint_impedance": imp, "human_intent":
-                    motor["intent"], "true_joint_stiffness": truth},
+                              "human_intent": motor["intent"], "true_joint_stiffness": truth},
         "logs": {"human_state": human_state, "cuff_torque": cuff,
                  "true_stiffness": truth.get_output_port(), "excitation": excite.get_output_port(),
                  "human_activation": true_act.get_output_port(),
-                 "estimated_activation": est_act.get_output_port(),
                  "human_muscle_torque": to_joints.get_output_port(),
-                 "sti": imp.GetOutputPort("sti"),
                  "handle_force": endpoint_truth.GetOutputPort("handle_force"),
                  "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}
         | ({"estimated_endpoint_stiffness": systems["endpoint_stiffness"].get_output_port()}
-           if "endpoint_stiffness" in systems else {})
-        | {"eq11_stiffness": imp.GetOutputPort("stiffness")},
+           if "endpoint_stiffness" in systems else {}),
     }
 
 

@@ -11,8 +11,15 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from exo_drake.human.impedance import JointImpedance, JointImpedanceParams
-from exo_drake.human.muscle import HillMuscles, MuscleSetParams
+from exo_drake.human.impedance import (
+    JointImpedance,
+    JointImpedanceParams,
+    impedance_constants,
+    joint_impedance_kernel,
+    pair_matrices,
+)
+from exo_drake.human.muscle import HillMuscles, MuscleSetParams, hill_constants, hill_kernel
+from exo_drake.kernels import kernel
 from exo_drake.params import check_choice, check_integer, check_positive, check_range, check_size
 from exo_drake.human.semg import (
     ActivationParams,
@@ -20,6 +27,7 @@ from exo_drake.human.semg import (
     SemgFilterParams,
     SemgProcessing,
     SyntheticSemgParams,
+    activation_kernel,
     cocontraction_profile,
     estimate_mvc,
     semg_envelope,
@@ -87,13 +95,11 @@ def synthetic_mvc(params: HumanArmParams) -> np.ndarray:
     return mvc * (1.0 + np.asarray(params.mvc_error))
 
 
-def add_human_arm(builder: DiagramBuilder, params: HumanArmParams, duration_s: float,
-                  raw=None, mvc=None):
-    """Adds the chain to ``builder``; returns a dict of the added systems.
-
-    The muscles' ``joint_angle`` input is left for the caller to connect. ``raw``/``mvc`` replace
-    the synthetic recording (a user's own data).
-    """
+def add_semg_envelope(builder: DiagramBuilder, params: HumanArmParams, duration_s: float,
+                      raw=None, mvc=None):
+    """Adds the recording's playback and its processing (online or precomputed, ``semg_mode``);
+    returns (source, processing): ``processing``'s output is the envelope u (n_channels).
+    ``raw``/``mvc`` replace the synthetic recording (a user's own data)."""
     if raw is None:
         raw, _, mvc_synth = synthetic_recording(params, duration_s)
         mvc = mvc_synth if mvc is None else mvc
@@ -105,12 +111,50 @@ def add_human_arm(builder: DiagramBuilder, params: HumanArmParams, duration_s: f
         processing = builder.AddSystem(semg_playback_source(
             semg_envelope(raw, params.fs, mvc, params.filters), params.fs))
         processing.set_name("semg_envelope_playback")
-    act = builder.AddNamedSystem("activation", MuscleActivation(params.activation))
-    muscles = builder.AddNamedSystem("muscles", HillMuscles(params.muscles))
-    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(params.muscles,
-                                                                   params.impedance))
-    builder.Connect(processing.get_output_port(), act.get_input_port())
-    builder.Connect(act.get_output_port(), muscles.GetInputPort("activation"))
-    builder.Connect(muscles.GetOutputPort("muscle_torque"), imp.get_input_port())
-    return {"semg_source": source, "semg_processing": processing, "activation": act,
-            "muscles": muscles, "joint_impedance": imp}
+    return source, processing
+
+
+def add_human_arm(builder: DiagramBuilder, params: HumanArmParams, duration_s: float,
+                  raw=None, mvc=None):
+    """Adds the chain to ``builder``; returns a dict of the added systems.
+
+    The muscles' ``joint_angle`` input is left for the caller to connect. ``raw``/``mvc`` replace
+    the synthetic recording (a user's own data).
+    """
+    source, processing = add_semg_envelope(builder, params, duration_s, raw, mvc)
+    return {"semg_source": source, "semg_processing": processing} | add_impedance_estimate(
+        builder, processing.get_output_port(), params.activation, params.muscles,
+        params.impedance)
+
+
+def add_impedance_estimate(builder: DiagramBuilder, envelope, activation: ActivationParams,
+                           muscles: MuscleSetParams, impedance: JointImpedanceParams) -> dict:
+    """Eq (1), the Hill muscles and eqs (9)-(12) fed by the ``envelope`` output port; returns
+    the systems ``activation``, ``muscles`` (its ``joint_angle`` input left to the caller) and
+    ``joint_impedance``."""
+    act = builder.AddNamedSystem("activation", MuscleActivation(activation))
+    hill = builder.AddNamedSystem("muscles", HillMuscles(muscles))
+    imp = builder.AddNamedSystem("joint_impedance", JointImpedance(muscles, impedance))
+    builder.Connect(envelope, act.get_input_port())
+    builder.Connect(act.get_output_port(), hill.GetInputPort("activation"))
+    builder.Connect(hill.GetOutputPort("muscle_torque"), imp.get_input_port())
+    return {"activation": act, "muscles": hill, "joint_impedance": imp}
+
+
+def impedance_estimate_constants(activation: ActivationParams, muscles: MuscleSetParams,
+                                 impedance: JointImpedanceParams) -> tuple:
+    """``impedance_estimate_kernel``'s arguments after the envelope and the joint angles."""
+    return (float(activation.shape_factor), *hill_constants(muscles),
+            *impedance_constants(*pair_matrices(muscles), impedance))
+
+
+@kernel
+def impedance_estimate_kernel(envelope, q, shape_factor, joint, b0, b1, l_s, l_opt, h, f_max,
+                              gamma, continuous, ago_t, anta_t, alpha, beta, nu):
+    """``add_impedance_estimate``'s chain in one pass: eq (1), (2)-(8), (9)-(12); returns
+    (activation, tau_joint, STI, K_l, C_l)."""
+    a = activation_kernel(envelope, shape_factor)
+    force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+    tau, sti, stiffness, viscosity = joint_impedance_kernel(b1 * force, ago_t, anta_t, alpha,
+                                                            beta, nu)
+    return a, tau, sti, stiffness, viscosity

@@ -120,6 +120,16 @@ def check_assumption3(params: DeadzoneParams) -> list[str]:
     return problems
 
 
+def enforce_assumption3(params: DeadzoneParams, stacklevel: int = 2):
+    """Warns about (or, with ``params.strict``, refuses) an operating range outside the range
+    where Assumption 3 holds (``check_assumption3``)."""
+    problems = check_assumption3(params)
+    if problems and params.strict:
+        raise ValueError("; ".join(problems))
+    for p in problems:
+        warnings.warn(p, stacklevel=stacklevel + 1)
+
+
 @TemplateSystem.define("Deadzone_")
 def Deadzone_(T):
     class Impl(LeafSystem_[T]):
@@ -129,11 +139,7 @@ def Deadzone_(T):
         """
 
         def _construct(self, params: DeadzoneParams = DeadzoneParams(), converter=None):
-            problems = check_assumption3(params)
-            if problems and params.strict:
-                raise ValueError("; ".join(problems))
-            for p in problems:
-                warnings.warn(p, stacklevel=3)
+            enforce_assumption3(params, stacklevel=4)
             Impl._init(self, params, converter)
 
         def _init(self, params, converter):

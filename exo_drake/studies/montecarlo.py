@@ -5,7 +5,8 @@ A study is a ``MonteCarloSpec`` (YAML, Drake's schema distributions ``!Uniform``
 parameters (and, with probability ``fault_probability``, one fault) from a generator seeded by
 ``numpy.random.SeedSequence(study_seed).spawn(n)[i]``, so a run's draw depends on neither the worker
 nor the order. Draws happen in the parent; a worker gets plain numbers, builds the diagram itself
-(Drake objects do not pickle), simulates and returns plain numbers.
+(Drake objects do not pickle), simulates and returns plain numbers. Upper-limb runs use the fused
+fast path (``build_upper_limb(..., fast=True)``), whose trajectories equal the modular diagram's.
 
 Results go to SQLite (``results.sqlite``), one row per run committed as it finishes; a run that
 raises or diverges is a row with status ``failed`` and its reason. ``resume=True`` runs only the
@@ -257,7 +258,7 @@ def run_one(task: dict) -> dict:
         fault = Fault(**task["fault"])
         if task["scenario"] == "upper_limb":
             from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
-            built = build_upper_limb(s, fault=fault)
+            built = build_upper_limb(s, fault=fault, fast=True)     # same runs, faster
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                               max_wall_s=_wall_budget(s))
             m = metrics(built, result, s)
@@ -455,7 +456,7 @@ def _run_on_processes(workers: int, tasks: list, record) -> None:
             record(_result_or_failure(fut, futures[fut]))
         ex.shutdown()
     except KeyboardInterrupt:
-        for fut, task in futures.items():      # finished meanwhile: kept, not thrown away
+        for fut in futures:      # finished meanwhile: kept, not thrown away
             if fut.done() and not fut.cancelled() and fut.exception() is None:
                 record(fut.result())
         # Stop the workers, then join the pool's manager thread, which marks every queued run
