@@ -50,6 +50,24 @@ def test_agrees_with_scikit_fuzzy():
         np.testing.assert_allclose(row, [sim.output[f"out{t}"] for t in range(3)], atol=5e-3)
 
 
+def test_compiled_inference_equals_the_array_form():
+    # The same Mamdani inference written as whole-array operations (the form this module used
+    # before the compiled loops): an independent second implementation.
+    tables = [KP_RULES, KI_RULES, KD_RULES, KP_RULES, KD_RULES, KI_RULES]
+    f = FuzzyInference(tables)
+    rng = np.random.default_rng(11)
+    e, ec = rng.uniform(-1.7, 1.7, 200), rng.uniform(-0.6, 0.6, 200)
+    mu_e, mu_ec = memberships(e, -1.5, 1.5), memberships(ec, -0.5, 0.5)
+    flat = np.asarray(tables).reshape(len(tables), 49)
+    one_hot = (flat[:, :, None] == np.arange(7)[None, None, :]).astype(float)
+    firing = np.minimum(mu_ec[:, :, None], mu_e[:, None, :]).reshape(len(e), 49)
+    strength = np.max(firing[:, None, :, None] * one_hot[None], axis=2)
+    aggregate = np.minimum(strength[..., None], f.output_mf[None, None]).max(axis=2)
+    total = aggregate.sum(axis=-1)
+    expected = (aggregate * f.universe).sum(axis=-1) / np.where(total > 0, total, 1.0)
+    np.testing.assert_allclose(f(e, ec), expected, rtol=0, atol=1e-14)
+
+
 def test_vectorised_over_samples():
     f = FuzzyInference([KP_RULES])
     batch = f([0.1, -0.7, 1.2], [0.0, 0.2, -0.4])

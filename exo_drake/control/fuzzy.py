@@ -5,7 +5,8 @@ ZO, PS, PM, PB evenly spaced over their range (Table II: e in (-1.5, 1.5) rad, e
 rad/s; inputs beyond the range saturate at its ends, where the outer sets are shouldered). Each
 output has seven triangular sets on [-1, 1] (normalised; a controller scales it to its range).
 Inference: rule strength = min of the two memberships, aggregation = max of the clipped output sets,
-defuzzification = centroid over ``resolution`` points of the output universe (Mamdani).
+defuzzification = centroid over ``resolution`` points of the output universe (Mamdani), compiled
+(``mamdani_kernel``).
 
 Rule tables are indexed [ec][e] (rows: the rate of error, columns: the error), as Table I prints.
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from exo_drake.kernels import kernel
 from exo_drake.params import check_range
 
 LABELS = ("NB", "NM", "NS", "ZO", "PS", "PM", "PB")
@@ -83,24 +85,20 @@ def triangle_sets(low: float, high: float, n: int = 7):
 
 def memberships(x, low: float, high: float):
     """Membership of x (k,) in the seven sets over [low, high], shouldered at the ends: (k, 7)."""
-    centres, half = triangle_sets(low, high)
-    x = np.clip(np.asarray(x, dtype=float), low, high)
-    return np.maximum(0.0, 1.0 - np.abs(x[:, None] - centres[None, :]) / half)
+    return _memberships(np.asarray(x, dtype=float), low, high, *triangle_sets(low, high))
 
 
 class FuzzyInference:
     """Mamdani inference of several rule tables that share the inputs (e, ec).
 
     ``tables``: list of 7 x 7 index arrays (rows ec, columns e) into the output sets. Calling it
-    with e, ec of shape (k,) returns (k, n_tables) outputs in [-1, 1]. All tables and samples are
-    evaluated with a handful of array operations (no Python loop over rules or samples).
+    with e, ec of shape (k,) returns (k, n_tables) outputs in [-1, 1] (``mamdani_kernel``).
     """
 
     def __init__(self, tables, e_range=(-1.5, 1.5), ec_range=(-0.5, 0.5), resolution: int = 201):
         check_range("resolution", resolution, 11)
         self.e_range, self.ec_range = tuple(e_range), tuple(ec_range)
-        triangle_sets(*self.e_range)
-        triangle_sets(*self.ec_range)
+        self._e_sets, self._ec_sets = triangle_sets(*self.e_range), triangle_sets(*self.ec_range)
         self.tables = np.asarray(tables)
         if self.tables.ndim != 3 or self.tables.shape[1:] != (7, 7):
             raise ValueError(f"tables must be a list of 7 x 7 rule tables, got shape "
@@ -111,25 +109,52 @@ class FuzzyInference:
                               | (self.tables != np.round(self.tables)))[0]
             raise ValueError(f"tables[{bad[0]}][{bad[1]}][{bad[2]}]="
                              f"{self.tables[tuple(bad)]!r} is not a set index 0..6 (NB..PB)")
-        self.tables = self.tables.astype(int)
+        self.tables = np.ascontiguousarray(self.tables.astype(np.int64))
         self.universe = np.linspace(-1.0, 1.0, resolution)
-        self.output_mf = memberships(self.universe, -1.0, 1.0).T           # (7, R)
-        # one_hot[t, r, s] = 1 when rule r (flattened ec-major) of table t concludes set s
-        flat = self.tables.reshape(len(self.tables), 49)
-        self._one_hot = (flat[:, :, None] == np.arange(7)[None, None, :]).astype(float)
+        self.output_mf = np.ascontiguousarray(memberships(self.universe, -1.0, 1.0).T)  # (7, R)
 
     def __call__(self, e, ec) -> np.ndarray:
         e, ec = np.atleast_1d(np.asarray(e, float)), np.atleast_1d(np.asarray(ec, float))
-        mu_e = memberships(e, *self.e_range)                                # (k, 7)
-        mu_ec = memberships(ec, *self.ec_range)                             # (k, 7)
-        firing = np.minimum(mu_ec[:, :, None], mu_e[:, None, :]).reshape(len(e), 49)
-        # strongest rule concluding each output set, per table: (k, T, 7)
-        strength = np.max(firing[:, None, :, None] * self._one_hot[None], axis=2)
-        clipped = np.minimum(strength[..., None], self.output_mf[None, None])   # (k, T, 7, R)
-        aggregate = clipped.max(axis=2)                                    # (k, T, R)
-        total = aggregate.sum(axis=-1)
-        centroid = (aggregate * self.universe).sum(axis=-1) / np.where(total > 0, total, 1.0)
-        return centroid
+        return mamdani_kernel(_memberships(e, *self.e_range, *self._e_sets),
+                              _memberships(ec, *self.ec_range, *self._ec_sets), self.tables,
+                              self.output_mf, self.universe)
+
+
+def _memberships(x, low, high, centres, half):
+    x = np.clip(x, low, high)
+    return np.maximum(0.0, 1.0 - np.abs(x[:, None] - centres[None, :]) / half)
+
+
+@kernel
+def mamdani_kernel(mu_e, mu_ec, tables, output_mf, universe):
+    """Mamdani inference on memberships mu_e, mu_ec (k, 7): rule strength = min of the two
+    memberships, per output set the strongest rule concluding it, aggregation = max of the
+    clipped output sets, centroid over the discrete universe (0 where nothing fires). Returns
+    (k, n_tables). Written as loops: compiled, they skip the (k, tables, 7, R) temporaries the
+    array form needs (float only; the fuzzy controllers run in double)."""
+    k, n_tables, n_points = mu_e.shape[0], tables.shape[0], universe.shape[0]
+    out = np.zeros((k, n_tables))
+    strength = np.zeros(7)
+    for n in range(k):
+        for t in range(n_tables):
+            strength[:] = 0.0
+            for i in range(7):
+                for j in range(7):
+                    w = min(mu_ec[n, i], mu_e[n, j])
+                    s = tables[t, i, j]
+                    if w > strength[s]:
+                        strength[s] = w
+            num, den = 0.0, 0.0
+            for r in range(n_points):
+                aggregate = 0.0
+                for s in range(7):
+                    clipped = min(strength[s], output_mf[s, r])
+                    if clipped > aggregate:
+                        aggregate = clipped
+                num += aggregate * universe[r]
+                den += aggregate
+            out[n, t] = num / den if den > 0.0 else 0.0
+    return out
 
 
 def scikit_fuzzy_equivalent(tables, e_range=(-1.5, 1.5), ec_range=(-0.5, 0.5),

@@ -191,11 +191,11 @@ class SafetySupervisor(LeafSystem):
         s = context.get_discrete_state(self._state).get_value()
         latched, causes, q_hold = s[:n] > 0, s[2 * n:3 * n], s[3 * n:]
         tau = self._tau.Eval(context)
-        x = self._x.Eval(context)
         if np.any(latched):
             if np.any(causes == ESTOP):
                 tau = np.zeros(n)
             else:
+                x = self._x.Eval(context)       # read only while holding: it costs a call
                 hold = p.hold_stiffness_Nm_per_rad * (q_hold - x[:n]) - p.brake_damping_Nms * x[n:]
                 tau = np.where(latched, np.clip(hold, -p.torque_limit_Nm, p.torque_limit_Nm), tau)
         output.SetFromVector(np.where(np.isfinite(tau), tau, 0.0))
