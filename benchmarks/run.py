@@ -42,6 +42,7 @@ from exo_drake.experiments.upper_limb import initial_context as upper_initial_co
 from exo_drake.control.variable_impedance import CONTROLLERS
 
 AGREEMENT_RAD = 1e-6
+FAST_AGREEMENT_RAD = 1e-9
 
 
 def _diagram_run(build, duration, context_fn=None):
@@ -54,13 +55,41 @@ def _diagram_run(build, duration, context_fn=None):
     return result.wall_time_s, log.sample_times(), log.data()[:2].T
 
 
+def _timed(build, duration, context_fn, repeats) -> float:
+    """Real-time factor: simulated s over the median wall time of ``repeats`` runs."""
+    walls = [_diagram_run(lambda: build(None), duration, context_fn)[0] for _ in range(repeats)]
+    return duration / statistics.median(walls)
+
+
+def _fast_path(row, name, duration, build, fast_build, context_fn, repeats):
+    """Times the fused fast path beside the modular diagram and records the largest difference
+    of their joint trajectories over the whole run (1 ms samples; the agreement test's bound is
+    1e-9 rad)."""
+    _, t_mod, q_mod = _diagram_run(lambda: build(1e-3), duration, context_fn)
+    _, t_fast, q_fast = _diagram_run(lambda: fast_build(1e-3), duration, context_fn)
+    if t_mod.shape != t_fast.shape:
+        raise RuntimeError(f"{name}: fast and modular runs logged different sample times")
+    diff = float(np.max(np.abs(q_mod - q_fast)))
+    if diff > FAST_AGREEMENT_RAD:
+        raise RuntimeError(f"{name}: fast path and modular diagram differ by {diff:.3g} rad")
+    rtf = _timed(fast_build, duration, context_fn, repeats)
+    row["fast_realtime_factor"] = rtf
+    row["fast_over_modular"] = rtf / row["diagram_realtime_factor"]
+    row["max_fast_modular_difference_rad"] = diff
+    for label in ("naive", "competent"):
+        if f"{label}_numpy_realtime_factor" in row:
+            row[f"ratio_fast_over_{label}_numpy"] = rtf / row[f"{label}_numpy_realtime_factor"]
+    print(f"  {name}: fast path {rtf:.2f}x real time ({rtf / row['diagram_realtime_factor']:.2f}x "
+          f"the modular diagram), equal to it within {diff:.1e} rad over {duration:g} s")
+    return row
+
+
 def _compare(name, duration, build, baselines: dict, context_fn, repeats):
     """Timed runs use the experiment's own logging (every 10 ms / 5 ms); a separate run logs the
     joint angles at every 1 ms sample for the agreement check against every NumPy loop in
     ``baselines`` (label -> function returning (t, q))."""
     _, t_diagram, q_diagram = _diagram_run(lambda: build(1e-3), duration, context_fn)
-    walls = [_diagram_run(lambda: build(None), duration, context_fn)[0] for _ in range(repeats)]
-    rtf_d = duration / statistics.median(walls)
+    rtf_d = _timed(build, duration, context_fn, repeats)
     row = {"simulated_s": duration, "diagram_realtime_factor": rtf_d, "repeats": repeats}
     for label, numpy_fn in baselines.items():
         numpy_walls = []
@@ -83,8 +112,7 @@ def _compare(name, duration, build, baselines: dict, context_fn, repeats):
 
 def _diagram_only(name, duration, build, context_fn, repeats):
     """A loop with no NumPy counterpart yet: its real-time factor alone."""
-    walls = [_diagram_run(lambda: build(None), duration, context_fn)[0] for _ in range(repeats)]
-    rtf = duration / statistics.median(walls)
+    rtf = _timed(build, duration, context_fn, repeats)
     print(f"  {name}: diagram {rtf:.2f}x real time (no NumPy loop of it)")
     return {"simulated_s": duration, "diagram_realtime_factor": rtf, "repeats": repeats}
 
@@ -153,16 +181,21 @@ def main(argv=None):
                "note": "medians of repeated runs; realtime factor = simulated s / wall s"}
     print("closed loops: diagram against hand-written NumPy loop")
     s = eq19_scenario(duration_s=upper_s)   # what the NumPy loops model
-    results["upper_limb_section_v_eq19"] = _compare(
-        "upper limb (Section V, eq 19 as printed)", upper_s,
-        lambda period: build_upper_limb(s, **({"log_period_s": period} if period else {})),
+
+    def upper(scenario, fast):
+        return lambda period: build_upper_limb(scenario, fast=fast, **(
+            {"log_period_s": period} if period else {}))
+    name = "upper limb (Section V, eq 19 as printed)"
+    results["upper_limb_section_v_eq19"] = _fast_path(_compare(
+        name, upper_s, upper(s, False),
         {"naive": lambda: upper_limb_numpy(s), "competent": lambda: upper_limb_numpy_competent(s)},
-        None, repeats)
+        None, repeats), name, upper_s, upper(s, False), upper(s, True), None, repeats)
     active = UpperLimbScenario(duration_s=upper_s)
-    results["upper_limb_section_v_active_human"] = _diagram_only(
-        "upper limb (Section V, the active human: the default)", upper_s,
-        lambda period: build_upper_limb(active), lambda built: upper_initial_context(built, active),
-        repeats)
+    name = "upper limb (Section V, the active human: the default)"
+    context = lambda built: upper_initial_context(built, active)  # noqa: E731
+    results["upper_limb_section_v_active_human"] = _fast_path(_diagram_only(
+        name, upper_s, upper(active, False), context, repeats), name, upper_s,
+        upper(active, False), upper(active, True), context, repeats)
     L = LowerLimbScenario(cycles=cycles, human_model="kinematic")   # what the NumPy loop models
     for kind in CONTROLLERS:
         results[f"lower_limb_{kind}"] = _compare(
@@ -208,9 +241,10 @@ def main(argv=None):
 def markdown(r: dict) -> str:
     lines = [f"Machine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, Python "
              f"{r['machine']['python']}. Medians of repeated runs.", "",
-             "| closed loop | simulated | diagram (x real time) | naive NumPy (x real time) | "
-             "ratio | competent NumPy (x real time) | ratio | trajectories agree within |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| closed loop | simulated | diagram (x real time) | fast path (x real time) | "
+             "naive NumPy (x real time) | ratio | competent NumPy (x real time) | ratio | "
+             "fast path / competent | trajectories agree within | fast = modular within |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 
     def cell(v, key, fmt="{:.2f}"):
         return fmt.format(v[key]) if key in v else "-"
@@ -219,11 +253,14 @@ def markdown(r: dict) -> str:
             diffs = [v for k, v in value.items() if k.startswith("max_trajectory_difference")]
             lines.append(f"| {key} | {value['simulated_s']:g} s | "
                          f"{value['diagram_realtime_factor']:.2f} | "
+                         f"{cell(value, 'fast_realtime_factor')} | "
                          f"{cell(value, 'naive_numpy_realtime_factor')} | "
                          f"{cell(value, 'ratio_diagram_over_naive_numpy')} | "
                          f"{cell(value, 'competent_numpy_realtime_factor')} | "
                          f"{cell(value, 'ratio_diagram_over_competent_numpy')} | "
-                         + (f"{max(diffs):.1e} rad |" if diffs else "- |"))
+                         f"{cell(value, 'ratio_fast_over_competent_numpy')} | "
+                         + (f"{max(diffs):.1e} rad | " if diffs else "- | ")
+                         + cell(value, "max_fast_modular_difference_rad", "{:.1e} rad") + " |")
     fz = r.get("fuzzy_inference", {})
     lines += ["", "Fuzzy inference (49 rules, 2 inputs):", ""] + [
         f"- {k.replace('_', ' ')}: {v:.3g}" for k, v in fz.items() if isinstance(v, float)]
