@@ -185,7 +185,8 @@ def force_length_kernel(l, continuous):
 
 @kernel
 def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
-    """Eqs (2)-(8) on arrays: (force F_mt, fibre length l_m, normalised length l, cos psi)."""
+    """Eqs (2)-(8) on arrays: rows force F_mt, fibre length l_m, normalised length l, cos psi
+    (one array: each array a compiled kernel returns costs a boxing of about 1.5 us)."""
     theta = q[joint]
     l_mt = b0 + b1 * theta                                               # (7)
     along = positive_part(l_mt - l_s)                                    # (6), rigid tendon;
@@ -194,7 +195,7 @@ def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
     l_norm = l_m / (l_opt * (gamma * (1.0 - a) + 1.0))                   # (5)
     f_l = force_length_kernel(l_norm, continuous)                        # (4)
     f_p = np.exp(10.0 * l_norm - 15.0)
-    return f_max * (f_l * a + f_p) * cos_psi, l_m, l_norm, cos_psi       # (2)
+    return np.stack((f_max * (f_l * a + f_p) * cos_psi, l_m, l_norm, cos_psi))   # (2)
 
 
 def hill_constants(params: MuscleSetParams) -> tuple:
