@@ -63,7 +63,10 @@ def kernel(fn):
     names = list(inspect.signature(fn).parameters)
     args = ", ".join(names)
     compiled = numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
-    # the dispatcher and numba's overload factory need fn's exact parameter names
+    # the dispatcher and numba's overload factory need fn's exact parameter names; inside
+    # compiled code a kernel calls the other kernel's compiled dispatcher, whose disk cache
+    # serves it, instead of compiling its source again in every caller (the fused update
+    # kernel took 54 s to compile from cold that way on this machine)
     namespace = {"_all_float": _all_float, "compiled": compiled, "fn": fn, "np": np}
     exec(f"def {fn.__name__}({args}):\n"
          f"    if _all_float(({args},)):\n"
@@ -71,7 +74,9 @@ def kernel(fn):
          f"    with np.errstate(all='ignore'):\n"
          f"        return fn({args})\n"
          f"def factory({args}):\n"
-         f"    return fn\n", namespace)
+         f"    def impl({args}):\n"
+         f"        return compiled({args})\n"
+         f"    return impl\n", namespace)
     dispatch = namespace[fn.__name__]
     dispatch.__doc__, dispatch.__module__ = fn.__doc__, fn.__module__
     dispatch.__qualname__, dispatch.__wrapped__ = fn.__qualname__, fn

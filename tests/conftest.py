@@ -43,3 +43,12 @@ def check_scalar_conversion(system, inputs, outputs_to_check=None, atol=1e-9):
 @pytest.fixture
 def scalar_conversion():
     return check_scalar_conversion
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """Every kernel compiled (or loaded from numba's disk cache) before any test runs: a fresh
+    clone has no cache, and compiling inside a test with a wall-time bound would count against
+    it (``exo_drake.studies.warm_up``)."""
+    from exo_drake.studies.warm_up import warm_kernels
+    warm_kernels()

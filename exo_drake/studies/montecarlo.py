@@ -39,6 +39,7 @@ from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
 from exo_drake.cli_support import RunStopped, prepare_out, interrupt_signals
 from exo_drake.params import check_choice, check_positive, check_range, load_yaml
 from exo_drake.simulation import strict_json_value
+from exo_drake.studies.warm_up import warm_kernels
 
 Distribution = typing.Union[Deterministic, Gaussian, Uniform, UniformDiscrete]
 SCENARIOS = ("upper_limb", "lower_limb")
@@ -418,6 +419,7 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
                 for task in tasks:
                     record(run_one(task))
             else:
+                warm_kernels((scenario,))   # compiled once here, loaded by every worker
                 _run_on_processes(workers, tasks, record)
     except KeyboardInterrupt:
         interrupted = True
