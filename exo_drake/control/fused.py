@@ -155,9 +155,10 @@ def FusedUpperLimbController_(T):
             self.DeclarePeriodicDiscreteUpdateEvent(controller.period_s, 0.0, self._update)
             self.DeclareStateOutputPort("torque_command", self._tau)
             self.DeclareStateOutputPort("applied_torque", self._applied)
+            w_size = self._nodes[0] * n          # [W, W_tau]: the norms need no reshaping
             self.DeclareVectorOutputPort(
-                "weight_norms", 2, lambda c, o: o.SetFromVector(weight_norms(
-                    *self._split(c.get_discrete_state(self._weights).CopyToVector()))),
+                "weight_norms", 2, lambda c, o: o.SetFromVector(weight_norms(*np.split(
+                    c.get_discrete_state(self._weights).CopyToVector(), [w_size]))),
                 prerequisites_of_calc={self.discrete_state_ticket(self._weights)})
             envelope_ticket = {self._in["semg_envelope"].ticket(),
                                self._in["muscle_joint_angle"].ticket()}
@@ -182,12 +183,6 @@ def FusedUpperLimbController_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._init(self, other.args, converter)
-
-        def _split(self, flat):
-            """(W, W_tau) from the weights' state group (row-major)."""
-            nodes, n = self._nodes[0], self._n
-            return (np.reshape(flat[:nodes * n], (nodes, n)),
-                    np.reshape(flat[nodes * n:], (-1, n)))
 
         @staticmethod
         def _slice(port, lo, size):
