@@ -197,14 +197,25 @@ def main(argv=None):
         name, upper_s, upper(active, False), context, repeats), name, upper_s,
         upper(active, False), upper(active, True), context, repeats)
     L = LowerLimbScenario(cycles=cycles, human_model="kinematic")   # what the NumPy loop models
+    def lower(scenario, kind, fast):
+        return lambda period: build_lower_limb(scenario, kind, fast=fast, **(
+            {"log_period_s": period} if period else {}))
     for kind in CONTROLLERS:
-        results[f"lower_limb_{kind}"] = _compare(
-            f"lower limb, {kind}", L.duration_s,
-            lambda period, kind=kind: build_lower_limb(
-                L, kind, **({"log_period_s": period} if period else {})),
+        name = f"lower limb, {kind}"
+        context = lambda built: initial_context(built, L)  # noqa: E731
+        results[f"lower_limb_{kind}"] = _fast_path(_compare(
+            name, L.duration_s, lower(L, kind, False),
             {"naive": lambda kind=kind: lower_limb_numpy(L, kind),
              "competent": lambda kind=kind: lower_limb_numpy_competent(L, kind)},
-            lambda built: initial_context(built, L), repeats)
+            context, repeats), name, L.duration_s, lower(L, kind, False),
+            lower(L, kind, True), context, repeats)
+    active_leg = LowerLimbScenario(cycles=cycles)
+    name = "lower limb, rbf_fvi (the active human: the default)"
+    context = lambda built: initial_context(built, active_leg)  # noqa: E731
+    results["lower_limb_rbf_fvi_active_human"] = _fast_path(_diagram_only(
+        name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False), context, repeats),
+        name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False),
+        lower(active_leg, "rbf_fvi", True), context, repeats)
     results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)
     print("fuzzy inference: " + ", ".join(f"{k} {v:.3g}" for k, v in fz.items()
                                          if isinstance(v, float)))

@@ -1,13 +1,15 @@
 """Zhang et al. 2022 Sections 4-5 with a human who acts: four controllers, the stops, the currents.
 
-    python diagrams/lower_limb.py --out DIR [--cycles N] [--config FILE] [--no-html]
+    python diagrams/lower_limb.py --out DIR [--cycles N] [--config FILE] [--no-html] [--modular]
 
 Runs the four controllers on the same active human (strength-limited leg strapped to the
 exoskeleton), then, with RBF-FVI, the exoskeleton unloaded (no human), the deliberate over-range
 test (the human asks for a larger hip range) and an emergency stop. Writes metrics.json,
 comparison.md, tracking_hip.png, tracking_knee.png, errors.png, torques.png (Figs 16-17),
 currents.png (Figs 14-15, point S), gains.png, diagram.svg and (unless --no-html)
-recording_<controller>.html into DIR.
+recording_<controller>.html into DIR. Each loop runs on the fast path (controller and safety
+supervisor as one update, ``exo_drake.control.fused_leg``: the same trajectories, faster);
+``--modular`` builds one system per block.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from exo_drake.experiments.lower_limb import (
     metrics,
 )
 from exo_drake.figures import Panel, plot_panels
+from exo_drake.robot.safety import motor_current
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import find_logs, simulate, write_diagram_svg, write_json
 
@@ -104,10 +107,10 @@ def comparison_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _run(s, kind, out=None, record=False):
+def _run(s, kind, out=None, record=False, fast=True):
     meshcat = make_meshcat(camera_xyz=(1.0, -1.3, -0.15), target_xyz=(0.15, 0.0, -0.4)) \
         if record else None
-    built = build_lower_limb(s, kind, meshcat=meshcat)
+    built = build_lower_limb(s, kind, meshcat=meshcat, fast=fast)
     if record:
         start_recording(built.systems["visualizer"])
     result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
@@ -121,6 +124,8 @@ def _run(s, kind, out=None, record=False):
 def main(argv=None):
     parser = experiment_parser(__doc__, "diagrams/lower_limb.yaml")
     parser.add_argument("--cycles", type=int, help="gait cycles (default: the scenario's)")
+    parser.add_argument("--modular", action="store_true",
+                        help="one system per block instead of the fused fast path")
     args = parser.parse_args(argv)
     prepare_out(args.out)
     s = load_scenario(LowerLimbScenario, args.config)
@@ -143,7 +148,8 @@ def main(argv=None):
 
     for kind in CONTROLLERS:
         print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles ({s.duration_s:.1f} s)")
-        built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html)
+        built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html,
+                                                fast=not args.modular)
         stop_if_interrupted(kind, results[kind])
         if kind == "rbf_fvi":
             write_diagram_svg(built.diagram, out / "diagram.svg")
@@ -162,7 +168,7 @@ def main(argv=None):
             "estop": dataclasses.replace(s, estop_at_s=min(ESTOP_AT_S, s.duration_s / 2)),
         }
         for name, v in variants.items():
-            _, section5[name], logs[name] = _run(v, "rbf_fvi")
+            _, section5[name], logs[name] = _run(v, "rbf_fvi", fast=not args.modular)
             stop_if_interrupted(f"section 5 {name}", section5[name])
         section5["estop"]["estop_at_s"] = variants["estop"].estop_at_s
         section5["safe_interaction_torque_Nm"] = SAFE_INTERACTION_TORQUE_NM
@@ -223,9 +229,10 @@ def _figures(out, s, logs, section5):
     if section5:
         panels = []
         for j, joint in enumerate(("hip", "knee")):
-            series = [("unloaded (no human)", logs["unloaded"]["motor_current"].data()[j]),
-                      ("loaded (human strapped)", rb["motor_current"].data()[j]),
-                      ("over-range test", logs["overrange"]["motor_current"].data()[j])]
+            series = [(label, motor_current(s.safety, run["safe_torque"].data()[j]))
+                      for label, run in (("unloaded (no human)", logs["unloaded"]),
+                                         ("loaded (human strapped)", rb),
+                                         ("over-range test", logs["overrange"]))]
             marks = [(e["time_s"], float(np.interp(e["time_s"], t, series[2][1])), "S")
                      for e in section5["overrange"]["safety_events"] if e["joint"] == j]
             panels.append(Panel(f"{joint} motor current (RBF-FVI)", "A", series,

@@ -114,3 +114,34 @@ def test_consistency_rule_catches_a_frozen_angle_sensor_and_spares_a_healthy_one
     assert 1.0 < knee[0]["time_s"] < 2.2
     with pytest.raises(ValueError, match="consistency_window_s"):
         SafetyParams(consistency_window_s=-1.0)
+
+
+def test_rules_kernel_compiled_equals_plain_python_and_ranks_the_causes():
+    """The compiled rules against their plain-Python source on random samples (non-finite
+    signals, open and closing windows, latched states), and the cause ranking at hand-picked
+    points: non-finite before inconsistency before range before current before e-stop."""
+    from exo_drake.robot.safety import supervise_kernel, supervise_limits
+
+    limits = supervise_limits(SafetyParams(consistency_window_s=0.01))
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        latch = np.where(rng.random(8) < 0.2, rng.integers(0, 6, 8).astype(float), 0.0)
+        window = np.concatenate([rng.normal(size=6), rng.random(1), rng.integers(0, 2, 1)])
+        x = rng.normal(scale=0.8, size=4)
+        tau = rng.normal(scale=150.0, size=2)
+        x[rng.random(4) < 0.05] = np.nan
+        estop = float(rng.choice([0.0, 1.0, np.inf]))
+        args = (latch, window, float(rng.random()), tau, x, estop, limits)
+        np.testing.assert_array_equal(supervise_kernel(*args), supervise_kernel.generic(*args))
+    ok = np.array([0.1, -0.5, 0.0, 0.0])
+
+    def causes(tau, x, estop, window=np.zeros(8)):
+        return supervise_kernel(np.zeros(8), window, 0.0, np.asarray(tau, float),
+                                np.asarray(x, float), estop, limits)[4:6]
+    np.testing.assert_array_equal(causes([10, 10], ok, 0.0), [0, 0])
+    np.testing.assert_array_equal(causes([np.nan, 300], [2.0, -0.5, 0, 0], 1.0), [5, 2])
+    np.testing.assert_array_equal(causes([300, 10], [2.0, -0.5, 0, 0], 1.0), [1, 3])
+    np.testing.assert_array_equal(causes([10, 10], ok, np.nan), [5, 5])
+    # a window opened at t = -0.01 at these angles; the angles then moved 0.5 rad at v = 0
+    window = np.array([-0.4, -0.5, 0.0, 0.0, 0.0, 0.0, -0.01, 1.0])
+    np.testing.assert_array_equal(causes([300, 10], ok, 1.0, window), [4, 3])

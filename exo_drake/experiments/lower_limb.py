@@ -39,6 +39,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from exo_drake.control.fused_leg import add_fused_leg_controller
 from exo_drake.control.variable_impedance import (
     CONTROLLERS,
     GAIN_NAMES,
@@ -58,7 +59,7 @@ from exo_drake.robot.plants import (
     lower_limb_exo_params,
     lower_limb_params,
 )
-from exo_drake.robot.safety import SafetyParams, SafetySupervisor
+from exo_drake.robot.safety import SafetyParams, SafetySupervisor, motor_current
 from exo_drake.robot.straps import StrapParams, add_straps
 from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what_was_computed
 
@@ -120,14 +121,21 @@ class LowerLimbScenario:
 
 def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
                      log_period_s: float = 0.005, fault: Fault = Fault(),
-                     desired_posture=None, with_safety: bool = True) -> Built:
+                     desired_posture=None, with_safety: bool = True,
+                     fast: bool = False) -> Built:
     """The closed loop with controller ``kind`` (one of ``CONTROLLERS``).
 
     ``fault``: a joint-sensor or actuator fault (``exo_drake.faults``). ``desired_posture``: the
     gait and the human's intent held at this posture instead of walking. ``with_safety=False``
-    leaves the supervisor out (it is double only; for linearisation).
+    leaves the supervisor out (it is double only; for linearisation). ``fast``: the controller
+    and the supervisor as one update, the safe torque assembled by Drake's own systems
+    (``exo_drake.control.fused_leg``): the same run to round-off, faster; the default modular
+    diagram is the one to inspect and linearise.
     """
     check_choice("kind", kind, set(CONTROLLERS))
+    if fast and not with_safety:
+        raise ValueError("fast=True fuses the controller with the safety supervisor; "
+                         "with_safety=False needs the modular diagram (fast=False)")
     if fault.kind in SEMG_FAULTS:
         raise ValueError(f"fault kind={fault.kind!r}: the lower-limb scenario has no sEMG")
     builder = DiagramBuilder()
@@ -183,19 +191,25 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         measured = sensor.get_output_port()
     model = lower_limb_params().scaled(s.model_mass_scale, s.model_inertia_scale)
     params = dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp)
-    ctrl = builder.AddNamedSystem("controller", LegController(params, model))
-    builder.Connect(measured, ctrl.GetInputPort("joint_state"))
-    builder.Connect(gait.get_output_port(), ctrl.GetInputPort("desired_state"))
-
-    applied = ctrl.GetOutputPort("torque_command")
     safety = estop = None
-    if with_safety:
+    if fast:
+        ctrl, applied = add_fused_leg_controller(builder, params, model, s.safety, measured)
+        safety = ctrl
+        estop = builder.AddNamedSystem("estop_switch", _estop_source(s))
+        builder.Connect(estop.get_output_port(), ctrl.GetInputPort("estop"))
+    else:
+        ctrl = builder.AddNamedSystem("controller", LegController(params, model))
+        builder.Connect(measured, ctrl.GetInputPort("joint_state"))
+        applied = ctrl.GetOutputPort("torque_command")
+    builder.Connect(gait.get_output_port(), ctrl.GetInputPort("desired_state"))
+    if with_safety and not fast:
         safety = builder.AddNamedSystem("safety", SafetySupervisor(s.safety))
         estop = builder.AddNamedSystem("estop_switch", _estop_source(s))
         builder.Connect(applied, safety.GetInputPort("torque_command"))
         builder.Connect(measured, safety.GetInputPort("joint_state"))
         builder.Connect(estop.get_output_port(), safety.GetInputPort("estop"))
         applied = safety.GetOutputPort("safe_torque")
+    safe_torque = applied
     if fault.kind == "actuator_loss":
         actuator = builder.AddNamedSystem("actuator_fault", SignalFault(n, fault, s.duration_s))
         builder.Connect(applied, actuator.get_input_port())
@@ -239,7 +253,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     builder.Connect(total.get_output_port(), exo_actuation)
 
     systems.update({"plant": plant, "scene_graph": scene_graph, "controller": ctrl,
-                    "safety": safety, "estop": estop, "gait": gait})
+                    "safety": safety, "safety_params": s.safety, "estop": estop, "gait": gait})
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
         systems["visualizer"] = MeshcatVisualizer.AddToBuilder(
@@ -261,7 +275,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         log.update({"human_state": human_state, "human_torque": human_torque,
                     "intent": systems["intent"].get_output_port()})
     if safety is not None:
-        log["motor_current"] = safety.GetOutputPort("motor_current")
+        log["safe_torque"] = safe_torque
     loggers = {k: LogVectorOutput(port, builder, log_period_s) for k, port in log.items()}
     diagram = builder.Build()
     diagram.set_name(f"lower_limb_{kind}")
@@ -355,6 +369,7 @@ def metrics(built: Built, result) -> dict:
         "gain_ranges": {name: [[float(gains[i, j].min()), float(gains[i, j].max())]
                                for j in range(2)] for i, name in enumerate(GAIN_NAMES)},
     }
-    if "motor_current" in logs:
-        out["max_motor_current_A"] = np.max(logs["motor_current"].data(), axis=1)
+    if "safe_torque" in logs:
+        out["max_motor_current_A"] = np.max(motor_current(
+            built.systems["safety_params"], logs["safe_torque"].data()), axis=1)
     return only_what_was_computed(out, result)

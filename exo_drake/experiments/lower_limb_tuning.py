@@ -42,7 +42,7 @@ def nominal_case(s: LowerLimbScenario) -> LowerLimbScenario:
 def score(s: LowerLimbScenario, kind: str) -> float:
     """The largest joint's RMS error (deg) of one nominal run; inf when it did not finish (a
     stall past ``s.max_wall_s`` included) or a safety rule stopped it."""
-    built = build_lower_limb(s, kind)
+    built = build_lower_limb(s, kind, fast=True)     # the modular loop's run, faster
     result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                       max_wall_s=s.max_wall_s)
     m = metrics(built, result)

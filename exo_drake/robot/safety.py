@@ -46,6 +46,7 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from exo_drake.kernels import kernel
 from exo_drake.params import check_finite, check_positive, check_range
 
 CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop",
@@ -97,6 +98,116 @@ class SafetyParams:
         return self.current_limit_A * self.torque_per_amp_Nm
 
 
+@kernel
+def supervise_kernel(latch, window, t, tau, x, estop, limits):
+    """One sample of the rules: the latch state [latched, latch time, cause, latched angle] and
+    the consistency window (``SafetySupervisor``'s two state groups, n joints) after the sample
+    at time ``t`` of the torque command ``tau``, the measured state ``x`` = [q, v] and the
+    ``estop`` signal, stacked as one array [latch (4n), window (3n + 2)].
+
+    ``limits`` (``supervise_limits``): [lowest angle (n), highest angle (n), torque limit,
+    period, consistency window (0: off), consistency tolerance]. Cause per joint, the first
+    that holds: 5 a non-finite signal, 4 the angle and velocity sensors disagree over the
+    window, 1 out of range, 2 over the current threshold, 3 the emergency stop; any breach stops
+    every joint. The window integrates the velocity by the trapezoid rule."""
+    n = tau.shape[0]
+    s = latch.copy()
+    w = window.copy()
+    period, window_s, tolerance = limits[2 * n + 1], limits[2 * n + 2], limits[2 * n + 3]
+    inconsistent = np.zeros(n)
+    if window_s > 0.0:
+        if w[3 * n + 1] == 0.0:                   # first sample: open the first window
+            for j in range(n):
+                w[j], w[n + j] = x[j], 0.0
+            w[3 * n] = t
+        else:
+            for j in range(n):
+                w[n + j] += 0.5 * period * (x[n + j] + w[2 * n + j])
+            if t - w[3 * n] >= window_s - 1e-12:
+                for j in range(n):
+                    if abs((x[j] - w[j]) - w[n + j]) > tolerance:
+                        inconsistent[j] = 1.0
+                    w[j], w[n + j] = x[j], 0.0
+                w[3 * n] = t
+        for j in range(n):
+            w[2 * n + j] = x[n + j]
+        w[3 * n + 1] = 1.0
+    estop_finite = np.isfinite(estop)
+    breached = False
+    cause = np.zeros(n)
+    for j in range(n):
+        q, v = x[j], x[n + j]
+        if not (np.isfinite(q) and np.isfinite(v) and np.isfinite(tau[j]) and estop_finite):
+            cause[j] = 5.0
+        elif inconsistent[j] > 0.0:
+            cause[j] = 4.0
+        elif q < limits[j] or q > limits[n + j]:
+            cause[j] = 1.0
+        elif abs(tau[j]) > limits[2 * n]:
+            cause[j] = 2.0
+        elif estop > 0.5:
+            cause[j] = 3.0
+        breached = breached or cause[j] > 0.0
+    if breached:
+        for j in range(n):
+            if not s[j] > 0.0:                    # every joint stops, not only the breached
+                s[j], s[n + j] = 1.0, t
+                s[3 * n + j] = x[j] if np.isfinite(x[j]) else 0.0
+            recorded = s[2 * n + j]
+            # an e-stop after a hold still cuts the power: it overrides a recorded hold
+            if (recorded == 0.0 and cause[j] > 0.0) or (cause[j] == 3.0 and recorded != 3.0):
+                s[2 * n + j] = cause[j]
+    return np.concatenate((s, w))
+
+
+def supervise_limits(p: SafetyParams) -> np.ndarray:
+    """``supervise_kernel``'s ``limits`` from the parameters."""
+    return np.concatenate([np.asarray(p.lower_rad) - p.margin_rad,
+                           np.asarray(p.upper_rad) + p.margin_rad,
+                           [p.torque_limit_Nm, p.period_s, p.consistency_window_s,
+                            p.consistency_tolerance_rad]])
+
+
+@kernel
+def torque_parts_kernel(latch, tau, torque_limit):
+    """What a latch state makes of the command ``tau``: the rows (passed command, brake limit).
+    The safe torque is passed + clip(brake torque, -limit, limit): the command itself while no
+    joint is stopped (non-finite entries replaced by zero), the brake clipped to the torque
+    limit while holding, zero after an emergency stop."""
+    n = tau.shape[0]
+    out = np.zeros((2, n))
+    held, estop = False, False
+    for j in range(n):
+        held = held or latch[j] > 0.0
+        estop = estop or latch[2 * n + j] == 3.0
+    for j in range(n):
+        if not held:
+            out[0, j] = tau[j] if np.isfinite(tau[j]) else 0.0
+        elif latch[j] > 0.0 and not estop:
+            out[1, j] = torque_limit
+    return out
+
+
+def brake_gain(p: SafetyParams) -> np.ndarray:
+    """The n x 3n matrix of the holding brake on [latched angle, q, v]:
+    K_hold (q_latched - q) - D_hold v."""
+    n = len(p.lower_rad)
+    k, d = p.hold_stiffness_Nm_per_rad * np.eye(n), p.brake_damping_Nms * np.eye(n)
+    return np.hstack([k, -k, -d])
+
+
+def motor_current(p: SafetyParams, tau) -> np.ndarray:
+    """The motor current (A) that torque ``tau`` (N m) draws, eq (37)'s reading."""
+    return np.abs(tau) / p.torque_per_amp_Nm
+
+
+def stop_events(s) -> list[dict]:
+    """The latched stops recorded in a latch state: time, joint, cause."""
+    n = len(s) // 4
+    return [{"time_s": float(s[n + j]), "joint": j, "cause": CAUSES[int(s[2 * n + j])]}
+            for j in range(n) if s[j] > 0 and s[2 * n + j] > 0]
+
+
 class SafetySupervisor(LeafSystem):
     """Section 5's range, current and emergency-stop rules in front of any torque controller.
 
@@ -123,87 +234,37 @@ class SafetySupervisor(LeafSystem):
         safe = self.DeclareVectorOutputPort("safe_torque", n, self._calc_torque,
                                             prerequisites_of_calc=reads)
         self.DeclareVectorOutputPort("motor_current", n, lambda c, o: o.SetFromVector(
-            np.abs(safe.Eval(c)) / p.torque_per_amp_Nm), prerequisites_of_calc=reads)
+            motor_current(p, safe.Eval(c))), prerequisites_of_calc=reads)
         self.DeclareVectorOutputPort("latched", n, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).get_value()[:n]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
-
-    def breaches(self, tau, x, estop, inconsistent=None) -> np.ndarray:
-        """Cause code per joint (0 = none) for one sample of the inputs."""
-        p, n = self.params, self._n
-        q, v = x[:n], x[n:]
-        cause = np.zeros(n)
-        non_finite = ~(np.isfinite(q) & np.isfinite(v) & np.isfinite(tau)) | (
-            not np.isfinite(estop[0]))
-        cause[non_finite] = 5
-        if inconsistent is not None:
-            cause[(cause == 0) & inconsistent] = 4
-        with np.errstate(invalid="ignore"):
-            out_of_range = (q < np.asarray(p.lower_rad) - p.margin_rad) | (
-                q > np.asarray(p.upper_rad) + p.margin_rad)
-            cause[(cause == 0) & out_of_range] = 1
-            cause[(cause == 0) & (np.abs(tau) > p.torque_limit_Nm)] = 2
-        if estop[0] > 0.5:
-            cause[cause == 0] = ESTOP
-        return cause
-
-    def _consistency(self, context, discrete_state, x):
-        """Advances the angle/velocity window; returns the joints whose sensors disagree.
-
-        The velocity is integrated by the trapezoid rule over each control period.
-        """
-        p, n = self.params, self._n
-        w = context.get_discrete_state(self._window).get_value().copy()
-        t, q, v = context.get_time(), x[:n], x[n:]
-        inconsistent = np.zeros(n, dtype=bool)
-        if w[3 * n + 1] == 0.0:                       # first sample: open the first window
-            w[:n], w[n:2 * n], w[3 * n] = q, 0.0, t
-        else:
-            w[n:2 * n] += 0.5 * p.period_s * (v + w[2 * n:3 * n])
-            if t - w[3 * n] >= p.consistency_window_s - 1e-12:
-                inconsistent = np.abs((q - w[:n]) - w[n:2 * n]) > p.consistency_tolerance_rad
-                w[:n], w[n:2 * n], w[3 * n] = q, 0.0, t
-        w[2 * n:3 * n], w[3 * n + 1] = v, 1.0
-        discrete_state.set_value(self._window, w)
-        return inconsistent
+        self._brake = brake_gain(p)
+        self._limits = supervise_limits(p)
 
     def _update(self, context, discrete_state):
+        out = supervise_kernel(
+            context.get_discrete_state(self._state).get_value(),
+            context.get_discrete_state(self._window).get_value(), context.get_time(),
+            self._tau.Eval(context), self._x.Eval(context), self._stop.Eval(context)[0],
+            self._limits)
         n = self._n
-        s = context.get_discrete_state(self._state).get_value().copy()
-        x = self._x.Eval(context)
-        inconsistent = (self._consistency(context, discrete_state, x)
-                        if self.params.consistency_window_s > 0 else None)
-        cause = self.breaches(self._tau.Eval(context), x, self._stop.Eval(context), inconsistent)
-        latched, causes = s[:n] > 0, s[2 * n:3 * n]
-        if np.any(cause > 0):
-            new = ~latched
-            s[:n][new] = 1.0                        # every joint stops, not only the breached
-            s[n:2 * n][new] = context.get_time()
-            s[3 * n:][new] = np.where(np.isfinite(x[:n]), x[:n], 0.0)[new]
-            record = (causes == 0) & (cause > 0)
-            # an e-stop after a hold still cuts the power: it overrides a recorded hold
-            record |= (cause == ESTOP) & (causes != ESTOP)
-            causes[record] = cause[record]
-        discrete_state.set_value(self._state, s)
+        discrete_state.set_value(self._state, out[:4 * n])
+        discrete_state.set_value(self._window, out[4 * n:])
 
     def _calc_torque(self, context, output):
-        p, n = self.params, self._n
+        n = self._n
         s = context.get_discrete_state(self._state).get_value()
-        latched, causes, q_hold = s[:n] > 0, s[2 * n:3 * n], s[3 * n:]
-        tau = self._tau.Eval(context)
-        if np.any(latched):
-            if np.any(causes == ESTOP):
-                tau = np.zeros(n)
-            else:
-                x = self._x.Eval(context)       # read only while holding: it costs a call
-                hold = p.hold_stiffness_Nm_per_rad * (q_hold - x[:n]) - p.brake_damping_Nms * x[n:]
-                tau = np.where(latched, np.clip(hold, -p.torque_limit_Nm, p.torque_limit_Nm), tau)
-        output.SetFromVector(np.where(np.isfinite(tau), tau, 0.0))
+        tau, limit = torque_parts_kernel(s, self._tau.Eval(context),
+                                         self.params.torque_limit_Nm)
+        if np.any(limit > 0):
+            x = self._x.Eval(context)       # read only while holding: it costs a call
+            with np.errstate(invalid="ignore"):       # a non-finite x: replaced below
+                hold = self._brake @ np.concatenate([s[3 * n:], x])
+                tau = tau + np.clip(hold, -limit, limit)
+            tau = np.where(np.isfinite(tau), tau, 0.0)
+        output.SetFromVector(tau)
 
     def events(self, root_context) -> list[dict]:
         """The latched stops recorded in the diagram's root context: time, joint, cause."""
-        context = self.GetMyContextFromRoot(root_context)
-        n = self._n
-        s = context.get_discrete_state(self._state).get_value()
-        return [{"time_s": float(s[n + j]), "joint": j, "cause": CAUSES[int(s[2 * n + j])]}
-                for j in range(n) if s[j] > 0 and s[2 * n + j] > 0]
+        return stop_events(self.GetMyContextFromRoot(root_context).get_discrete_state(
+            self._state).get_value())

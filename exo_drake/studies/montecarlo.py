@@ -5,8 +5,9 @@ A study is a ``MonteCarloSpec`` (YAML, Drake's schema distributions ``!Uniform``
 parameters (and, with probability ``fault_probability``, one fault) from a generator seeded by
 ``numpy.random.SeedSequence(study_seed).spawn(n)[i]``, so a run's draw depends on neither the worker
 nor the order. Draws happen in the parent; a worker gets plain numbers, builds the diagram itself
-(Drake objects do not pickle), simulates and returns plain numbers. Upper-limb runs use the fused
-fast path (``build_upper_limb(..., fast=True)``), whose trajectories equal the modular diagram's.
+(Drake objects do not pickle), simulates and returns plain numbers. Runs use the fused fast paths
+(``build_upper_limb(..., fast=True)``, ``build_lower_limb(..., fast=True)``), whose trajectories
+equal the modular diagrams'.
 
 Results go to SQLite (``results.sqlite``), one row per run committed as it finishes; a run that
 raises or diverges is a row with status ``failed`` and its reason. ``resume=True`` runs only the
@@ -265,7 +266,7 @@ def run_one(task: dict) -> dict:
             m = metrics(built, result, s)
         else:
             from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
-            built = build_lower_limb(s, task["controller"], fault=fault)
+            built = build_lower_limb(s, task["controller"], fault=fault, fast=True)
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                               max_wall_s=_wall_budget(s))
             m = metrics(built, result)

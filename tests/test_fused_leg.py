@@ -1,0 +1,128 @@
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from exo_drake.control.fused_leg import FusedLegController, add_fused_leg_controller
+from exo_drake.control.variable_impedance import CONTROLLERS, LegControllerParams
+from exo_drake.experiments.lower_limb import (
+    LowerLimbScenario,
+    build_lower_limb,
+    initial_context,
+    metrics,
+)
+from exo_drake.faults import Fault
+from exo_drake.robot.plants import lower_limb_params
+from exo_drake.robot.safety import SafetyParams
+from exo_drake.simulation import simulate
+
+AGREEMENT_RAD = 1e-9
+
+
+def runs(s, kind, fault=Fault()):
+    """The modular and the fast loop of ``s`` with ``kind``: (every shared log's largest
+    difference, the two metrics)."""
+    logs, results = [], []
+    for fast in (False, True):
+        built = build_lower_limb(s, kind, fault=fault, fast=fast, log_period_s=2e-3)
+        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+        results.append(metrics(built, result))
+        logs.append({k: log.FindLog(result.context).data() for k, log in built.loggers.items()})
+    assert logs[0].keys() == logs[1].keys()
+    return {k: float(np.max(np.abs(logs[0][k] - logs[1][k]))) for k in logs[0]}, results
+
+
+def short(**kw) -> LowerLimbScenario:
+    return dataclasses.replace(LowerLimbScenario(cycle_s=0.8, cycles=1), **kw)
+
+
+def assert_same(diff, results):
+    modular, fast = results
+    assert modular["status"] == fast["status"] == "ok"
+    assert diff["state"] < AGREEMENT_RAD, diff
+    assert max(diff.values()) < 1e-9, diff
+    assert [(e["joint"], e["cause"]) for e in modular["safety_events"]] == [
+        (e["joint"], e["cause"]) for e in fast["safety_events"]]
+    assert [e["time_s"] for e in modular["safety_events"]] == pytest.approx(
+        [e["time_s"] for e in fast["safety_events"]], abs=1e-12)
+    np.testing.assert_allclose(fast["max_motor_current_A"], modular["max_motor_current_A"],
+                               rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", CONTROLLERS)
+def test_fast_equals_modular_for_every_controller(kind):
+    assert_same(*runs(short(human_model="kinematic"), kind))
+
+
+STOPS = {   # each drives the supervisor into a different branch mid-run
+    "range_hold": {"safety": SafetyParams(upper_rad=[0.3, 0.0], margin_rad=0.0)},
+    "current_hold": {"safety": SafetyParams(current_limit_A=0.2)},
+    "estop": {"estop_at_s": 0.3},
+    "estop_after_hold": {"estop_at_s": 0.6, "safety": SafetyParams(current_limit_A=0.2)},
+    "consistency_on": {"safety": SafetyParams(consistency_window_s=0.05)},
+}
+
+
+@pytest.mark.parametrize("case", STOPS)
+def test_fast_equals_modular_through_every_stop(case):
+    diff, results = runs(short(**STOPS[case]), "impedance")
+    assert_same(diff, results)
+    if case != "consistency_on":
+        assert results[0]["safety_events"], "the case must stop the exoskeleton"
+
+
+FAULTS = {
+    "sensor_noise": Fault("sensor_noise", channel=0, onset_s=0.2, magnitude=0.01, bias=0.02),
+    "sensor_freeze": Fault("sensor_freeze", channel=1, onset_s=0.2),
+    "actuator_loss": Fault("actuator_loss", channel=0, onset_s=0.2, magnitude=0.5),
+}
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_fast_equals_modular_under_every_fault(fault):
+    s = short(safety=SafetyParams(consistency_window_s=0.05))   # the freeze latches cause 4
+    assert_same(*runs(s, "rbf_fvi", FAULTS[fault]))
+
+
+@pytest.mark.parametrize("human_model, source", [("none", "estimate"),
+                                                 ("active", "strap")])
+def test_fast_equals_modular_for_every_human(human_model, source):
+    s = short(human_model=human_model)
+    s = dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, source=source))
+    assert_same(*runs(s, "fvi"))
+
+
+def test_the_assembled_safe_torque_is_the_brake_while_holding():
+    """Hand-computed: after a range stop latched at q = 0.5, 0.1 the joints receive
+    clip(1000 (q_latched - q) - 30 v, -200, 200), whatever the command."""
+    builder = DiagramBuilder()
+    x_src = builder.AddSystem(ConstantVectorSource([0.5, 0.1, 0.0, 0.0]))
+    params = LegControllerParams(kind="impedance")
+    ctrl, safe = add_fused_leg_controller(
+        builder, params, lower_limb_params(), SafetyParams(), x_src.get_output_port())
+    for name, value in (("desired_state", np.zeros(6)), ("interaction_torque", np.zeros(2)),
+                        ("estop", [0.0])):
+        src = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
+        builder.Connect(src.get_output_port(), ctrl.GetInputPort(name))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(5e-4)    # the sample at t = 0: knee 0.1 rad > 0 + 2 deg, a range stop
+    root = simulator.get_mutable_context()
+    assert [(e["joint"], e["cause"]) for e in ctrl.events(root)] == [(1, "joint range")]
+    x_src.get_mutable_source_value(x_src.GetMyMutableContextFromRoot(root)).SetFromVector(
+        [0.45, 0.3, 0.2, -7.0])
+    expected = np.clip(1000.0 * (np.array([0.5, 0.1]) - [0.45, 0.3]) - 30.0 * np.array(
+        [0.2, -7.0]), -200.0, 200.0)      # [44, 10]
+    np.testing.assert_allclose(safe.Eval(safe.get_system().GetMyContextFromRoot(root)),
+                               expected, rtol=0, atol=1e-12)
+
+
+def test_the_fast_path_refuses_what_it_cannot_fuse():
+    s = short()
+    with pytest.raises(ValueError, match="with_safety=False"):
+        build_lower_limb(s, "impedance", fast=True, with_safety=False)
+    with pytest.raises(ValueError, match="safety.period_s=0.002"):
+        FusedLegController(LegControllerParams(), lower_limb_params(),
+                           SafetyParams(period_s=2e-3), (None, None))
