@@ -103,3 +103,33 @@ def test_fuzzy_controllers_refuse_conversion_clearly():
 def test_bad_parameters(kw, name):
     with pytest.raises(ValueError, match=name):
         LegControllerParams(**kw)
+
+
+def test_rbf_layer_packs_both_joints_networks_and_steps_eqs_20_22():
+    """The layer kernel against the networks taken one by one: outputs [y_K, y_B, y_f] per joint
+    and new = clip(now - eta grad + alpha (now - before), low, high)."""
+    from exo_drake.control.variable_impedance import rbf_layer_kernel
+
+    p = LegControllerParams()
+    law = LegControlLaw(p, MODEL)
+    nk, nb = law.net_k, law.net_b
+    rng = np.random.default_rng(5)
+    one = np.concatenate([nk.initial(), nb.initial()])
+    now = np.stack([one + 0.1 * rng.standard_normal(one.size) for _ in range(2)])
+    before = now + 0.01 * rng.standard_normal(now.shape)
+    f_n, e_n, ec_n, s = (rng.standard_normal(2) for _ in range(4))
+    g = rng.standard_normal((2, 3))
+    layer = rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, nk.input_weights, law.rbf_low,
+                             law.rbf_high, p.learning_rate, p.momentum)
+    for j in range(2):
+        th_k, th_b = now[j, :nk.size], now[j, nk.size:]
+        in_k, in_b = [f_n[j], e_n[j]], [f_n[j], ec_n[j]]
+        y_k, y_b = nk.output(th_k, in_k), nb.output(th_b, in_b)
+        np.testing.assert_allclose(layer[2 * law.n_net + 3 * j:][:3], [y_k[0], y_b[0], y_k[1]],
+                                   rtol=1e-14, atol=1e-15)
+        grad = np.concatenate([rbf_gradients(nk, th_k, in_k, s[j], g[j, [0, 2]]),
+                               rbf_gradients(nb, th_b, in_b, s[j], g[j, [1]])])
+        step = now[j] - p.learning_rate * grad + p.momentum * (now[j] - before[j])
+        np.testing.assert_allclose(layer[j * law.n_net:(j + 1) * law.n_net],
+                                   np.clip(step, law.rbf_low, law.rbf_high), rtol=1e-14,
+                                   atol=1e-15)

@@ -32,10 +32,11 @@ def gaussian(z, centres, widths):
     return np.exp(-np.sum(diff * diff, axis=1) / (2.0 * widths * widths)), diff
 
 
+@kernel
 def gaussian_per_node(x, centres, widths):
     """exp(-(x_j - c_j)^2 / (2 b_j^2)) where node j has its own scalar input x_j (Zhang et al.
     eqs (13)-(16)); returns (activations (N,), differences x - c (N,))."""
-    diff = np.asarray(x) - centres
+    diff = x - centres
     return np.exp(-(diff * diff) / (2.0 * widths * widths)), diff
 
 

@@ -70,6 +70,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
 from exo_drake.control.rbf import gaussian_per_node
+from exo_drake.kernels import kernel
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.robot.plants import (
     TwoLinkParams,
@@ -173,30 +174,67 @@ class RbfNetwork:
         high = np.concatenate([np.full(n, c), np.full(n, 5.0), np.full(n * self.n_out, 1.0)])
         return low, high
 
-    def unpack(self, theta):
-        n = self.n_nodes
-        return theta[:n], theta[n:2 * n], theta[2 * n:].reshape(n, self.n_out)
-
-    def hidden(self, theta, inputs):
-        """Eqs (13)-(16): node inputs x_j = w_j . inputs, activations d_j (and x - c)."""
-        c, b, _ = self.unpack(theta)
-        return gaussian_per_node(self.input_weights @ inputs, c, b)
-
     def output(self, theta, inputs):
-        """Eq (18): y_m = w^T d(x)."""
-        d, _ = self.hidden(theta, inputs)
-        return self.unpack(theta)[2].T @ d
+        """Eq (18): y_m = w^T d(x), with eqs (13)-(16)'s node inputs x_j = w_j . inputs."""
+        return rbf_network_kernel(theta, np.asarray(inputs, float), self.input_weights, 0.0,
+                                  np.zeros(self.n_out))[:self.n_out]
+
+
+@kernel
+def rbf_network_kernel(theta, inputs, input_weights, s, g):
+    """One network (``RbfNetwork``; 5 nodes, n_out = len(g) outputs, theta packed [c (5), b (5),
+    w (5 x n_out) row-major]) at ``inputs``: [y (n_out), gradient of
+    E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)].
+
+    Eqs (13)-(18): node inputs x_j = w_j . inputs, activations d_j = exp(-(x_j - c_j)^2 /
+    (2 b_j^2)), y = w^T d; dE/dy = s g, so dE/dw_jk = d_j s g_k, dE/dc_j = (w_j . s g) d_j
+    (x_j - c_j) / b_j^2 and dE/db_j = (w_j . s g) d_j (x_j - c_j)^2 / b_j^3."""
+    n, n_out = 5, g.shape[0]
+    c, b = theta[:n], theta[n:2 * n]
+    d, diff = gaussian_per_node(input_weights @ inputs, c, b)
+    out = np.zeros(n_out + theta.shape[0])
+    for j in range(n):
+        de_dd = 0.0
+        for k in range(n_out):
+            w = theta[2 * n + j * n_out + k]
+            out[k] += w * d[j]
+            de_dd += w * (s * g[k])
+            out[n_out + 2 * n + j * n_out + k] = d[j] * (s * g[k])
+        out[n_out + j] = de_dd * d[j] * diff[j] / (b[j] * b[j])
+        out[n_out + n + j] = de_dd * d[j] * diff[j] * diff[j] / (b[j] ** 3)
+    return out
 
 
 def rbf_gradients(net: RbfNetwork, theta, inputs, s: float, g) -> np.ndarray:
     """Gradient of E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)."""
-    _, b, w = net.unpack(theta)
-    d, diff = net.hidden(theta, inputs)
-    dE_dd = w @ (s * np.asarray(g))                             # (5,)
-    grad_c = dE_dd * d * diff / (b * b)
-    grad_b = dE_dd * d * diff * diff / (b ** 3)
-    grad_w = np.outer(d, s * np.asarray(g))
-    return np.concatenate([grad_c, grad_b, grad_w.ravel()])
+    return rbf_network_kernel(np.asarray(theta, float), np.asarray(inputs, float),
+                              net.input_weights, float(s), np.asarray(g, float))[net.n_out:]
+
+
+@kernel
+def rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, input_weights, low, high, rate,
+                     momentum):
+    """Both joints' stiffness and damping networks, one step (module docstring, item 4):
+    [parameters after eqs (20)-(22) (2 x n_net, row-major), outputs (2 x 3: y_K, y_B, y_f)].
+
+    Per joint j: ``now`` / ``before`` (2 x n_net) the packed parameters [stiffness network (inputs
+    force error ``f_n``, position error ``e_n``; outputs y_K, y_f), damping network (``f_n``,
+    velocity error ``ec_n``; y_B)], ``s`` the filtered error, ``g`` (2 x 3) the sensitivities of
+    s to [y_K, y_B, y_f]; new = now - rate grad + momentum (now - before), clipped to
+    [low, high]."""
+    n_k = 5 * (2 + 2)                      # the stiffness network's parameters
+    out = np.zeros(2 * now.shape[1] + 6)
+    for j in range(2):
+        k = rbf_network_kernel(now[j, :n_k], np.array([f_n[j], e_n[j]]), input_weights, s[j],
+                               np.array([g[j, 0], g[j, 2]]))
+        b = rbf_network_kernel(now[j, n_k:], np.array([f_n[j], ec_n[j]]), input_weights, s[j],
+                               np.array([g[j, 1]]))
+        grad = np.concatenate((k[2:], b[1:]))
+        step = now[j] - rate * grad + momentum * (now[j] - before[j])
+        out[j * now.shape[1]:(j + 1) * now.shape[1]] = np.minimum(np.maximum(step, low), high)
+        base = 2 * now.shape[1] + 3 * j
+        out[base], out[base + 1], out[base + 2] = k[0], b[0], k[1]
+    return out
 
 
 class LegControlLaw:
@@ -231,7 +269,7 @@ class LegControlLaw:
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(self.size)
-        x[self.gains_at:self.n_fixed] = self._gains(*self._fixed_gains()).ravel()
+        self._record_gains(x, *self._fixed_gains())
         if self.n_rbf:
             one = np.tile(np.concatenate([self.net_k.initial(), self.net_b.initial()]), 2)
             x[self.n_fixed:self.n_fixed + self.n_rbf] = one
@@ -250,9 +288,12 @@ class LegControlLaw:
         return (np.full(2, p.fvi_K0), np.full(2, p.fvi_B0), np.full(2, p.fvi_M0), self.kp0, z,
                 self.kd0, z)
 
-    @staticmethod
-    def _gains(*rows):
-        return np.stack([np.broadcast_to(np.asarray(r), (2,)) for r in rows])
+    def _record_gains(self, x, *rows):
+        """Writes the rows K, B, M, Kp, Ki, Kd, f (each per joint, or one value for both) into
+        state ``x``'s gain record, in place."""
+        record = x[self.gains_at:self.n_fixed].reshape(len(GAIN_NAMES), 2)    # a view
+        for i, row in enumerate(rows):
+            record[i] = row
 
     def gains(self, x) -> np.ndarray:
         """The gains recorded in state ``x``: (7, 2), rows ``GAIN_NAMES``."""
@@ -307,11 +348,11 @@ class LegControlLaw:
         x_next[:2] = integral + T * e
         x_next[6:8] = theta_ref_dot + T * theta_ref_ddot
         x_next[4:6] = theta_ref + T * x_next[6:8]
-        x_next[self.gains_at:self.n_fixed] = self._gains(K, B, M, kp, ki, kd, f_hat).ravel()
+        self._record_gains(x_next, K, B, M, kp, ki, kd, f_hat)
         return tau, x_next
 
     def _rbf(self, x, x_next, q, v, qd, qd_dot, tau_int, theta_ref, theta_ref_dot, kp, dK, dB):
-        p, nk, nb, n = self.p, self.net_k, self.net_b, self.n_net
+        p, nk, n = self.p, self.net_k, self.n_net
         lo = self.n_fixed
         now = x[lo:lo + self.n_rbf].reshape(2, n)
         before = x[lo + self.n_rbf:].reshape(2, n)
@@ -321,22 +362,14 @@ class LegControlLaw:
         f_n = tau_int / self.tau_ref
         s = (qd_dot - v) + self.lam * (qd - q)
         common = -self.lam * kp / (kp + p.k_imp)
-        out = np.zeros((2, 3))
-        new = np.empty_like(now)
-        for j in range(2):  # two joints: two pairs of small independent networks
-            th_k, th_b = now[j, :nk.size], now[j, nk.size:]
-            in_k, in_b = np.array([f_n[j], e_n[j]]), np.array([f_n[j], ec_n[j]])
-            out[j, [0, 2]] = nk.output(th_k, in_k)
-            out[j, 1] = nb.output(th_b, in_b)[0]
-            g = common[j] * np.array([p.dK_max * theta_ref[j] / K_now[j],
-                                      p.dB_max * theta_ref_dot[j] / K_now[j],
-                                      self.tau_ref / kp[j]])
-            grad = np.concatenate([rbf_gradients(nk, th_k, in_k, s[j], g[[0, 2]]),
-                                   rbf_gradients(nb, th_b, in_b, s[j], g[[1]])])
-            new[j] = now[j] - p.learning_rate * grad + p.momentum * (now[j] - before[j])  # (20-22)
-            new[j] = np.clip(new[j], self.rbf_low, self.rbf_high)
-        x_next[lo:lo + self.n_rbf] = new.ravel()
+        g = common[:, None] * np.column_stack([p.dK_max * theta_ref / K_now,
+                                               p.dB_max * theta_ref_dot / K_now,
+                                               self.tau_ref / kp])
+        layer = rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, nk.input_weights,
+                                 self.rbf_low, self.rbf_high, p.learning_rate, p.momentum)
+        x_next[lo:lo + self.n_rbf] = layer[:self.n_rbf]
         x_next[lo + self.n_rbf:] = now.ravel()
+        out = layer[self.n_rbf:].reshape(2, 3)
         dK = np.clip(dK + p.dK_max * out[:, 0], -p.dK_max, p.dK_max)
         dB = np.clip(dB + p.dB_max * out[:, 1], -p.dB_max, p.dB_max)
         return dK, dB, self.tau_ref * out[:, 2]
