@@ -15,6 +15,7 @@ from exo_drake.experiments.lower_limb import (
     metrics,
 )
 from exo_drake.faults import Fault
+from exo_drake.robot.interaction_sensor import InteractionSensorParams
 from exo_drake.robot.plants import lower_limb_params
 from exo_drake.robot.safety import SafetyParams
 from exo_drake.simulation import simulate
@@ -87,11 +88,12 @@ def test_fast_equals_modular_under_every_fault(fault):
     assert_same(*runs(s, "rbf_fvi", FAULTS[fault]))
 
 
-@pytest.mark.parametrize("human_model, source", [("none", "estimate"),
-                                                 ("active", "strap")])
-def test_fast_equals_modular_for_every_human(human_model, source):
+@pytest.mark.parametrize("human_model, source, noise", [
+    ("none", "estimate", 0.0), ("active", "strap", 0.0), ("active", "estimate", 0.5)])
+def test_fast_equals_modular_for_every_human_and_sensor(human_model, source, noise):
     s = short(human_model=human_model)
-    s = dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, source=source))
+    s = dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, source=source,
+                                                          noise_Nm=noise))
     assert_same(*runs(s, "fvi"))
 
 
@@ -126,3 +128,7 @@ def test_the_fast_path_refuses_what_it_cannot_fuse():
     with pytest.raises(ValueError, match="safety.period_s=0.002"):
         FusedLegController(LegControllerParams(), lower_limb_params(),
                            SafetyParams(period_s=2e-3), (None, None))
+    with pytest.raises(ValueError, match="sensor.period_s=0.002"):
+        FusedLegController(LegControllerParams(), lower_limb_params(), SafetyParams(),
+                           (None, None), (lower_limb_params(),
+                                          InteractionSensorParams(period_s=2e-3), 1.0))

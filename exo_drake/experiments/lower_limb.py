@@ -192,8 +192,15 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     model = lower_limb_params().scaled(s.model_mass_scale, s.model_inertia_scale)
     params = dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp)
     safety = estop = None
+    # the robot estimates the interaction torque (sensor minus model) unless it reads the
+    # straps (a load cell, or the kinematic human's coupling read directly)
+    estimated = s.human_model == "none" or (s.human_model == "active"
+                                            and s.sensor.source == "estimate")
+    sensor_model = lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale)
     if fast:
-        ctrl, applied = add_fused_leg_controller(builder, params, model, s.safety, measured)
+        ctrl, applied = add_fused_leg_controller(
+            builder, params, model, s.safety, measured,
+            (sensor_model, s.sensor, s.duration_s) if estimated else None)
         safety = ctrl
         estop = builder.AddNamedSystem("estop_switch", _estop_source(s))
         builder.Connect(estop.get_output_port(), ctrl.GetInputPort("estop"))
@@ -226,19 +233,23 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
             np.hstack([k, z, z, -k, z])))
         builder.Connect(coupling_in.get_output_port(), coupling.get_input_port())
         strap = measured_interaction = coupling.get_output_port()
-    elif s.sensor.source == "strap" and strap is not None:
+    elif not estimated:
         measured_interaction = strap
         if s.sensor.noise_Nm > 0:
             raise ValueError("sensor.noise_Nm > 0 is modelled for sensor.source='estimate' only")
+    elif fast:      # the estimator is part of the fused update
+        builder.Connect(applied, ctrl.GetInputPort("motor_torque"))
+        measured_interaction = ctrl.GetOutputPort("interaction_torque")
+        systems["interaction_sensor"] = ctrl
     else:
         estimator = builder.AddNamedSystem("interaction_sensor", InteractionTorqueEstimator(
-            lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale), s.sensor,
-            s.duration_s))
+            sensor_model, s.sensor, s.duration_s))
         builder.Connect(measured, estimator.GetInputPort("joint_state"))
         builder.Connect(applied, estimator.GetInputPort("motor_torque"))
         measured_interaction = estimator.GetOutputPort("interaction_torque")
         systems["interaction_sensor"] = estimator
-    builder.Connect(measured_interaction, ctrl.GetInputPort("interaction_torque"))
+    if not (fast and estimated):
+        builder.Connect(measured_interaction, ctrl.GetInputPort("interaction_torque"))
 
     friction = builder.AddNamedSystem("joint_friction", MatrixGain(-np.diag(s.friction_Nms)))
     builder.Connect(state_split.get_output_port(1), friction.get_input_port())

@@ -56,6 +56,26 @@ class InteractionSensorParams:
         check_integer("seed", self.seed, 0)
 
 
+def sensor_noise(params: InteractionSensorParams, duration_s: float):
+    """The run's pre-drawn sensor noise, one row per sample (N m), or None without noise."""
+    if params.noise_Nm <= 0:
+        return None
+    n = int(np.ceil(duration_s / params.period_s)) + 2
+    return params.noise_Nm * np.random.default_rng(params.seed).standard_normal((n, 2))
+
+
+def interaction_estimate(model: TwoLinkParams, period_s: float, noise, t: float, x, v_prev,
+                         tau):
+    """The estimate (module docstring) at time ``t`` from the measured state ``x`` = [q, v], the
+    previous sample's velocity and the motor torque ``tau`` the sensor reads (plus ``noise``'s
+    row of this sample)."""
+    q, v = x[:2], x[2:]
+    vdot = (v - v_prev) / period_s
+    if noise is not None:
+        tau = tau + noise[min(int(round(t / period_s)), noise.shape[0] - 1)]
+    return inverse_dynamics(model, q, v, vdot) - tau
+
+
 @TemplateSystem.define("InteractionTorqueEstimator_")
 def InteractionTorqueEstimator_(T):
     class Impl(LeafSystem_[T]):
@@ -70,9 +90,7 @@ def InteractionTorqueEstimator_(T):
                        duration_s: float = 1.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.model, self.params, self.duration_s = model, params, duration_s
-            n = int(np.ceil(duration_s / params.period_s)) + 2
-            self._noise = (params.noise_Nm * np.random.default_rng(params.seed).standard_normal(
-                (n, 2)) if params.noise_Nm > 0 else None)
+            self._noise = sensor_noise(params, duration_s)
             self._x = self.DeclareVectorInputPort("joint_state", 4)
             self._tau = self.DeclareVectorInputPort("motor_torque", 2)
             self._v_prev = self.DeclareDiscreteState(2)
@@ -93,16 +111,10 @@ def InteractionTorqueEstimator_(T):
             context.SetDiscreteState(self._v_prev, np.asarray(v, float))
 
         def _calc(self, context, output):
-            x = self._x.Eval(context)
-            q, v = x[:2], x[2:]
-            v_prev = context.get_discrete_state(self._v_prev).CopyToVector()
-            vdot = (v - v_prev) / self.params.period_s
-            tau = self._tau.Eval(context)
-            if self._noise is not None:
-                k = min(int(round(context.get_time() / self.params.period_s)),
-                        self._noise.shape[0] - 1)
-                tau = tau + self._noise[k]
-            output.SetFromVector(inverse_dynamics(self.model, q, v, vdot) - tau)
+            output.SetFromVector(interaction_estimate(
+                self.model, self.params.period_s, self._noise, context.get_time(),
+                self._x.Eval(context), context.get_discrete_state(self._v_prev).CopyToVector(),
+                self._tau.Eval(context)))
 
     return Impl
 
