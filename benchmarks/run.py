@@ -200,9 +200,9 @@ def main(argv=None):
     def lower(scenario, kind, fast):
         return lambda period: build_lower_limb(scenario, kind, fast=fast, **(
             {"log_period_s": period} if period else {}))
+    context = lambda built: initial_context(built, L)  # noqa: E731
     for kind in CONTROLLERS:
         name = f"lower limb, {kind}"
-        context = lambda built: initial_context(built, L)  # noqa: E731
         results[f"lower_limb_{kind}"] = _fast_path(_compare(
             name, L.duration_s, lower(L, kind, False),
             {"naive": lambda kind=kind: lower_limb_numpy(L, kind),

@@ -82,6 +82,8 @@ from exo_drake.robot.plants import (
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
 K_IMP = 17.0
 GAIN_NAMES = ("K", "B", "M", "Kp", "Ki", "Kd", "f")
+N_NODES = 5
+"""Nodes per RBF network (Section 4.1)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,7 +153,7 @@ class RbfNetwork:
     """One network of Section 3.3.2 with ``n_out`` outputs: parameters packed [c (5), b (5),
     w (5 x n_out)]; the input weights w_ij are fixed (module docstring)."""
 
-    n_nodes = 5
+    n_nodes = N_NODES
 
     def __init__(self, p: LegControllerParams, n_out: int):
         self.p, self.n_out = p, n_out
@@ -189,7 +191,7 @@ def rbf_network_kernel(theta, inputs, input_weights, s, g):
     Eqs (13)-(18): node inputs x_j = w_j . inputs, activations d_j = exp(-(x_j - c_j)^2 /
     (2 b_j^2)), y = w^T d; dE/dy = s g, so dE/dw_jk = d_j s g_k, dE/dc_j = (w_j . s g) d_j
     (x_j - c_j) / b_j^2 and dE/db_j = (w_j . s g) d_j (x_j - c_j)^2 / b_j^3."""
-    n, n_out = 5, g.shape[0]
+    n, n_out = N_NODES, g.shape[0]
     c, b = theta[:n], theta[n:2 * n]
     d, diff = gaussian_per_node(input_weights @ inputs, c, b)
     out = np.zeros(n_out + theta.shape[0])
@@ -222,7 +224,7 @@ def rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, input_weights, low, high
     velocity error ``ec_n``; y_B)], ``s`` the filtered error, ``g`` (2 x 3) the sensitivities of
     s to [y_K, y_B, y_f]; new = now - rate grad + momentum (now - before), clipped to
     [low, high]."""
-    n_k = 5 * (2 + 2)                      # the stiffness network's parameters
+    n_k = N_NODES * (2 + 2)                # the stiffness network's parameters
     out = np.zeros(2 * now.shape[1] + 6)
     for j in range(2):
         k = rbf_network_kernel(now[j, :n_k], np.array([f_n[j], e_n[j]]), input_weights, s[j],
