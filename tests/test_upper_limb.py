@@ -79,6 +79,46 @@ def test_default_yaml_scenario_is_the_default():
     assert eq19 == eq19_scenario()
 
 
+def screenshot(html, tmp_path, attempts=3, wait_s=90.0):
+    """A headless-chromium screenshot of ``html``; returns the PNG's path.
+
+    Headless chromium now and then never leaves its virtual-time budget (seen once in CI: killed
+    after 120 s, while the same page takes 3 s here), or writes the PNG and then does not exit.
+    So the PNG's appearance is what counts: chromium is killed once it is written, and an attempt
+    that writes nothing within ``wait_s`` is killed and retried with a fresh profile. Whether the
+    page draws the arm is still the caller's assertion.
+    """
+    import os
+    import signal
+    import time
+    for attempt in range(attempts):
+        shot = tmp_path / f"shot{attempt}.png"
+        log = (tmp_path / f"chromium{attempt}.log").open("wb")
+        proc = subprocess.Popen(
+            ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+             "--no-first-run", "--disable-background-networking", "--disable-component-update",
+             "--disable-sync", f"--user-data-dir={tmp_path / f'profile{attempt}'}",
+             "--window-size=800,600", "--virtual-time-budget=8000", f"--screenshot={shot}",
+             html.as_uri()], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.monotonic() + wait_s
+        size = -1
+        while time.monotonic() < deadline and proc.poll() is None:
+            written = shot.stat().st_size if shot.exists() else 0
+            if written and written == size:  # the PNG has stopped growing
+                break
+            size = written
+            time.sleep(0.5)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        log.close()
+        if shot.exists() and shot.stat().st_size > 0:
+            return shot
+    tail = (tmp_path / f"chromium{attempts - 1}.log").read_text(errors="replace")[-2000:]
+    raise AssertionError(f"chromium wrote no screenshot in {attempts} attempts of {wait_s} s; "
+                         f"last log:\n{tail}")
+
+
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian chromium not installed")
 def test_recording_html_renders_the_arm(tmp_path):
     import matplotlib.image as mpimg
@@ -88,14 +128,7 @@ def test_recording_html_renders_the_arm(tmp_path):
                     "--duration", "1.0"], check=True, capture_output=True, timeout=300)
     html = out / "recording.html"
     assert html.stat().st_size > 10_000
-    shot = tmp_path / "shot.png"
-    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                    "--no-first-run", "--disable-background-networking",
-                    "--disable-component-update", "--disable-sync",
-                    f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600",
-                    "--virtual-time-budget=8000", f"--screenshot={shot}", html.as_uri()],
-                   check=True, capture_output=True, timeout=120)
-    img = mpimg.imread(shot)[..., :3]
+    img = mpimg.imread(screenshot(html, tmp_path))[..., :3]
     # The limb is drawn in skin tone (0.93, 0.75, 0.62) on a grey background.
     skin = (img[..., 0] > img[..., 2] + 0.12) & (img[..., 0] > 0.5)
     assert skin.sum() > 500, f"only {skin.sum()} limb-coloured pixels"
