@@ -11,7 +11,11 @@ Two kinds: the *naive* loops (``upper_limb_numpy``, ``lower_limb_numpy``) call t
 equations step by step, as a first script would (those equations are numba kernels now, so these
 loops got faster with the library); the *competent* ones (``*_competent``) are written for speed
 in plain NumPy and Python scalars, as a performance-minded engineer would (``upper_limb_numpy_
-competent`` entirely by hand; ``lower_limb_numpy_competent`` keeps the library's controller step).
+competent`` entirely by hand; ``lower_limb_numpy_competent`` keeps the library's controller step;
+``upper_limb_active_numpy_competent``, the default active-human loop, writes the two arms, the
+straps, the observer, the sEMG filters and the event schedule by hand and calls the library's
+compiled kernels for the muscles, the excitations and the robot's fused 1 kHz chain, integrating
+by RK4 between the merged 1 kHz and 1024 Hz events).
 """
 
 from __future__ import annotations
@@ -20,24 +24,53 @@ import math
 
 import numpy as np
 
-from exo_drake.robot.actuators import deadzone
-from exo_drake.control.adaptive import control_law
+from exo_drake.robot.actuators import deadzone, deadzone_constants, deadzone_kernel
+from exo_drake.control.adaptive import control_law, controller_bases
+from exo_drake.control.fused import fused_constants, fused_update_kernel
+from exo_drake.human.motor_control import feedback_gains, feedforward_trajectory
+from exo_drake.human.muscle_control import (
+    activation_step_kernel,
+    excitation_constants,
+    excitations_kernel,
+    joint_torque_matrix,
+)
 from exo_drake.human.gait import gait_trajectory
-from exo_drake.human.arm_chain import synthetic_recording
+from exo_drake.human.arm_chain import synthetic_mvc, synthetic_recording
 from exo_drake.human.impedance import joint_impedance, pair_matrices
 from exo_drake.experiments.lower_limb import LowerLimbScenario
-from exo_drake.human.muscle import FIBER_RANGE, FORCE_LENGTH_Q, hill_muscle
+from exo_drake.human.muscle import (
+    FIBER_RANGE,
+    FORCE_LENGTH_Q,
+    hill_constants,
+    hill_kernel,
+    hill_muscle,
+)
 from exo_drake.robot.plants import (
     GRAVITY,
     coriolis_vector,
     gravity_torque,
+    human_arm_params,
     lower_limb_params,
     mass_matrix,
 )
 from exo_drake.control.rbf import GaussianBasis, corner_centres
 from exo_drake.control.reference_model import factorise
-from exo_drake.human.semg import activation, semg_envelope
-from exo_drake.experiments.upper_limb import UpperLimbScenario, eq19_scenario
+from exo_drake.human.semg import (
+    activation,
+    activation_kernel,
+    cocontraction_profile,
+    design_semg_filters,
+    latched_realisation,
+    semg_components,
+    semg_envelope,
+    sos_to_state_space,
+)
+from exo_drake.experiments.upper_limb import (
+    UpperLimbScenario,
+    desired_trajectory,
+    eq19_scenario,
+    robot_estimation,
+)
 from exo_drake.control.variable_impedance import LegControlLaw
 
 
@@ -355,5 +388,172 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
         k3 = f(i + 1, [xi + T / 2 * ki for xi, ki in zip(x, k2)], u1, u2, h1, h2)
         k4 = f(i + 2, [xi + T * ki for xi, ki in zip(x, k3)], u1, u2, h1, h2)
         x = [xi + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+             for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+    return times, qs
+
+
+def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
+    """Section V with the active human (the default scenario) as a performance-minded engineer
+    writes it on top of the library's compiled kernels.
+
+    By hand, in Python scalars: both arms' closed-form dynamics, the straps, the high-gain
+    observer and the disturbance, integrated by RK4 between the events (the 1 kHz samples and the
+    1024 Hz sEMG samples, merged by integer arithmetic); the neural delay as a ring buffer; the
+    sEMG filters as per-channel state-space matrices acting on all channels at once; eqs (16) and
+    (18) in scalars. Through the library's kernels, as compiled functions: the Hill muscles at
+    every stage, the excitations, the activation dynamics, eq (1) and the robot's whole 1 kHz
+    chain (``fused_update_kernel``). Every discrete update reads the values before the updates
+    at its instant, as Drake's simultaneous updates do. Supports the default readings (eq (18),
+    the identified eq (11), the hard deadzone, no fault); other scenarios raise.
+    Returns (t (N,), q (N, 2)): the exoskeleton's joint angles at the 1 kHz samples.
+    """
+    s = s if s is not None else UpperLimbScenario()
+    if not (s.human_model == "active" and s.stiffness_source == "eq18" and s.use_deadzone
+            and not s.deadzone.smooth and s.reference.period_s == s.controller.period_s
+            and s.motor.period_s == s.controller.period_s
+            and s.activation_dynamics.period_s == s.controller.period_s):
+        raise ValueError("the competent active-human loop models the default scenario's readings")
+    T, fs = s.controller.period_s, s.human.fs
+    n_steps = int(round(s.duration_s / T))
+    est = robot_estimation(s)
+    model, ago, anta, floor, _, n_ch = est["endpoint_estimator"]
+    gain = np.zeros((n_ch, model.alpha.shape[1]))
+    gain[list(ago)], gain[list(anta)] = np.abs(model.alpha), np.abs(model.beta)
+    floor = np.asarray(floor, float)
+    constants = fused_constants(s.human.muscles, s.human.activation, est["impedance"],
+                                s.reference, s.controller, s.deadzone, True)
+    nodes = sum(b.size for b in controller_bases(s.controller))
+    applied = deadzone_kernel(np.zeros(2), *deadzone_constants(s.deadzone))
+    x_ctrl = np.concatenate([np.zeros(2), applied, np.zeros(2 + 2 * nodes)])
+    # the human: motor control, excitations, activation dynamics, muscles
+    exo, arm = s.plant_params(exo_only=True), human_arm_params()
+    ea11, ea12, ea22, ebb, eg1, eg2 = _two_link_coefficients(exo)
+    ha11, ha12, ha22, hbb, hg1, hg2 = _two_link_coefficients(arm)
+    muscles, shape = s.human.muscles, s.human.activation.shape_factor
+    hill = hill_constants(muscles)
+    exc = excitation_constants(muscles)
+    g_m = joint_torque_matrix(muscles)
+    (g11, g12, g13, g14), (g21, g22, g23, g24) = g_m
+    ad = s.activation_dynamics
+    rise = 1.0 - math.exp(-ad.period_s / ad.activation_time_s)
+    fall = 1.0 - math.exp(-ad.period_s / ad.deactivation_time_s)
+    kp_h, kd_h = feedback_gains(arm, s.motor)
+    peak, strength = np.asarray(s.motor.peak_torque_Nm, float), s.motor.strength
+    intent = desired_trajectory(s)
+    ff = feedforward_trajectory(arm, intent, s.motor.period_s)
+    k_strap, d_strap = s.cuffs.stiffness_Nm_per_rad, s.cuffs.damping_Nms_per_rad
+    t_co = np.arange(0.0, s.duration_s + 0.01, 0.01)
+    co_profile = cocontraction_profile(t_co, s.human.tight_s, s.human.relaxed_level,
+                                       s.human.tight_level, n_channels=1)[:, 0]
+    # the robot's sEMG chain
+    n_semg = int(np.ceil(s.duration_s * fs)) + 2
+    carrier, additive = semg_components(n_semg, n_ch, fs, s.human.seed, s.human.synthetic)
+    filters = design_semg_filters(fs, s.human.filters)
+    A_p, B_p, _, _ = latched_realisation(*sos_to_state_space(filters.prefilter_sos))
+    A_e, B_e, C_e, D_e = sos_to_state_space(filters.envelope_sos)
+    B_p, B_e, C_e, D_e = B_p[:, 0], B_e[:, 0], C_e[0], float(D_e[0, 0])
+    inv_mvc = 1.0 / synthetic_mvc(s.human)
+    X_pre, X_env = np.zeros((A_p.shape[0], n_ch)), np.zeros((A_e.shape[0], n_ch))
+    raw, k_ep, a_prev = np.zeros(n_ch), floor.copy(), np.zeros(n_ch)
+    l1, l2 = arm.length
+    nu1, nu2 = s.human.impedance.nu
+    # time-driven signals at every event: j/1000 s and k/1024 s, merged exactly
+    per_s, per_semg = round(1.0 / T), round(fs)
+    if abs(per_s * T - 1.0) > 1e-12 or abs(per_semg - fs) > 1e-9:
+        raise ValueError("the competent loop needs whole-number rates")
+    events = sorted({(j * per_semg, j, -1) for j in range(n_steps + 1)}
+                    | {(k * per_s, -1, k) for k in range(int(s.duration_s * fs) + 1)})
+    merged = []                                  # (time, controller sample j or -1, sEMG k or -1)
+    for key, j, k in events:
+        if merged and merged[-1][0] == key:
+            merged[-1] = (key, max(j, merged[-1][1]), max(k, merged[-1][2]))
+        else:
+            merged.append((key, j, k))
+    t_ev = np.array([key / (per_s * per_semg) for key, _, _ in merged])
+    ff_ev = np.array(ff.vector_values(np.minimum(t_ev, ff.end_time()))).T
+    co_ev = np.interp(t_ev, t_co, co_profile)
+    t_ctrl = np.arange(n_steps + 1) * T
+    theta = np.array(intent.vector_values(t_ctrl)).T
+    theta_dot = np.array(intent.derivative(1).vector_values(t_ctrl)).T
+    off1, off2 = s.desired_offset_rad
+    a_d, w_d = s.desired_amplitude_rad, s.desired_frequency_rad_s
+    d_amp, d_w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
+    eps = s.observer.epsilon
+    lb1, lb2 = s.observer.lambda_bar
+    delay = [np.zeros(2) for _ in range(s.motor.delay_steps + 1)]
+    u_n = np.zeros(len(muscles.names))
+    act = activation_kernel(u_n, shape)
+    q_h = np.empty(2)
+    x = [off1, off2, off1, off2, 0.0, 0.0, 0.0, 0.0, off1, off2, 0.0, 0.0]
+    times, qs = np.empty(n_steps), np.empty((n_steps, 2))
+
+    def f(t, x, u1, u2):
+        qe1, qe2, qh1, qh2, ve1, ve2, vh1, vh2, p11, p12, p21, p22 = x
+        ts1 = k_strap * (qh1 - qe1) + d_strap * (vh1 - ve1)
+        ts2 = k_strap * (qh2 - qe2) + d_strap * (vh2 - ve2)
+        q_h[0], q_h[1] = qh1, qh2
+        F1, F2, F3, F4 = hill_kernel(act, q_h, *hill)[0]
+        cq, sq = math.cos(qe2), math.sin(qe2)
+        m11, m12, hv = ea11 + 2.0 * ebb * cq, ea12 + ebb * cq, ebb * sq
+        s1, s12 = math.sin(qe1), math.sin(qe1 + qe2)
+        r1 = (u1 - d_amp * math.sin(d_w * t) + ts1 + hv * (2.0 * ve1 * ve2 + ve2 * ve2)
+              - eg1 * s1 - eg2 * s12)
+        r2 = u2 - d_amp * math.cos(d_w * t) + ts2 - hv * ve1 * ve1 - eg2 * s12
+        det = m11 * ea22 - m12 * m12
+        ae1, ae2 = (ea22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+        cq, sq = math.cos(qh2), math.sin(qh2)
+        m11, m12, hv = ha11 + 2.0 * hbb * cq, ha12 + hbb * cq, hbb * sq
+        s1, s12 = math.sin(qh1), math.sin(qh1 + qh2)
+        r1 = (g11 * F1 + g12 * F2 + g13 * F3 + g14 * F4 - ts1
+              + hv * (2.0 * vh1 * vh2 + vh2 * vh2) - hg1 * s1 - hg2 * s12)
+        r2 = g21 * F1 + g22 * F2 + g23 * F3 + g24 * F4 - ts2 - hv * vh1 * vh1 - hg2 * s12
+        det = m11 * ha22 - m12 * m12
+        return (ve1, ve2, vh1, vh2, ae1, ae2, (ha22 * r1 - m12 * r2) / det,
+                (m11 * r2 - m12 * r1) / det, p21 / eps, p22 / eps,
+                (-lb1 * p21 - p11 + qe1) / eps, (-lb2 * p22 - p12 + qe2) / eps)
+
+    u1, u2 = float(applied[0]), float(applied[1])
+    for i, (_, j, k) in enumerate(merged):
+        if j >= n_steps:
+            break
+        t = t_ev[i]
+        qe1, qe2, qh1, qh2, ve1, ve2, vh1, vh2, _, _, p21, p22 = x
+        q_h[0], q_h[1] = qh1, qh2
+        u = excitations_kernel(strength * np.clip(ff_ev[i] + delay[0], -peak, peak), co_ev[i],
+                               q_h, *exc, shape, 2)
+        rectified = np.abs(X_pre[-1])             # the latched band-pass output, |y[k-1]|
+        envelope = (C_e @ X_env + D_e * rectified) * inv_mvc
+        if j >= 0:                                # the 1 kHz sample: controller, human
+            times[j], qs[j, 0], qs[j, 1] = t, qe1, qe2
+            c1, c12 = math.cos(qe1), math.cos(qe1 + qe2)
+            s1, s12 = math.sin(qe1), math.sin(qe1 + qe2)
+            jx1, jx2, jz1, jz2 = l1 * c1 + l2 * c12, l2 * c12, l1 * s1 + l2 * s12, l2 * s12
+            kj1 = k_ep[0] * jx1 * jx1 + k_ep[1] * jz1 * jz1            # eq (18), diagonal
+            kj2 = k_ep[0] * jx2 * jx2 + k_ep[1] * jz2 * jz2
+            st, ct = math.sin(w_d * t), math.cos(w_d * t)
+            q_e = np.array([qe1, qe2])
+            x_ctrl = fused_update_kernel(
+                q_e, np.array([p21 / eps, p22 / eps]),
+                np.array([off1 + a_d * st, off2 + a_d * st, a_d * w_d * ct, a_d * w_d * ct,
+                          -a_d * w_d * w_d * st, -a_d * w_d * w_d * st]),
+                envelope, q_e, np.array([kj1, kj2]),
+                np.array([nu1 * math.sqrt(kj1), nu2 * math.sqrt(kj2)]), x_ctrl, *constants)
+            u1, u2 = float(x_ctrl[2]), float(x_ctrl[3])
+            delay.append(kp_h @ (theta[j] - q_h) + kd_h @ (theta_dot[j] - (vh1, vh2)))
+            del delay[0]
+            u_n = activation_step_kernel(u, u_n, rise, fall)
+            act = activation_kernel(u_n, shape)
+        if k >= 0:                                # the 1024 Hz sEMG sample, eqs (16)-(17)
+            X_pre = A_p @ X_pre + np.outer(B_p, raw)
+            X_env = A_e @ X_env + np.outer(B_e, rectified)
+            k_ep = np.maximum(k_ep + (envelope - a_prev) @ gain, floor)
+            a_prev = envelope
+            raw = np.clip(u, 0.0, 1.0) * carrier[k] + additive[k]
+        h = t_ev[i + 1] - t                       # RK4 to the next event, inputs held
+        k1 = f(t, x, u1, u2)
+        k2 = f(t + h / 2, [xi + h / 2 * ki for xi, ki in zip(x, k1)], u1, u2)
+        k3 = f(t + h / 2, [xi + h / 2 * ki for xi, ki in zip(x, k2)], u1, u2)
+        k4 = f(t + h, [xi + h * ki for xi, ki in zip(x, k3)], u1, u2)
+        x = [xi + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
              for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
     return times, qs

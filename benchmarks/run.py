@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from baselines import (
     lower_limb_numpy,
     lower_limb_numpy_competent,
+    upper_limb_active_numpy_competent,
     upper_limb_numpy,
     upper_limb_numpy_competent,
 )
@@ -193,9 +194,10 @@ def main(argv=None):
     active = UpperLimbScenario(duration_s=upper_s)
     name = "upper limb (Section V, the active human: the default)"
     context = lambda built: upper_initial_context(built, active)  # noqa: E731
-    results["upper_limb_section_v_active_human"] = _fast_path(_diagram_only(
-        name, upper_s, upper(active, False), context, repeats), name, upper_s,
-        upper(active, False), upper(active, True), context, repeats)
+    results["upper_limb_section_v_active_human"] = _fast_path(_compare(
+        name, upper_s, upper(active, False),
+        {"competent": lambda: upper_limb_active_numpy_competent(active)}, context, repeats),
+        name, upper_s, upper(active, False), upper(active, True), context, repeats)
     L = LowerLimbScenario(cycles=cycles, human_model="kinematic")   # what the NumPy loop models
     def lower(scenario, kind, fast):
         return lambda period: build_lower_limb(scenario, kind, fast=fast, **(

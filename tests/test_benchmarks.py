@@ -15,7 +15,8 @@ def test_benchmark_quick_run(tmp_path):
     for key in ("upper_limb_section_v_eq19", "lower_limb_torque_feedback", "lower_limb_rbf_fvi"):
         assert data[key]["max_trajectory_difference_naive_rad"] < 1e-6
         assert data[key]["ratio_diagram_over_naive_numpy"] > 0
-    for key in ("upper_limb_section_v_eq19", "lower_limb_torque_feedback", "lower_limb_fvi"):
+    for key in ("upper_limb_section_v_eq19", "upper_limb_section_v_active_human",
+                "lower_limb_torque_feedback", "lower_limb_fvi"):
         assert data[key]["max_trajectory_difference_competent_rad"] < 1e-6
         assert data[key]["competent_numpy_realtime_factor"] > 0
     assert data["upper_limb_section_v_active_human"]["diagram_realtime_factor"] > 0

@@ -84,6 +84,20 @@ def fused_update_kernel(q, v, d, envelope, q_muscle, k_in, c_in, x,
     return np.concatenate((tau_next, applied, eta_next, W_next.ravel(), W_tau_next.ravel()))
 
 
+def fused_constants(muscles: MuscleSetParams, activation: ActivationParams,
+                    impedance: JointImpedanceParams, reference: ReferenceModelParams,
+                    controller: AdaptiveControllerParams, deadzone: DeadzoneParams | None,
+                    transferred: bool) -> tuple:
+    """``fused_update_kernel``'s arguments after the state x, for ``FusedUpperLimbController``'s
+    parameters."""
+    basis, basis_tau = controller_bases(controller)
+    dz = deadzone if deadzone is not None else DeadzoneParams()
+    return (*impedance_estimate_constants(activation, muscles, impedance), bool(transferred),
+            *matching_constants(reference), float(reference.period_s),
+            *law_constants(controller, basis, basis_tau), deadzone is not None,
+            *deadzone_constants(dz))
+
+
 def check_fusable(reference: ReferenceModelParams, controller: AdaptiveControllerParams):
     """The fused update needs the reference model sampled with the controller."""
     if reference.period_s != controller.period_s:
@@ -132,11 +146,7 @@ def FusedUpperLimbController_(T):
             self._nodes = (basis.size, basis_tau.size)
             self._human = impedance_estimate_constants(activation, muscles, impedance)
             self._matching = matching_constants(reference)
-            dz = deadzone if deadzone is not None else DeadzoneParams()
-            self._constants = (*self._human, bool(transferred), *self._matching,
-                               float(reference.period_s),
-                               *law_constants(controller, basis, basis_tau),
-                               deadzone is not None, *deadzone_constants(dz))
+            self._constants = fused_constants(*args)
             self._step = fused_update_kernel.for_scalar(T)
             self._estimate = impedance_estimate_kernel.for_scalar(T)
             self._match = matching_kernel.for_scalar(T)

@@ -369,6 +369,33 @@ def _calibration(c: CalibrationScenario) -> dict:
     return _CALIBRATIONS[key]
 
 
+def robot_estimation(s: UpperLimbScenario) -> dict:
+    """What the robot's side of the active-human loop is made from: ``calibration`` (the
+    least-squares session, when eq (18) or the identified eq (11) needs it, else None),
+    ``impedance`` (eqs (9)-(12), alpha and beta of eq (11) identified from the session when
+    ``eq11_coefficients="identified"``) and, with ``stiffness_source="eq18"``,
+    ``endpoint_estimator``: the arguments of eq (16)'s ``EndpointStiffnessEstimator`` (else None).
+    """
+    muscles = s.human.muscles
+    cal = (_calibration(s.calibration) if "eq18" == s.stiffness_source
+           or s.eq11_coefficients == "identified" else None)
+    impedance = s.human.impedance
+    if s.eq11_coefficients == "identified":
+        fit = [cal["eq11_fit"][f"joint_{j}"] for j in range(2)]
+        impedance = dataclasses.replace(
+            impedance, alpha_per_rad=[max(f["alpha_per_rad"], 0.0) for f in fit],
+            beta_Nm_per_rad=[max(f["beta_Nm_per_rad"], 0.1) for f in fit])
+    estimator = None
+    if s.stiffness_source == "eq18":
+        roles = list(muscles.role)
+        ago = tuple(i for i, r in enumerate(roles) if r == "agonist")
+        anta = tuple(i for i, r in enumerate(roles) if r == "antagonist")
+        floor = np.maximum(cal["endpoint_stiffness"]["eq15_offset_r_f_N_per_m"], 1.0)
+        estimator = (cal["report"].model, ago, anta, tuple(floor), 1.0 / s.human.fs,
+                     len(muscles.names))
+    return {"calibration": cal, "impedance": impedance, "endpoint_estimator": estimator}
+
+
 def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     """The muscle-driven human arm cuffed to the exoskeleton, and the robot's sEMG chain reading
     the human's own excitations (module docstring). Returns ports, systems and logs."""
@@ -420,23 +447,13 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     processing = builder.AddSystem(SemgProcessing(s.human.fs, len(muscles.names),
                                                   synthetic_mvc(s.human), s.human.filters))
     builder.Connect(semg.get_output_port(), processing.get_input_port())
-    cal = (_calibration(s.calibration) if "eq18" == s.stiffness_source
-           or s.eq11_coefficients == "identified" else None)
-    impedance = s.human.impedance
-    if s.eq11_coefficients == "identified":
-        fit = [cal["eq11_fit"][f"joint_{j}"] for j in range(2)]
-        impedance = dataclasses.replace(
-            impedance, alpha_per_rad=[max(f["alpha_per_rad"], 0.0) for f in fit],
-            beta_Nm_per_rad=[max(f["beta_Nm_per_rad"], 0.1) for f in fit])
+    estimation = robot_estimation(s)
+    cal, impedance = estimation["calibration"], estimation["impedance"]
     systems = {"calibration": cal} if cal is not None else {}
     transferred = None
     if s.stiffness_source == "eq18":
-        roles = list(muscles.role)
-        ago = tuple(i for i, r in enumerate(roles) if r == "agonist")
-        anta = tuple(i for i, r in enumerate(roles) if r == "antagonist")
-        floor = np.maximum(cal["endpoint_stiffness"]["eq15_offset_r_f_N_per_m"], 1.0)
         endpoint = builder.AddNamedSystem("endpoint_stiffness", EndpointStiffnessEstimator(
-            cal["report"].model, ago, anta, tuple(floor), 1.0 / s.human.fs, len(muscles.names)))
+            *estimation["endpoint_estimator"]))
         builder.Connect(processing.get_output_port(), endpoint.get_input_port())
         to_joint = builder.AddNamedSystem("joint_stiffness_eq18", JointStiffnessFromEndpoint(
             arm.length, s.human.impedance.nu))

@@ -322,7 +322,7 @@ def semg_playback_source(raw, fs: float) -> TrajectorySource:
 # Online processing as a Drake diagram
 # ---------------------------------------------------------------------------------------------
 
-def _latched(A, B, C, D):
+def latched_realisation(A, B, C, D):
     """Strictly proper form whose output is the stage's last sampled output y[k].
 
     With x~ = [x; y], x~[k+1] = [A x + B u; C x + D u], y = [0 I] x~, the value seen between samples
@@ -379,7 +379,7 @@ def SemgProcessing(fs: float, n_channels: int = 4, mvc=None,
 
     builder = DiagramBuilder()
     pre = builder.AddNamedSystem("bandpass_notch", LinearSystem(
-        *per_channel(*_latched(*sos_to_state_space(filters.prefilter_sos))), period))
+        *per_channel(*latched_realisation(*sos_to_state_space(filters.prefilter_sos))), period))
     rect = builder.AddNamedSystem("rectifier", Rectifier(n_channels))
     env = builder.AddNamedSystem("envelope_lowpass", LinearSystem(
         *per_channel(*sos_to_state_space(filters.envelope_sos), out_scale=1.0 / mvc), period))
