@@ -1,6 +1,6 @@
 """Speed of the experiment diagrams against hand-written NumPy loops, and Monte Carlo throughput.
 
-    python benchmarks/run.py --out DIR [--repeats 3] [--mc-runs 6] [--quick]
+    python benchmarks/run.py --out DIR [--repeats 3] [--mc-runs 20] [--quick]
 
 Every figure is the median of ``--repeats`` runs in this process, on this machine; speeds are
 real-time factors (simulated s per wall s) and the ratios diagram / NumPy are taken in the same run.
@@ -167,7 +167,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--mc-runs", type=int, default=10)
+    parser.add_argument("--mc-runs", type=int, default=20,
+                        help="runs per Monte Carlo throughput setting (20 or more for a stable "
+                             "projection)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny durations: checks that the benchmark runs, not speed")
     args = parser.parse_args(argv)
