@@ -82,6 +82,18 @@ def _rk4(f, t, x, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def _rk4_scalars(f, t0, t_mid, t1, x, h, *inputs):
+    """One classical RK4 step of ``f(t, x, *inputs)`` over lists of Python floats (the competent
+    loops' integrator); ``t0``, ``t_mid``, ``t1`` are whatever ``f`` takes as its time (seconds,
+    or the index of a precomputed sample)."""
+    k1 = f(t0, x, *inputs)
+    k2 = f(t_mid, [xi + h / 2 * ki for xi, ki in zip(x, k1)], *inputs)
+    k3 = f(t_mid, [xi + h / 2 * ki for xi, ki in zip(x, k2)], *inputs)
+    k4 = f(t1, [xi + h * ki for xi, ki in zip(x, k3)], *inputs)
+    return [xi + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+            for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+
+
 def upper_limb_numpy(s: UpperLimbScenario | None = None, substeps: int = 1):
     """Section V's printed loop (eq 19, ``eq19_scenario``) by hand. Returns (t (N,), q (N, 2))."""
     s = s if s is not None else eq19_scenario()
@@ -319,12 +331,7 @@ def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
         applied = np.where(tau >= b_r, (1.0 - 0.3 * sr) * (tau - b_r),
                            np.where(tau <= b_l, (0.8 - 0.2 * cr) * (tau - b_l), 0.0))
         u1, u2 = float(applied[0]), float(applied[1])
-        k1 = f(t, x, u1, u2)                                               # RK4, torque held
-        k2 = f(t + T / 2, [xi + T / 2 * ki for xi, ki in zip(x, k1)], u1, u2)
-        k3 = f(t + T / 2, [xi + T / 2 * ki for xi, ki in zip(x, k2)], u1, u2)
-        k4 = f(t + T, [xi + T * ki for xi, ki in zip(x, k3)], u1, u2)
-        x = [xi + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-             for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+        x = _rk4_scalars(f, t, t + T / 2, t + T, x, T, u1, u2)             # torque held
     return times, qs
 
 
@@ -383,12 +390,7 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
         latched |= (q < lower) | (q > upper) | (np.abs(tau) > torque_limit)
         tau, state = law.step(state, q, v, desired, tau_int)
         u1, u2, h1, h2 = float(tau[0]), float(tau[1]), bool(latched[0]), bool(latched[1])
-        k1 = f(i, x, u1, u2, h1, h2)
-        k2 = f(i + 1, [xi + T / 2 * ki for xi, ki in zip(x, k1)], u1, u2, h1, h2)
-        k3 = f(i + 1, [xi + T / 2 * ki for xi, ki in zip(x, k2)], u1, u2, h1, h2)
-        k4 = f(i + 2, [xi + T * ki for xi, ki in zip(x, k3)], u1, u2, h1, h2)
-        x = [xi + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-             for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+        x = _rk4_scalars(f, i, i + 1, i + 2, x, T, u1, u2, h1, h2)
     return times, qs
 
 
@@ -549,11 +551,6 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
             k_ep = np.maximum(k_ep + (envelope - a_prev) @ gain, floor)
             a_prev = envelope
             raw = np.clip(u, 0.0, 1.0) * carrier[k] + additive[k]
-        h = t_ev[i + 1] - t                       # RK4 to the next event, inputs held
-        k1 = f(t, x, u1, u2)
-        k2 = f(t + h / 2, [xi + h / 2 * ki for xi, ki in zip(x, k1)], u1, u2)
-        k3 = f(t + h / 2, [xi + h / 2 * ki for xi, ki in zip(x, k2)], u1, u2)
-        k4 = f(t + h, [xi + h * ki for xi, ki in zip(x, k3)], u1, u2)
-        x = [xi + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-             for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+        h = t_ev[i + 1] - t                       # to the next event, inputs held
+        x = _rk4_scalars(f, t, t + h / 2, t + h, x, h, u1, u2)
     return times, qs
