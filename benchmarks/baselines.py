@@ -3,9 +3,11 @@
 Same equations and parameters as the diagrams (the same numeric functions: ``activation``,
 ``hill_muscle``, ``joint_impedance``, ``factorise``, ``control_law``, ``deadzone``,
 ``LegControlLaw.step``, the closed-form two-link dynamics), a fixed 1 kHz control step, the
-continuous parts (limb, high-gain observer, coupling, disturbance) integrated by classical RK4 with
-the torque held over each step. Each function returns (sample times, joint angles) at the 1 kHz
-samples, for the agreement check against the diagram.
+continuous parts (limb, high-gain observer, coupling, disturbance) integrated with the torque held
+over each step: by classical RK4 in the naive loops, by the diagrams' own scheme (Kutta's
+third-order method, Drake's ``RungeKutta3Integrator``, one step per event interval) in the
+competent ones, which is cheaper and agrees more tightly. Each function returns (sample times,
+joint angles) at the 1 kHz samples, for the agreement check against the diagram.
 
 Two kinds: the *naive* loops (``upper_limb_numpy``, ``lower_limb_numpy``) call the library's
 equations step by step, as a first script would (those equations are numba kernels now, so these
@@ -14,8 +16,9 @@ in plain NumPy and Python scalars, as a performance-minded engineer would (``upp
 competent`` entirely by hand; ``lower_limb_numpy_competent`` keeps the library's controller step;
 ``upper_limb_active_numpy_competent``, the default active-human loop, writes the two arms, the
 straps, the observer, the sEMG filters and the event schedule by hand and calls the library's
-compiled kernels for the muscles, the excitations and the robot's fused 1 kHz chain, integrating
-by RK4 between the merged 1 kHz and 1024 Hz events).
+compiled kernels for the muscles, the excitations and the robot's fused 1 kHz chain, stepping
+between the merged 1 kHz and 1024 Hz events; ``lower_limb_active_numpy_competent``, the default
+active-human leg, likewise around the library's controller step, supervisor and estimator).
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ from exo_drake.robot.plants import (
     coriolis_vector,
     gravity_torque,
     human_arm_params,
+    human_leg_params,
+    lower_limb_exo_params,
     lower_limb_params,
     mass_matrix,
 )
@@ -72,6 +77,13 @@ from exo_drake.experiments.upper_limb import (
     robot_estimation,
 )
 from exo_drake.control.variable_impedance import LegControlLaw
+from exo_drake.robot.interaction_sensor import interaction_estimate, sensor_noise
+from exo_drake.robot.safety import (
+    brake_gain,
+    supervise_kernel,
+    supervise_limits,
+    torque_parts_kernel,
+)
 
 
 def _rk4(f, t, x, h):
@@ -82,16 +94,15 @@ def _rk4(f, t, x, h):
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def _rk4_scalars(f, t0, t_mid, t1, x, h, *inputs):
-    """One classical RK4 step of ``f(t, x, *inputs)`` over lists of Python floats (the competent
-    loops' integrator); ``t0``, ``t_mid``, ``t1`` are whatever ``f`` takes as its time (seconds,
-    or the index of a precomputed sample)."""
+def _rk3_scalars(f, t0, t_mid, t1, x, h, *inputs):
+    """One step of Kutta's third-order method, the propagation of Drake's
+    ``RungeKutta3Integrator`` (the diagrams' integrator), of ``f(t, x, *inputs)`` over lists of
+    Python floats: the competent loops' integrator. ``t0``, ``t_mid``, ``t1`` are whatever ``f``
+    takes as its time (seconds, or the index of a precomputed sample)."""
     k1 = f(t0, x, *inputs)
     k2 = f(t_mid, [xi + h / 2 * ki for xi, ki in zip(x, k1)], *inputs)
-    k3 = f(t_mid, [xi + h / 2 * ki for xi, ki in zip(x, k2)], *inputs)
-    k4 = f(t1, [xi + h * ki for xi, ki in zip(x, k3)], *inputs)
-    return [xi + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-            for xi, a1, a2, a3, a4 in zip(x, k1, k2, k3, k4)]
+    k3 = f(t1, [xi - h * a + 2 * h * b for xi, a, b in zip(x, k1, k2)], *inputs)
+    return [xi + h / 6 * (a1 + 4 * a2 + a3) for xi, a1, a2, a3 in zip(x, k1, k2, k3)]
 
 
 def upper_limb_numpy(s: UpperLimbScenario | None = None, substeps: int = 1):
@@ -331,13 +342,13 @@ def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
         applied = np.where(tau >= b_r, (1.0 - 0.3 * sr) * (tau - b_r),
                            np.where(tau <= b_l, (0.8 - 0.2 * cr) * (tau - b_l), 0.0))
         u1, u2 = float(applied[0]), float(applied[1])
-        x = _rk4_scalars(f, t, t + T / 2, t + T, x, T, u1, u2)             # torque held
+        x = _rk3_scalars(f, t, t + T / 2, t + T, x, T, u1, u2)             # torque held
     return times, qs
 
 
 def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
-    """Section 4's loop with the plant written for speed: the gait sampled once at every RK4
-    stage time, the leg's dynamics in scalar closed form (2 x 2 inverse), constants hoisted. The
+    """Section 4's loop with the plant written for speed: the gait sampled once at every stage
+    time, the leg's dynamics in scalar closed form (2 x 2 inverse), constants hoisted. The
     controller is still the library's ``LegControlLaw.step`` (fuzzy inference, networks): this
     loop isolates the plant and integration from the controller. Returns (t (N,), q (N, 2))."""
     import dataclasses
@@ -348,7 +359,7 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
     T = s.controller.period_s
     n_steps = int(round(s.duration_s / T))
     traj = gait_trajectory(s.speed, s.cycle_s, s.cycles)
-    half = np.arange(2 * n_steps + 1) * (T / 2)              # every RK4 stage time
+    half = np.arange(2 * n_steps + 1) * (T / 2)              # every stage time
     gait = np.array(traj.vector_values(half)).T               # (2N + 1, 2)
     gait_dot = np.array(traj.derivative(1).vector_values(half)).T
     gait_ddot = np.array(traj.derivative(2).vector_values(half)).T
@@ -390,7 +401,7 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
         latched |= (q < lower) | (q > upper) | (np.abs(tau) > torque_limit)
         tau, state = law.step(state, q, v, desired, tau_int)
         u1, u2, h1, h2 = float(tau[0]), float(tau[1]), bool(latched[0]), bool(latched[1])
-        x = _rk4_scalars(f, i, i + 1, i + 2, x, T, u1, u2, h1, h2)
+        x = _rk3_scalars(f, i, i + 1, i + 2, x, T, u1, u2, h1, h2)
     return times, qs
 
 
@@ -399,14 +410,15 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     writes it on top of the library's compiled kernels.
 
     By hand, in Python scalars: both arms' closed-form dynamics, the straps, the high-gain
-    observer and the disturbance, integrated by RK4 between the events (the 1 kHz samples and the
-    1024 Hz sEMG samples, merged by integer arithmetic); the neural delay as a ring buffer; the
-    sEMG filters as per-channel state-space matrices acting on all channels at once; eqs (16) and
-    (18) in scalars. Through the library's kernels, as compiled functions: the Hill muscles at
-    every stage, the excitations, the activation dynamics, eq (1) and the robot's whole 1 kHz
-    chain (``fused_update_kernel``). Every discrete update reads the values before the updates
-    at its instant, as Drake's simultaneous updates do. Supports the default readings (eq (18),
-    the identified eq (11), the hard deadzone, no fault); other scenarios raise.
+    observer and the disturbance, integrated (``_rk3_scalars``) between the events (the 1 kHz
+    samples and the 1024 Hz sEMG samples, merged by integer arithmetic); the neural delay as a
+    ring buffer; the sEMG filters as per-channel state-space matrices acting on all channels at
+    once; eqs (16) and (18) in scalars. Through the library's kernels, as compiled functions:
+    the Hill muscles at every stage, the excitations, the activation dynamics, eq (1) and the
+    robot's whole 1 kHz chain (``fused_update_kernel``). Every discrete update reads the values
+    before the updates at its instant, as Drake's simultaneous updates do. Supports the default
+    readings (eq (18), the identified eq (11), the hard deadzone, no fault); other scenarios
+    raise.
     Returns (t (N,), q (N, 2)): the exoskeleton's joint angles at the 1 kHz samples.
     """
     s = s if s is not None else UpperLimbScenario()
@@ -444,6 +456,7 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     intent = desired_trajectory(s)
     ff = feedforward_trajectory(arm, intent, s.motor.period_s)
     k_strap, d_strap = s.cuffs.stiffness_Nm_per_rad, s.cuffs.damping_Nms_per_rad
+    (e_lim1, e_lim2), (h_lim1, h_lim2) = exo.effort_limit, arm.effort_limit
     t_co = np.arange(0.0, s.duration_s + 0.01, 0.01)
     co_profile = cocontraction_profile(t_co, s.human.tight_s, s.human.relaxed_level,
                                        s.human.tight_level, n_channels=1)[:, 0]
@@ -498,17 +511,19 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
         cq, sq = math.cos(qe2), math.sin(qe2)
         m11, m12, hv = ea11 + 2.0 * ebb * cq, ea12 + ebb * cq, ebb * sq
         s1, s12 = math.sin(qe1), math.sin(qe1 + qe2)
-        r1 = (u1 - d_amp * math.sin(d_w * t) + ts1 + hv * (2.0 * ve1 * ve2 + ve2 * ve2)
-              - eg1 * s1 - eg2 * s12)
-        r2 = u2 - d_amp * math.cos(d_w * t) + ts2 - hv * ve1 * ve1 - eg2 * s12
+        a1 = min(max(u1 - d_amp * math.sin(d_w * t) + ts1, -e_lim1), e_lim1)  # the plant
+        a2 = min(max(u2 - d_amp * math.cos(d_w * t) + ts2, -e_lim2), e_lim2)  # clamps efforts
+        r1 = a1 + hv * (2.0 * ve1 * ve2 + ve2 * ve2) - eg1 * s1 - eg2 * s12
+        r2 = a2 - hv * ve1 * ve1 - eg2 * s12
         det = m11 * ea22 - m12 * m12
         ae1, ae2 = (ea22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
         cq, sq = math.cos(qh2), math.sin(qh2)
         m11, m12, hv = ha11 + 2.0 * hbb * cq, ha12 + hbb * cq, hbb * sq
         s1, s12 = math.sin(qh1), math.sin(qh1 + qh2)
-        r1 = (g11 * F1 + g12 * F2 + g13 * F3 + g14 * F4 - ts1
-              + hv * (2.0 * vh1 * vh2 + vh2 * vh2) - hg1 * s1 - hg2 * s12)
-        r2 = g21 * F1 + g22 * F2 + g23 * F3 + g24 * F4 - ts2 - hv * vh1 * vh1 - hg2 * s12
+        a1 = min(max(g11 * F1 + g12 * F2 + g13 * F3 + g14 * F4 - ts1, -h_lim1), h_lim1)
+        a2 = min(max(g21 * F1 + g22 * F2 + g23 * F3 + g24 * F4 - ts2, -h_lim2), h_lim2)
+        r1 = a1 + hv * (2.0 * vh1 * vh2 + vh2 * vh2) - hg1 * s1 - hg2 * s12
+        r2 = a2 - hv * vh1 * vh1 - hg2 * s12
         det = m11 * ha22 - m12 * m12
         return (ve1, ve2, vh1, vh2, ae1, ae2, (ha22 * r1 - m12 * r2) / det,
                 (m11 * r2 - m12 * r1) / det, p21 / eps, p22 / eps,
@@ -552,5 +567,112 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
             a_prev = envelope
             raw = np.clip(u, 0.0, 1.0) * carrier[k] + additive[k]
         h = t_ev[i + 1] - t                       # to the next event, inputs held
-        x = _rk4_scalars(f, t, t + h / 2, t + h, x, h, u1, u2)
+        x = _rk3_scalars(f, t, t + h / 2, t + h, x, h, u1, u2)
+    return times, qs
+
+
+def lower_limb_active_numpy_competent(s: LowerLimbScenario, kind: str):
+    """Section 4's loop with the active human leg (the default) written for speed, on top of the
+    library's controller step.
+
+    By hand, in Python scalars: the exoskeleton's and the human leg's closed-form dynamics, the
+    straps, friction and disturbance, the effort limits the plant clamps to, the human's motor
+    control (feed-forward sampled once at every stage time, the neural delay as a ring buffer,
+    saturation and strength) and the holding brake; one ``_rk3_scalars`` step per 1 ms sample.
+    As the fast path calls them: the library's ``supervise_kernel``, ``interaction_estimate``,
+    ``LegControlLaw.step`` and ``torque_parts_kernel``, in the fused update's order (the
+    supervisor checks the command held before the sample; the estimator reads the torque the
+    joints received). Supports the default readings (the estimated interaction torque, no fault,
+    no e-stop); other scenarios raise.
+    Returns (t (N,), q (N, 2)): the exoskeleton's joint angles at the samples.
+    """
+    import dataclasses
+
+    T = s.controller.period_s
+    if not (s.human_model == "active" and s.sensor.source == "estimate" and s.estop_at_s < 0
+            and s.sensor.period_s == T and s.safety.period_s == T and s.human.period_s == T):
+        raise ValueError("the competent active-human loop models the default scenario's readings")
+    human = human_leg_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
+    exo = lower_limb_exo_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
+    model = lower_limb_params().scaled(s.model_mass_scale, s.model_inertia_scale)
+    sensor_model = lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale)
+    law = LegControlLaw(dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp), model)
+    noise = sensor_noise(s.sensor, s.duration_s)
+    limits, brake = supervise_limits(s.safety), brake_gain(s.safety)
+    torque_limit = s.safety.torque_limit_Nm
+    n_steps = int(round(s.duration_s / T))
+    traj = gait_trajectory(s.speed, s.cycle_s, s.cycles)
+    intent = gait_trajectory(s.speed, s.cycle_s, s.cycles, s.human.intent_scale)
+    samples = np.arange(n_steps + 1) * T
+    desired = np.column_stack([np.array(traj.derivative(k).vector_values(samples)).T
+                               for k in range(3)])                 # (N + 1, 6)
+    theta = np.column_stack([np.array(intent.derivative(k).vector_values(samples)).T
+                             for k in range(2)])                   # (N + 1, 4)
+    half = np.arange(2 * n_steps + 1) * (T / 2)                    # every stage time
+    ff = feedforward_trajectory(human, intent, s.human.period_s)
+    ff1, ff2 = np.array(ff.vector_values(np.minimum(half, ff.end_time())))
+    amp, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
+    dist1, dist2 = amp * np.sin(w * half), amp * np.sin(w * half + 1.0)
+    kp_h, kd_h = feedback_gains(human, s.human)
+    (pk1, pk2), strength = s.human.peak_torque_Nm, s.human.strength
+    ea11, ea12, ea22, ebb, eg1, eg2 = _two_link_coefficients(exo)
+    ha11, ha12, ha22, hbb, hg1, hg2 = _two_link_coefficients(human)
+    k_s, d_s = s.straps.stiffness_Nm_per_rad, s.straps.damping_Nms_per_rad
+    f1, f2 = s.friction_Nms
+    (e_lim1, e_lim2), (h_lim1, h_lim2) = exo.effort_limit, human.effort_limit
+    x = [*desired[0, :2], *theta[0, :2], *desired[0, 2:4], *theta[0, 2:4]]
+    state = law.initial_state()
+    command, latch, window = np.zeros(2), np.zeros(8), np.zeros(8)
+    v_prev, received = np.array(x[4:6]), np.zeros(2)
+    delay = [np.zeros(2) for _ in range(s.human.delay_steps + 1)]
+    times, qs = np.empty(n_steps), np.empty((n_steps, 2))
+
+    def f(i, x, u1, u2, c1, c2, held, ql1, ql2):
+        qe1, qe2, qh1, qh2, ve1, ve2, vh1, vh2 = x
+        if held:                                   # the brake, clipped to the torque limit
+            u1 = min(max(brake[0, 0] * ql1 + brake[0, 2] * qe1 + brake[0, 4] * ve1,
+                         -torque_limit), torque_limit)
+            u2 = min(max(brake[1, 1] * ql2 + brake[1, 3] * qe2 + brake[1, 5] * ve2,
+                         -torque_limit), torque_limit)
+        ts1 = k_s * (qh1 - qe1) + d_s * (vh1 - ve1)
+        ts2 = k_s * (qh2 - qe2) + d_s * (vh2 - ve2)
+        cq, sq = math.cos(qe2), math.sin(qe2)
+        m11, m12, hv = ea11 + 2.0 * ebb * cq, ea12 + ebb * cq, ebb * sq
+        s1, s12 = math.sin(qe1), math.sin(qe1 + qe2)
+        a1 = min(max(u1 - f1 * ve1 + dist1[i] + ts1, -e_lim1), e_lim1)   # the plant clamps
+        a2 = min(max(u2 - f2 * ve2 + dist2[i] + ts2, -e_lim2), e_lim2)   # to effort limits
+        r1 = a1 + hv * (2.0 * ve1 * ve2 + ve2 * ve2) - eg1 * s1 - eg2 * s12
+        r2 = a2 - hv * ve1 * ve1 - eg2 * s12
+        det = m11 * ea22 - m12 * m12
+        ae1, ae2 = (ea22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+        h1 = min(max(strength * min(max(ff1[i] + c1, -pk1), pk1) - ts1, -h_lim1), h_lim1)
+        h2 = min(max(strength * min(max(ff2[i] + c2, -pk2), pk2) - ts2, -h_lim2), h_lim2)
+        cq, sq = math.cos(qh2), math.sin(qh2)
+        m11, m12, hv = ha11 + 2.0 * hbb * cq, ha12 + hbb * cq, hbb * sq
+        s1, s12 = math.sin(qh1), math.sin(qh1 + qh2)
+        r1 = h1 + hv * (2.0 * vh1 * vh2 + vh2 * vh2) - hg1 * s1 - hg2 * s12
+        r2 = h2 - hv * vh1 * vh1 - hg2 * s12
+        det = m11 * ha22 - m12 * m12
+        return (ve1, ve2, vh1, vh2, ae1, ae2, (ha22 * r1 - m12 * r2) / det,
+                (m11 * r2 - m12 * r1) / det)
+
+    held = False
+    for k in range(n_steps):
+        t = k * T
+        xe = np.array([x[0], x[1], x[4], x[5]])
+        times[k], qs[k] = t, xe[:2]
+        if held:                   # the joints receive the brake's torque, as the sensor reads
+            received = np.clip(brake @ np.concatenate([latch[6:], xe]), -torque_limit,
+                               torque_limit)
+        rules = supervise_kernel(latch, window, t, command, xe, 0.0, limits)
+        tau_int = interaction_estimate(sensor_model, T, noise, t, xe, v_prev, received)
+        command, state = law.step(state, xe[:2], xe[2:], desired[k], tau_int)
+        latch, window, v_prev = rules[:8], rules[8:], xe[2:]
+        received, limit = torque_parts_kernel(latch, command, torque_limit)
+        held = bool(limit[0] > 0)
+        delay.append(kp_h @ (theta[k, :2] - (x[2], x[3])) + kd_h @ (theta[k, 2:] - (x[6], x[7])))
+        del delay[0]               # the delay line's output after this sample's update
+        x = _rk3_scalars(f, 2 * k, 2 * k + 1, 2 * k + 2, x, T, float(received[0]),
+                         float(received[1]), float(delay[0][0]), float(delay[0][1]), held,
+                         float(latch[6]), float(latch[7]))
     return times, qs

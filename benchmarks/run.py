@@ -27,6 +27,7 @@ from pydrake.common.schema import Deterministic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from baselines import (
+    lower_limb_active_numpy_competent,
     lower_limb_numpy,
     lower_limb_numpy_competent,
     upper_limb_active_numpy_competent,
@@ -109,13 +110,6 @@ def _compare(name, duration, build, baselines: dict, context_fn, repeats):
         print(f"  {name}: diagram {rtf_d:.2f}x real time, {label} NumPy {rtf_n:.2f}x, ratio "
               f"{rtf_d / rtf_n:.2f}, trajectories within {diff:.1e} rad")
     return row
-
-
-def _diagram_only(name, duration, build, context_fn, repeats):
-    """A loop with no NumPy counterpart yet: its real-time factor alone."""
-    rtf = _timed(build, duration, context_fn, repeats)
-    print(f"  {name}: diagram {rtf:.2f}x real time (no NumPy loop of it)")
-    return {"simulated_s": duration, "diagram_realtime_factor": rtf, "repeats": repeats}
 
 
 def _throughput(runs, duration, workers, scheduler=None):
@@ -216,8 +210,10 @@ def main(argv=None):
     active_leg = LowerLimbScenario(cycles=cycles)
     name = "lower limb, rbf_fvi (the active human: the default)"
     context = lambda built: initial_context(built, active_leg)  # noqa: E731
-    results["lower_limb_rbf_fvi_active_human"] = _fast_path(_diagram_only(
-        name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False), context, repeats),
+    results["lower_limb_rbf_fvi_active_human"] = _fast_path(_compare(
+        name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False),
+        {"competent": lambda: lower_limb_active_numpy_competent(active_leg, "rbf_fvi")},
+        context, repeats),
         name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False),
         lower(active_leg, "rbf_fvi", True), context, repeats)
     results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)

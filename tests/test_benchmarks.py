@@ -16,10 +16,9 @@ def test_benchmark_quick_run(tmp_path):
         assert data[key]["max_trajectory_difference_naive_rad"] < 1e-6
         assert data[key]["ratio_diagram_over_naive_numpy"] > 0
     for key in ("upper_limb_section_v_eq19", "upper_limb_section_v_active_human",
-                "lower_limb_torque_feedback", "lower_limb_fvi"):
+                "lower_limb_torque_feedback", "lower_limb_fvi", "lower_limb_rbf_fvi_active_human"):
         assert data[key]["max_trajectory_difference_competent_rad"] < 1e-6
         assert data[key]["competent_numpy_realtime_factor"] > 0
-    assert data["upper_limb_section_v_active_human"]["diagram_realtime_factor"] > 0
     for key in ("upper_limb_section_v_eq19", "upper_limb_section_v_active_human",
                 "lower_limb_torque_feedback", "lower_limb_rbf_fvi_active_human"):
         assert data[key]["max_fast_modular_difference_rad"] < 1e-9
