@@ -32,6 +32,7 @@ from exo_drake.control.adaptive import control_law, controller_bases
 from exo_drake.control.fused import fused_constants, fused_update_kernel
 from exo_drake.human.motor_control import feedback_gains, feedforward_trajectory
 from exo_drake.human.muscle_control import (
+    activation_rates,
     activation_step_kernel,
     excitation_constants,
     excitations_kernel,
@@ -63,7 +64,6 @@ from exo_drake.control.reference_model import factorise
 from exo_drake.human.semg import (
     activation,
     activation_kernel,
-    cocontraction_profile,
     design_semg_filters,
     latched_realisation,
     semg_components,
@@ -72,11 +72,13 @@ from exo_drake.human.semg import (
 )
 from exo_drake.experiments.upper_limb import (
     UpperLimbScenario,
+    cocontraction_command,
     desired_trajectory,
     eq19_scenario,
     robot_estimation,
 )
 from exo_drake.control.variable_impedance import LegControlLaw
+from exo_drake.human.stiffness_transfer import endpoint_stiffness_gain
 from exo_drake.robot.interaction_sensor import interaction_estimate, sensor_noise
 from exo_drake.robot.safety import (
     brake_gain,
@@ -410,15 +412,15 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     writes it on top of the library's compiled kernels.
 
     By hand, in Python scalars: both arms' closed-form dynamics, the straps, the high-gain
-    observer and the disturbance, integrated (``_rk3_scalars``) between the events (the 1 kHz
-    samples and the 1024 Hz sEMG samples, merged by integer arithmetic); the neural delay as a
-    ring buffer; the sEMG filters as per-channel state-space matrices acting on all channels at
-    once; eqs (16) and (18) in scalars. Through the library's kernels, as compiled functions:
-    the Hill muscles at every stage, the excitations, the activation dynamics, eq (1) and the
-    robot's whole 1 kHz chain (``fused_update_kernel``). Every discrete update reads the values
-    before the updates at its instant, as Drake's simultaneous updates do. Supports the default
-    readings (eq (18), the identified eq (11), the hard deadzone, no fault); other scenarios
-    raise.
+    observer, the disturbance and the effort limits the plant clamps to, integrated
+    (``_rk3_scalars``) between the events (the 1 kHz samples and the 1024 Hz sEMG samples,
+    merged by integer arithmetic); the neural delay as a ring buffer; the sEMG filters as
+    per-channel state-space matrices acting on all channels at once; eqs (16) and (18) in
+    scalars. Through the library's kernels, as compiled functions: the Hill muscles at every
+    stage, the excitations, the activation dynamics, eq (1) and the robot's whole 1 kHz chain
+    (``fused_update_kernel``). Every discrete update reads the values before the updates at its
+    instant, as Drake's simultaneous updates do. Supports the default readings (eq (18), the
+    identified eq (11), the hard deadzone, no fault); other scenarios raise.
     Returns (t (N,), q (N, 2)): the exoskeleton's joint angles at the 1 kHz samples.
     """
     s = s if s is not None else UpperLimbScenario()
@@ -431,8 +433,7 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     n_steps = int(round(s.duration_s / T))
     est = robot_estimation(s)
     model, ago, anta, floor, _, n_ch = est["endpoint_estimator"]
-    gain = np.zeros((n_ch, model.alpha.shape[1]))
-    gain[list(ago)], gain[list(anta)] = np.abs(model.alpha), np.abs(model.beta)
+    gain = endpoint_stiffness_gain(model, ago, anta, n_ch)
     floor = np.asarray(floor, float)
     constants = fused_constants(s.human.muscles, s.human.activation, est["impedance"],
                                 s.reference, s.controller, s.deadzone, True)
@@ -448,18 +449,14 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     exc = excitation_constants(muscles)
     g_m = joint_torque_matrix(muscles)
     (g11, g12, g13, g14), (g21, g22, g23, g24) = g_m
-    ad = s.activation_dynamics
-    rise = 1.0 - math.exp(-ad.period_s / ad.activation_time_s)
-    fall = 1.0 - math.exp(-ad.period_s / ad.deactivation_time_s)
+    rise, fall = activation_rates(s.activation_dynamics)
     kp_h, kd_h = feedback_gains(arm, s.motor)
     peak, strength = np.asarray(s.motor.peak_torque_Nm, float), s.motor.strength
     intent = desired_trajectory(s)
     ff = feedforward_trajectory(arm, intent, s.motor.period_s)
     k_strap, d_strap = s.cuffs.stiffness_Nm_per_rad, s.cuffs.damping_Nms_per_rad
     (e_lim1, e_lim2), (h_lim1, h_lim2) = exo.effort_limit, arm.effort_limit
-    t_co = np.arange(0.0, s.duration_s + 0.01, 0.01)
-    co_profile = cocontraction_profile(t_co, s.human.tight_s, s.human.relaxed_level,
-                                       s.human.tight_level, n_channels=1)[:, 0]
+    co = cocontraction_command(s)
     # the robot's sEMG chain
     n_semg = int(np.ceil(s.duration_s * fs)) + 2
     carrier, additive = semg_components(n_semg, n_ch, fs, s.human.seed, s.human.synthetic)
@@ -486,7 +483,7 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
             merged.append((key, j, k))
     t_ev = np.array([key / (per_s * per_semg) for key, _, _ in merged])
     ff_ev = np.array(ff.vector_values(np.minimum(t_ev, ff.end_time()))).T
-    co_ev = np.interp(t_ev, t_co, co_profile)
+    co_ev = np.array(co.vector_values(np.minimum(t_ev, co.end_time())))[0]
     t_ctrl = np.arange(n_steps + 1) * T
     theta = np.array(intent.vector_values(t_ctrl)).T
     theta_dot = np.array(intent.derivative(1).vector_values(t_ctrl)).T

@@ -369,6 +369,15 @@ def _calibration(c: CalibrationScenario) -> dict:
     return _CALIBRATIONS[key]
 
 
+def cocontraction_command(s: UpperLimbScenario) -> PiecewisePolynomial:
+    """The human's co-contraction command c(t) (``cocontraction_profile`` of the scenario's tight
+    phases), sampled every 10 ms and linearly interpolated."""
+    t = np.arange(0.0, s.duration_s + 0.01, 0.01)
+    profile = cocontraction_profile(t, s.human.tight_s, s.human.relaxed_level,
+                                    s.human.tight_level, n_channels=1)
+    return PiecewisePolynomial.FirstOrderHold(t, profile.T)
+
+
 def robot_estimation(s: UpperLimbScenario) -> dict:
     """What the robot's side of the active-human loop is made from: ``calibration`` (the
     least-squares session, when eq (18) or the identified eq (11) needs it, else None),
@@ -408,11 +417,8 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     human_split = builder.AddNamedSystem("human_state_split", Demultiplexer([2, 2]))
     builder.Connect(human_state, human_split.get_input_port())
     q_h = human_split.get_output_port(0)
-    t = np.arange(0.0, s.duration_s + 0.01, 0.01)
-    profile = cocontraction_profile(t, s.human.tight_s, s.human.relaxed_level,
-                                    s.human.tight_level, n_channels=1)
     co = builder.AddNamedSystem("cocontraction_command", TrajectorySource(
-        PiecewisePolynomial.FirstOrderHold(t, profile.T)))
+        cocontraction_command(s)))
     muscles, shape = s.human.muscles, s.human.activation.shape_factor
     excite = builder.AddNamedSystem("muscle_excitation", MuscleExcitation(muscles, shape))
     builder.Connect(motor["torque"], excite.GetInputPort("torque_demand"))

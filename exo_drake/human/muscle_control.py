@@ -165,6 +165,13 @@ def MuscleExcitation_(T):
 MuscleExcitation = MuscleExcitation_[None]
 
 
+def activation_rates(params: ActivationDynamicsParams) -> tuple[float, float]:
+    """``activation_step_kernel``'s (rise, fall): 1 - exp(-T / tau) for activation and
+    deactivation (module docstring)."""
+    return (float(1.0 - np.exp(-params.period_s / params.activation_time_s)),
+            float(1.0 - np.exp(-params.period_s / params.deactivation_time_s)))
+
+
 @kernel
 def activation_step_kernel(u, a, rise, fall):
     """One exact step of the activation dynamics (module docstring): rise when u > a."""
@@ -186,8 +193,7 @@ def ActivationDynamics_(T):
             self._u = self.DeclareVectorInputPort("excitation", n)
             self._a = self.DeclareDiscreteState(n)
             self._step = activation_step_kernel.for_scalar(T)
-            self._rise = 1.0 - np.exp(-params.period_s / params.activation_time_s)
-            self._fall = 1.0 - np.exp(-params.period_s / params.deactivation_time_s)
+            self._rise, self._fall = activation_rates(params)
             self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
             self.DeclareStateOutputPort("neural_activation", self._a)
 

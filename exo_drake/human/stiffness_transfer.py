@@ -195,6 +195,16 @@ def joint_stiffness_from_endpoint(endpoint_stiffness, jacobian):
     return J.T @ (np.asarray(endpoint_stiffness)[:, None] * J)
 
 
+def endpoint_stiffness_gain(model: StiffnessModel, agonists, antagonists,
+                            n_channels: int) -> np.ndarray:
+    """(n_channels x n_axes): the increment of eq (16) per unit change of each channel's
+    amplitude, |alpha| on the agonists' rows and |beta| on the antagonists'."""
+    gain = np.zeros((n_channels, model.alpha.shape[1]))
+    gain[list(agonists)] = np.abs(model.alpha)
+    gain[list(antagonists)] = np.abs(model.beta)
+    return gain
+
+
 @TemplateSystem.define("EndpointStiffnessEstimator_")
 def EndpointStiffnessEstimator_(T):
     class Impl(LeafSystem_[T]):
@@ -222,9 +232,7 @@ def EndpointStiffnessEstimator_(T):
                 raise ValueError(f"initial_stiffness={initial_stiffness!r} must have one entry "
                                  f"per force axis of the model ({n_axes})")
             self._axes = n_axes
-            self._gain = np.zeros((n_channels, n_axes))
-            self._gain[list(agonists)] = np.abs(model.alpha)
-            self._gain[list(antagonists)] = np.abs(model.beta)
+            self._gain = endpoint_stiffness_gain(model, agonists, antagonists, n_channels)
             self._floor = np.asarray(initial_stiffness, dtype=float)
             self._u = self.DeclareVectorInputPort("semg_envelope", n_channels)
             state = self.DeclareDiscreteState(np.concatenate([self._floor, np.zeros(n_channels)]))
