@@ -50,7 +50,6 @@ from exo_drake.human.muscle import (
     hill_muscle,
 )
 from exo_drake.robot.plants import (
-    GRAVITY,
     coriolis_vector,
     gravity_torque,
     human_arm_params,
@@ -58,6 +57,7 @@ from exo_drake.robot.plants import (
     lower_limb_exo_params,
     lower_limb_params,
     mass_matrix,
+    two_link_coefficients,
 )
 from exo_drake.control.rbf import GaussianBasis, corner_centres
 from exo_drake.control.reference_model import factorise
@@ -213,20 +213,6 @@ def lower_limb_numpy(s: LowerLimbScenario, kind: str):
     return times, qs
 
 
-def _two_link_coefficients(p):
-    """The constants of the closed-form two-link dynamics: M = [[a11 + 2 bb cos q2,
-    a12 + bb cos q2], [a12 + bb cos q2, a22]], C v = bb sin q2 [-(2 v1 v2 + v2^2), v1^2],
-    G = [g1 sin q1 + g2 sin(q1 + q2), g2 sin(q1 + q2)] (``exo_drake.robot.plants``)."""
-    m1, m2 = p.mass
-    c1, c2 = p.com
-    i1, i2 = p.inertia
-    l1 = p.length[0]
-    j1, j2 = p.reflected_inertia
-    a11 = i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1
-    a12, a22, bb = i2 + m2 * c2 * c2, i2 + m2 * c2 * c2 + j2, m2 * l1 * c2
-    return a11, a12, a22, bb, GRAVITY * (m1 * c1 + m2 * l1), GRAVITY * m2 * c2
-
-
 def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
     """Section V's printed loop as a performance-minded engineer writes it by hand.
 
@@ -265,7 +251,7 @@ def upper_limb_numpy_competent(s: UpperLimbScenario | None = None):
     sign, eta_form, zero2 = r.virtual_torque_sign, r.eta_form, np.zeros(2)
     eps = s.observer.epsilon
     lb1, lb2 = s.observer.lambda_bar
-    a11, a12, a22, bb, g1, g2 = _two_link_coefficients(p)
+    a11, a12, a22, bb, g1, g2 = two_link_coefficients(p)
     d_amp, d_w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
     a_d, w_d = s.desired_amplitude_rad, s.desired_frequency_rad_s
     K2, f_bar, bl = np.asarray(c.K2), np.asarray(c.f_bar), c.boundary_layer
@@ -368,7 +354,7 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
     k_imp, f1, f2 = s.k_imp, *s.friction_Nms
     amp, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
     dist1, dist2 = amp * np.sin(w * half), amp * np.sin(w * half + 1.0)
-    a11, a12, a22, bb, g1, g2 = _two_link_coefficients(plant)
+    a11, a12, a22, bb, g1, g2 = two_link_coefficients(plant)
     lower = np.asarray(s.safety.lower_rad) - s.safety.margin_rad
     upper = np.asarray(s.safety.upper_rad) + s.safety.margin_rad
     brake, torque_limit = s.safety.brake_damping_Nms, s.safety.torque_limit_Nm
@@ -442,8 +428,8 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     x_ctrl = np.concatenate([np.zeros(2), applied, np.zeros(2 + 2 * nodes)])
     # the human: motor control, excitations, activation dynamics, muscles
     exo, arm = s.plant_params(exo_only=True), human_arm_params()
-    ea11, ea12, ea22, ebb, eg1, eg2 = _two_link_coefficients(exo)
-    ha11, ha12, ha22, hbb, hg1, hg2 = _two_link_coefficients(arm)
+    ea11, ea12, ea22, ebb, eg1, eg2 = two_link_coefficients(exo)
+    ha11, ha12, ha22, hbb, hg1, hg2 = two_link_coefficients(arm)
     muscles, shape = s.human.muscles, s.human.activation.shape_factor
     hill = hill_constants(muscles)
     exc = excitation_constants(muscles)
@@ -612,8 +598,8 @@ def lower_limb_active_numpy_competent(s: LowerLimbScenario, kind: str):
     dist1, dist2 = amp * np.sin(w * half), amp * np.sin(w * half + 1.0)
     kp_h, kd_h = feedback_gains(human, s.human)
     (pk1, pk2), strength = s.human.peak_torque_Nm, s.human.strength
-    ea11, ea12, ea22, ebb, eg1, eg2 = _two_link_coefficients(exo)
-    ha11, ha12, ha22, hbb, hg1, hg2 = _two_link_coefficients(human)
+    ea11, ea12, ea22, ebb, eg1, eg2 = two_link_coefficients(exo)
+    ha11, ha12, ha22, hbb, hg1, hg2 = two_link_coefficients(human)
     k_s, d_s = s.straps.stiffness_Nm_per_rad, s.straps.damping_Nms_per_rad
     f1, f2 = s.friction_Nms
     (e_lim1, e_lim2), (h_lim1, h_lim2) = exo.effort_limit, human.effort_limit

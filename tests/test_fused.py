@@ -95,6 +95,15 @@ def test_fast_equals_modular_active_human(stiffness_source):
     assert max(diff.values()) < AGREEMENT_RAD, diff
 
 
+@pytest.mark.parametrize("kind", FAULTS)
+def test_fast_equals_modular_active_human_under_every_fault(kind):
+    """The fused arm (closed-form arms, the human's muscles and sEMG chain in one system) and the
+    fused controller against the modular loop, the fault acting on its own piece."""
+    diff, statuses = largest_difference(UpperLimbScenario(duration_s=0.4), FAULTS[kind])
+    assert statuses == ["ok", "ok"]
+    assert max(diff.values()) < AGREEMENT_RAD, diff
+
+
 def test_fast_refuses_what_it_cannot_fuse():
     with pytest.raises(ValueError, match="human_source='constant'"):
         build_upper_limb(eq19_scenario(), human_source="constant", fast=True)

@@ -85,3 +85,23 @@ def test_planar_jacobian_of_eq18_is_the_plants_endpoint_jacobian():
         ctx, JacobianWrtVariable.kV, plant.GetBodyByName("link2").body_frame(),
         [0.0, 0.0, -p.length[1]], plant.world_frame(), plant.world_frame())
     np.testing.assert_allclose(J, planar_two_link_jacobian(q, *p.length), atol=1e-12)
+
+
+@pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
+def test_closed_form_acceleration_inverts_the_inverse_dynamics(p):
+    from pydrake.autodiffutils import AutoDiffXd, ExtractValue, InitializeAutoDiff
+
+    from exo_drake.robot.plants import (
+        inverse_dynamics,
+        two_link_acceleration_kernel,
+        two_link_coefficients,
+    )
+    rng = np.random.default_rng(5)
+    c = two_link_coefficients(p)
+    for _ in range(10):
+        q, v, tau = rng.uniform(-1.2, 1.2, 2), rng.uniform(-3, 3, 2), rng.uniform(-20, 20, 2)
+        acc = two_link_acceleration_kernel(q, v, tau, *c)
+        np.testing.assert_allclose(inverse_dynamics(p, q, v, acc), tau, atol=1e-9)
+        q_ad = np.asarray(InitializeAutoDiff(q).ravel(), dtype=AutoDiffXd)   # generic path
+        np.testing.assert_allclose(ExtractValue(two_link_acceleration_kernel(
+            q_ad, v.astype(AutoDiffXd), tau.astype(AutoDiffXd), *c)).ravel(), acc, rtol=1e-12)

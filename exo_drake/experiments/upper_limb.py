@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
@@ -32,6 +33,7 @@ from exo_drake.robot.actuators import Deadzone, DeadzoneParams
 from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
 from exo_drake.control.fused import FusedUpperLimbController, check_fusable
+from exo_drake.experiments.fused_arm import FusedCoupledArm
 from exo_drake.human.arm_chain import (
     HumanArmParams,
     add_impedance_estimate,
@@ -65,6 +67,7 @@ from exo_drake.human.muscle_control import (
 from exo_drake.params import check_choice, check_finite, check_positive, check_range, check_size
 from exo_drake.robot.plants import (
     TwoLinkParams,
+    add_coupled_geometry,
     add_coupled_plant,
     add_ghost,
     add_plant,
@@ -182,9 +185,12 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     the sampled sEMG chain is not wanted); default: the full chain. ``desired_posture``: hold
     q_d at this posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
     ``fast``: the robot's 1 kHz chain (the sEMG impedance estimate, reference model, controller
-    and deadzone) as one fused update (``exo_drake.control.fused``): the same trajectories to
-    round-off, several times faster; the default modular diagram is the one to inspect, convert
-    and linearise. Not with ``human_source="constant"`` (there is no sEMG chain to fuse).
+    and deadzone) as one fused update (``exo_drake.control.fused``) and, with the active human,
+    the two arms (closed form), the human's muscles and the sEMG chain as one system
+    (``exo_drake.experiments.fused_arm``): the same trajectories to round-off, several times
+    faster; the default modular diagram is the one to inspect, convert and linearise. Not with
+    ``human_source="constant"`` (there is no sEMG chain to fuse). With the fast active human,
+    ``systems["plant"]`` is the ``FusedCoupledArm`` (state [q_e, q_h, v_e, v_h]).
     """
     if fast and human_source == "constant":
         raise ValueError("fast=True fuses the sEMG chain, which human_source='constant' "
@@ -196,7 +202,7 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     active = s.human_model == "active" and human_source != "constant"
     extra_logs = {}
     if active:
-        act = _add_active_human(builder, s, fault)
+        act = _add_active_human(builder, s, fault, fast, meshcat is not None)
         plant, scene_graph, exo_state = act["plant"], act["scene_graph"], act["exo_state"]
         exo_actuation = act["exo_actuation"]
         extra_logs = act["logs"]
@@ -305,9 +311,11 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     disturbance = builder.AddNamedSystem("disturbance", Sine(
         [-s.disturbance_amplitude_Nm] * n, [s.disturbance_frequency_rad_s] * n,
         [0.0, np.pi / 2], True))
-    total = builder.AddNamedSystem("applied_plus_disturbance", Adder(3 if active else 2, n))
-    if active:
-        builder.Connect(act["cuff"], total.get_input_port(2))
+    cuff_on_exo = act["cuff_on_exo"] if active else None
+    total = builder.AddNamedSystem("applied_plus_disturbance", Adder(
+        2 if cuff_on_exo is None else 3, n))
+    if cuff_on_exo is not None:
+        builder.Connect(cuff_on_exo, total.get_input_port(2))
     if fault.kind == "actuator_loss":
         actuator = builder.AddNamedSystem("actuator_fault", SignalFault(n, fault, s.duration_s))
         builder.Connect(applied, actuator.get_input_port())
@@ -405,25 +413,79 @@ def robot_estimation(s: UpperLimbScenario) -> dict:
     return {"calibration": cal, "impedance": impedance, "endpoint_estimator": estimator}
 
 
-def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
+def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
+                      draw: bool) -> dict:
     """The muscle-driven human arm cuffed to the exoskeleton, and the robot's sEMG chain reading
-    the human's own excitations (module docstring). Returns ports, systems and logs."""
+    the human's own excitations (module docstring); ``fast``: the arms, the human's muscles and
+    the sEMG chain as one ``FusedCoupledArm``; ``draw``: a scene graph to visualise. Returns
+    ports, systems and logs."""
+    arm, muscles = human_arm_params(), s.human.muscles
+    estimation = robot_estimation(s)
+    cal, impedance = estimation["calibration"], estimation["impedance"]
+    systems = {"calibration": cal} if cal is not None else {}
+    co = builder.AddNamedSystem("cocontraction_command", TrajectorySource(
+        cocontraction_command(s)))
+    if fast:
+        world = _add_fused_arm(builder, s, fault, estimation, draw)
+    else:
+        world = _add_modular_arm(builder, s, fault, estimation)
+    exo_state, human_state = world["exo_state"], world["human_state"]
+    motor = add_human_motor_control(builder, arm, s.motor, desired_trajectory(s), human_state)
+    builder.Connect(motor["torque"], world["torque_demand"])
+    builder.Connect(co.get_output_port(), world["cocontraction"])
+    human_split = builder.AddNamedSystem("human_state_split", Demultiplexer([2, 2]))
+    builder.Connect(human_state, human_split.get_input_port())
+    q_h = human_split.get_output_port(0)
+    for port in world["human_joint_angle_inputs"]:
+        builder.Connect(q_h, port)
+    truth = builder.AddNamedSystem("true_joint_stiffness", TrueJointStiffness(muscles))
+    builder.Connect(world["activation"], truth.GetInputPort("activation"))
+    builder.Connect(q_h, truth.GetInputPort("joint_angle"))
+    endpoint_truth = builder.AddNamedSystem("endpoint_truth", EndpointTruth(arm.length))
+    builder.Connect(world["cuff"], endpoint_truth.GetInputPort("joint_torque"))
+    builder.Connect(truth.get_output_port(), endpoint_truth.GetInputPort("joint_stiffness"))
+    builder.Connect(q_h, endpoint_truth.GetInputPort("joint_angle"))
+    transferred = None
+    logs = {"human_state": human_state, "cuff_torque": world["cuff"],
+            "true_stiffness": truth.get_output_port(), "excitation": world["excitation"],
+            "human_activation": world["activation"],
+            "human_muscle_torque": world["muscle_joint_torque"],
+            "handle_force": endpoint_truth.GetOutputPort("handle_force"),
+            "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}
+    joint_angle_inputs = []
+    if s.stiffness_source == "eq18":
+        logs["estimated_endpoint_stiffness"] = world["endpoint_stiffness"]
+        transferred = world.get("transferred")
+        if transferred is None:
+            to_joint = builder.AddNamedSystem("joint_stiffness_eq18", JointStiffnessFromEndpoint(
+                arm.length, s.human.impedance.nu))
+            builder.Connect(world["endpoint_stiffness"],
+                            to_joint.GetInputPort("endpoint_stiffness"))
+            systems["joint_stiffness_eq18"] = to_joint
+            transferred = (to_joint.GetOutputPort("stiffness"),
+                           to_joint.GetOutputPort("viscosity"))
+            joint_angle_inputs.append(to_joint.GetInputPort("joint_angle"))
+    return {
+        "envelope": world["envelope"], "impedance": impedance, "transferred": transferred,
+        "joint_angle_inputs": joint_angle_inputs,
+        "plant": world["plant"], "scene_graph": world["scene_graph"], "exo_state": exo_state,
+        "exo_actuation": world["exo_actuation"], "cuff_on_exo": world["cuff_on_exo"],
+        "systems": systems | world["systems"] | {"human_intent": motor["intent"],
+                                                 "true_joint_stiffness": truth},
+        "logs": logs,
+    }
+
+
+def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict) -> dict:
+    """The two arms of one ``MultibodyPlant``, the cuffs, the human's muscle chain and the
+    robot's sEMG chain, one system per block."""
     exo, arm = s.plant_params(exo_only=True), human_arm_params()
     plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, arm)
     exo_state, human_state = plant.get_state_output_port(exo_i), plant.get_state_output_port(
         human_i)
     cuff, reaction = add_straps(builder, exo_state, human_state, s.cuffs)
-    motor = add_human_motor_control(builder, arm, s.motor, desired_trajectory(s), human_state)
-    human_split = builder.AddNamedSystem("human_state_split", Demultiplexer([2, 2]))
-    builder.Connect(human_state, human_split.get_input_port())
-    q_h = human_split.get_output_port(0)
-    co = builder.AddNamedSystem("cocontraction_command", TrajectorySource(
-        cocontraction_command(s)))
     muscles, shape = s.human.muscles, s.human.activation.shape_factor
     excite = builder.AddNamedSystem("muscle_excitation", MuscleExcitation(muscles, shape))
-    builder.Connect(motor["torque"], excite.GetInputPort("torque_demand"))
-    builder.Connect(co.get_output_port(), excite.GetInputPort("cocontraction"))
-    builder.Connect(q_h, excite.GetInputPort("joint_angle"))
     dyn = builder.AddNamedSystem("activation_dynamics", ActivationDynamics(
         len(muscles.names), s.activation_dynamics))
     builder.Connect(excite.get_output_port(), dyn.get_input_port())
@@ -431,7 +493,6 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     builder.Connect(dyn.get_output_port(), true_act.get_input_port())
     human_muscles = builder.AddNamedSystem("human_muscles", HillMuscles(muscles))
     builder.Connect(true_act.get_output_port(), human_muscles.GetInputPort("activation"))
-    builder.Connect(q_h, human_muscles.GetInputPort("joint_angle"))
     to_joints = builder.AddNamedSystem("muscle_joint_torque", MatrixGain(
         joint_torque_matrix(muscles)))
     builder.Connect(human_muscles.GetOutputPort("muscle_force"), to_joints.get_input_port())
@@ -439,51 +500,74 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault) -> dict:
     builder.Connect(to_joints.get_output_port(), human_total.get_input_port(0))
     builder.Connect(reaction, human_total.get_input_port(1))
     builder.Connect(human_total.get_output_port(), plant.get_actuation_input_port(human_i))
-    truth = builder.AddNamedSystem("true_joint_stiffness", TrueJointStiffness(muscles))
-    builder.Connect(true_act.get_output_port(), truth.GetInputPort("activation"))
-    builder.Connect(q_h, truth.GetInputPort("joint_angle"))
-    endpoint_truth = builder.AddNamedSystem("endpoint_truth", EndpointTruth(arm.length))
-    builder.Connect(cuff, endpoint_truth.GetInputPort("joint_torque"))
-    builder.Connect(truth.get_output_port(), endpoint_truth.GetInputPort("joint_stiffness"))
-    builder.Connect(q_h, endpoint_truth.GetInputPort("joint_angle"))
-    # the robot's side: sEMG of the human's excitations -> envelope -> eq (1) -> muscles
+    # the robot's side: sEMG of the human's excitations -> envelope -> eq (16)
     semg = builder.AddNamedSystem("semg_source", ExcitationSemg(
         len(muscles.names), s.human.fs, s.duration_s, s.human.seed, s.human.synthetic, fault))
     builder.Connect(excite.get_output_port(), semg.get_input_port())
     processing = builder.AddSystem(SemgProcessing(s.human.fs, len(muscles.names),
                                                   synthetic_mvc(s.human), s.human.filters))
     builder.Connect(semg.get_output_port(), processing.get_input_port())
-    estimation = robot_estimation(s)
-    cal, impedance = estimation["calibration"], estimation["impedance"]
-    systems = {"calibration": cal} if cal is not None else {}
-    transferred = None
-    if s.stiffness_source == "eq18":
+    systems = {"semg_source": semg, "semg_processing": processing}
+    ports = {}
+    if estimation["endpoint_estimator"] is not None:
         endpoint = builder.AddNamedSystem("endpoint_stiffness", EndpointStiffnessEstimator(
             *estimation["endpoint_estimator"]))
         builder.Connect(processing.get_output_port(), endpoint.get_input_port())
-        to_joint = builder.AddNamedSystem("joint_stiffness_eq18", JointStiffnessFromEndpoint(
-            arm.length, s.human.impedance.nu))
-        builder.Connect(endpoint.get_output_port(), to_joint.GetInputPort("endpoint_stiffness"))
-        systems.update(endpoint_stiffness=endpoint, joint_stiffness_eq18=to_joint)
-        transferred = (to_joint.GetOutputPort("stiffness"), to_joint.GetOutputPort("viscosity"))
-    return {
-        "envelope": processing.get_output_port(), "impedance": impedance,
-        "transferred": transferred, "joint_angle_inputs": [
-            systems["joint_stiffness_eq18"].GetInputPort("joint_angle")]
-            if "joint_stiffness_eq18" in systems else [],
+        systems["endpoint_stiffness"] = endpoint
+        ports["endpoint_stiffness"] = endpoint.get_output_port()
+    return ports | {
         "plant": plant, "scene_graph": scene_graph, "exo_state": exo_state,
-        "exo_actuation": plant.get_actuation_input_port(exo_i), "cuff": cuff,
-        "systems": systems | {"semg_source": semg, "semg_processing": processing,
-                              "human_intent": motor["intent"], "true_joint_stiffness": truth},
-        "logs": {"human_state": human_state, "cuff_torque": cuff,
-                 "true_stiffness": truth.get_output_port(), "excitation": excite.get_output_port(),
-                 "human_activation": true_act.get_output_port(),
-                 "human_muscle_torque": to_joints.get_output_port(),
-                 "handle_force": endpoint_truth.GetOutputPort("handle_force"),
-                 "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}
-        | ({"estimated_endpoint_stiffness": systems["endpoint_stiffness"].get_output_port()}
-           if "endpoint_stiffness" in systems else {}),
-    }
+        "human_state": human_state, "exo_actuation": plant.get_actuation_input_port(exo_i),
+        "cuff": cuff, "cuff_on_exo": cuff, "torque_demand": excite.GetInputPort("torque_demand"),
+        "cocontraction": excite.GetInputPort("cocontraction"),
+        "human_joint_angle_inputs": [excite.GetInputPort("joint_angle"),
+                                     human_muscles.GetInputPort("joint_angle")],
+        "activation": true_act.get_output_port(), "excitation": excite.get_output_port(),
+        "muscle_joint_torque": to_joints.get_output_port(),
+        "envelope": processing.get_output_port(), "systems": systems}
+
+
+def _add_fused_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict,
+                   draw: bool) -> dict:
+    """``_add_modular_arm``'s part as one ``FusedCoupledArm`` (and, with ``draw``, the two chains'
+    geometry posed by its state)."""
+    exo, arm = s.plant_params(exo_only=True), human_arm_params()
+    world = builder.AddNamedSystem("coupled_arm", FusedCoupledArm(
+        exo, arm, s.cuffs, s.human.muscles, s.human.activation.shape_factor,
+        s.activation_dynamics, s.human.fs, s.duration_s, s.human.seed, s.human.synthetic,
+        synthetic_mvc(s.human), s.human.filters, fault, None if estimation[
+            "endpoint_estimator"] is None else (estimation["endpoint_estimator"], (
+                *arm.length, np.asarray(s.human.impedance.nu, float)))))
+    split = builder.AddNamedSystem("coupled_state_split", Demultiplexer([2, 2, 2, 2]))
+    builder.Connect(world.GetOutputPort("state"), split.get_input_port())
+    states = []
+    for name, (q, v) in (("exo_state", (0, 2)), ("human_state", (1, 3))):
+        mux = builder.AddNamedSystem(name, Multiplexer([2, 2]))
+        builder.Connect(split.get_output_port(q), mux.get_input_port(0))
+        builder.Connect(split.get_output_port(v), mux.get_input_port(1))
+        states.append(mux.get_output_port())
+    cuff, _ = add_straps(builder, *states, s.cuffs)
+    scene_graph, systems = None, {"coupled_arm": world}
+    if draw:
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+        positions = builder.AddNamedSystem("coupled_positions", Multiplexer([2, 2]))
+        builder.Connect(split.get_output_port(0), positions.get_input_port(0))
+        builder.Connect(split.get_output_port(1), positions.get_input_port(1))
+        systems["geometry"] = add_coupled_geometry(builder, scene_graph, exo, arm,
+                                                   positions.get_output_port())
+    ports = {name: world.GetOutputPort(name) for name in ("excitation", "muscle_joint_torque")}
+    if estimation["endpoint_estimator"] is not None:
+        ports["endpoint_stiffness"] = world.GetOutputPort("endpoint_stiffness")
+        eq18 = builder.AddNamedSystem("transferred_impedance_split", Demultiplexer([2, 2]))
+        builder.Connect(world.GetOutputPort("transferred_impedance"), eq18.get_input_port())
+        ports["transferred"] = (eq18.get_output_port(0), eq18.get_output_port(1))
+    return ports | {
+        "plant": world, "scene_graph": scene_graph, "exo_state": states[0],
+        "human_state": states[1], "exo_actuation": world.GetInputPort("exo_torque"),
+        "cuff": cuff, "cuff_on_exo": None, "torque_demand": world.GetInputPort("torque_demand"),
+        "cocontraction": world.GetInputPort("cocontraction"), "human_joint_angle_inputs": [],
+        "activation": world.GetOutputPort("human_activation"),
+        "envelope": world.GetOutputPort("semg_envelope"), "systems": systems}
 
 
 TORQUE_PER_AMP_NM = 3.69
@@ -507,10 +591,12 @@ def initial_context(built: Built, s: UpperLimbScenario):
     default context (everything at zero)."""
     ctx = built.diagram.CreateDefaultContext()
     plant = built.systems["plant"]
-    pc = plant.GetMyMutableContextFromRoot(ctx)
-    k = plant.num_positions() // 2
     q0 = np.asarray(s.desired_offset_rad, float)
-    plant.SetPositions(pc, np.tile(q0, k))
+    if isinstance(plant, FusedCoupledArm):
+        plant.set_rest(ctx, q0)
+    else:
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx),
+                           np.tile(q0, plant.num_positions() // 2))
     observer = built.systems["observer"].GetSubsystemByName("high_gain_observer_dynamics")
     observer.GetMyMutableContextFromRoot(ctx).SetContinuousState(np.concatenate([q0, 0 * q0]))
     return ctx

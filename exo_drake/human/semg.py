@@ -276,6 +276,23 @@ class ExcitationSemg(LeafSystem):
     def __init__(self, n: int, fs: float, duration_s: float, seed: int,
                  params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
         super().__init__()
+        self._sample = ExcitationSemgSamples(n, fs, duration_s, seed, params, fault)
+        self._u = self.DeclareVectorInputPort("excitation", n)
+        self._raw = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fs, 0.0, self._update)
+        self.DeclareStateOutputPort("raw_semg", self._raw)
+
+    def _update(self, context, discrete_state):
+        discrete_state.set_value(self._raw, self._sample(self._u.Eval(context),
+                                                         context.get_time()))
+
+
+class ExcitationSemgSamples:
+    """``ExcitationSemg``'s raw sample as a function: ``samples(u, t)`` is raw(t_k) (mV) for the
+    excitations u read at the sample t_k = t (the equation and the faults: ``ExcitationSemg``)."""
+
+    def __init__(self, n: int, fs: float, duration_s: float, seed: int,
+                 params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
         samples = int(np.ceil(duration_s * fs)) + 2
         self._carrier, self._additive = semg_components(samples, n, fs, seed, params)
         self._clip, self._clip_from = np.full(n, np.inf), 0.0
@@ -288,19 +305,24 @@ class ExcitationSemg(LeafSystem):
             else:                                   # clipping depends on u: applied per sample
                 self._clip_from, self._clip[fault.channel] = fault.onset_s, fault.magnitude
         self._fs = fs
-        self._u = self.DeclareVectorInputPort("excitation", n)
-        self._raw = self.DeclareDiscreteState(n)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fs, 0.0, self._update)
-        self.DeclareStateOutputPort("raw_semg", self._raw)
 
-    def _update(self, context, discrete_state):
-        t = context.get_time()
+        self._no_clip = np.full(n, np.inf)
+
+    def row(self, t: float) -> tuple:
+        """``raw_semg_kernel``'s (carrier, additive, limit) at the sample t (s)."""
         k = min(int(round(t * self._fs)), self._carrier.shape[0] - 1)
-        u = np.clip(self._u.Eval(context), 0.0, 1.0)
-        raw = u * self._carrier[k] + self._additive[k]
-        if t >= self._clip_from:
-            raw = np.clip(raw, -self._clip, self._clip)
-        discrete_state.set_value(self._raw, raw)
+        return (self._carrier[k], self._additive[k],
+                self._clip if t >= self._clip_from else self._no_clip)
+
+    def __call__(self, u, t: float) -> np.ndarray:
+        return raw_semg_kernel(np.asarray(u, float), *self.row(t))
+
+
+@kernel
+def raw_semg_kernel(u, carrier, additive, limit):
+    """One raw sample (mV): the excitations u saturated to [0, 1] times the carrier, plus the
+    additive hum and noise, clipped to +-limit (a saturating electrode; inf otherwise)."""
+    return clip(clip(u, 0.0, 1.0) * carrier + additive, -limit, limit)
 
 
 def semg_playback_source(raw, fs: float) -> TrajectorySource:
@@ -368,21 +390,12 @@ def SemgProcessing(fs: float, n_channels: int = 4, mvc=None,
     MVC normalisation folded into its output matrices. Between samples k and k+1 the output is the
     offline ``semg_envelope`` value at sample k: no extra delay.
     """
-    filters = design_semg_filters(fs, params)
-    mvc = np.ones(n_channels) if mvc is None else _check_mvc(mvc, n_channels)
+    (A1, B1, C1, D1), (A2, B2, C2, D2) = semg_processing_matrices(fs, n_channels, mvc, params)
     period = 1.0 / fs
-    eye = np.eye(n_channels)
-
-    def per_channel(A, B, C, D, out_scale=None):
-        scale = eye if out_scale is None else np.diag(out_scale)
-        return (np.kron(eye, A), np.kron(eye, B), scale @ np.kron(eye, C), scale @ np.kron(eye, D))
-
     builder = DiagramBuilder()
-    pre = builder.AddNamedSystem("bandpass_notch", LinearSystem(
-        *per_channel(*latched_realisation(*sos_to_state_space(filters.prefilter_sos))), period))
+    pre = builder.AddNamedSystem("bandpass_notch", LinearSystem(A1, B1, C1, D1, period))
     rect = builder.AddNamedSystem("rectifier", Rectifier(n_channels))
-    env = builder.AddNamedSystem("envelope_lowpass", LinearSystem(
-        *per_channel(*sos_to_state_space(filters.envelope_sos), out_scale=1.0 / mvc), period))
+    env = builder.AddNamedSystem("envelope_lowpass", LinearSystem(A2, B2, C2, D2, period))
     builder.Connect(pre.get_output_port(), rect.get_input_port())
     builder.Connect(rect.get_output_port(), env.get_input_port())
     builder.ExportInput(pre.get_input_port(), "raw_semg")
@@ -390,6 +403,34 @@ def SemgProcessing(fs: float, n_channels: int = 4, mvc=None,
     diagram = builder.Build()
     diagram.set_name("semg_processing")
     return diagram
+
+
+def semg_processing_matrices(fs: float, n_channels: int = 4, mvc=None,
+                             params: SemgFilterParams = SemgFilterParams()):
+    """``SemgProcessing``'s two discrete stages as ((A, B, C, D) of the latched band-pass +
+    notch, (A, B, C, D) of the envelope low-pass with the 1 / mvc normalisation in its output
+    matrices), every channel's filter on the block diagonal."""
+    filters = design_semg_filters(fs, params)
+    mvc = np.ones(n_channels) if mvc is None else _check_mvc(mvc, n_channels)
+    eye = np.eye(n_channels)
+
+    def per_channel(A, B, C, D, out_scale=None):
+        scale = eye if out_scale is None else np.diag(out_scale)
+        return (np.kron(eye, A), np.kron(eye, B), scale @ np.kron(eye, C), scale @ np.kron(eye, D))
+
+    return (per_channel(*latched_realisation(*sos_to_state_space(filters.prefilter_sos))),
+            per_channel(*sos_to_state_space(filters.envelope_sos), out_scale=1.0 / mvc))
+
+
+@kernel
+def semg_processing_step_kernel(raw, x_pre, x_env, A1, B1, C1, A2, B2, C2, D2):
+    """One sample of ``SemgProcessing`` (matrices from ``semg_processing_matrices``; its
+    rectifier between the stages): returns [x_pre, x_env, envelope] after the sample, the
+    envelope being what the chain outputs until the next one."""
+    x_pre_next = A1 @ x_pre + B1 @ raw
+    x_env_next = A2 @ x_env + B2 @ np.abs(C1 @ x_pre)
+    envelope = C2 @ x_env_next + D2 @ np.abs(C1 @ x_pre_next)
+    return np.concatenate((x_pre_next, x_env_next, envelope))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.kernels import kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_shape
 from exo_drake.scalar import greater, select
 
@@ -205,6 +206,29 @@ def endpoint_stiffness_gain(model: StiffnessModel, agonists, antagonists,
     return gain
 
 
+@kernel
+def transferred_impedance_kernel(k_endpoint, q, l1, l2, nu):
+    """Eq (18)'s diagonal for a planar two-link arm, K_J,jj = sum_a K_a J_aj^2 with
+    J = ``planar_two_link_jacobian``'s x and z rows at the joint angles q (rad) and
+    K_P = diag(K_xx, K_zz) (N/m), and the viscosity of eq (12)'s form, nu sqrt(K_J): returns
+    [K_J,11, K_J,22 (N m/rad), C_1, C_2 (N m s/rad)], any scalar type."""
+    c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
+    jx = np.array([l1 * c1 + l2 * c12, l2 * c12])
+    jz = np.array([l1 * s1 + l2 * s12, l2 * s12])
+    k = k_endpoint[0] * jx * jx + k_endpoint[1] * jz * jz
+    return np.concatenate((k, nu * np.sqrt(k)))
+
+
+@kernel
+def endpoint_stiffness_step(k, u, u_previous, gain, floor):
+    """One sample of eq (16)-(17) (any scalar type): K <- max(K_floor, K + (u - u_previous) G),
+    G from ``endpoint_stiffness_gain``; u the channels' envelope now, u_previous at the last
+    sample."""
+    k = k + (u - u_previous) @ gain
+    return select(greater(k, floor), k, 0.0 * k + floor)
+
+
 @TemplateSystem.define("EndpointStiffnessEstimator_")
 def EndpointStiffnessEstimator_(T):
     class Impl(LeafSystem_[T]):
@@ -251,8 +275,7 @@ def EndpointStiffnessEstimator_(T):
             x = context.get_discrete_state(self._state).CopyToVector()
             u = self._u.Eval(context)
             n = self._axes
-            k = x[:n] + (u - x[n:]) @ self._gain
-            k = select(greater(k, self._floor), k, 0.0 * k + self._floor)
+            k = endpoint_stiffness_step(x[:n], u, x[n:], self._gain, self._floor)
             discrete_state.set_value(self._state, np.concatenate([k, u]))
 
     return Impl
@@ -280,19 +303,19 @@ def JointStiffnessFromEndpoint_(T):
             self._k = self.DeclareVectorInputPort("endpoint_stiffness", 2)
             self._q = self.DeclareVectorInputPort("joint_angle", 2)
             deps = {self._k.ticket(), self._q.ticket()}
-            k_j = self.DeclareVectorOutputPort("stiffness", 2, self._calc,
-                                               prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort(
-                "viscosity", 2, lambda c, o: o.SetFromVector(
-                    np.asarray(self.nu) * np.sqrt(k_j.Eval(c))), prerequisites_of_calc=deps)
+            self._impedance = transferred_impedance_kernel.for_scalar(T)
+            self._constants = (*(float(v) for v in self.lengths), np.asarray(self.nu, float))
+            for name, lo in (("stiffness", 0), ("viscosity", 2)):
+                self.DeclareVectorOutputPort(name, 2, self._calc(lo), prerequisites_of_calc=deps)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.lengths, other.nu, converter=converter)
 
-        def _calc(self, context, output):
-            J = planar_two_link_jacobian(self._q.Eval(context), *self.lengths)[[0, 2]]
-            k = joint_stiffness_from_endpoint(self._k.Eval(context), J)
-            output.SetFromVector(np.array([k[0, 0], k[1, 1]]))
+        def _calc(self, lo):
+            def calc(context, output):
+                output.SetFromVector(self._impedance(
+                    self._k.Eval(context), self._q.Eval(context), *self._constants)[lo:lo + 2])
+            return calc
 
     return Impl
 

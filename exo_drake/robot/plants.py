@@ -48,6 +48,7 @@ from exo_drake.human.anthropometry import (
     Segment,
     segment_properties,
 )
+from exo_drake.kernels import kernel
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 
@@ -376,6 +377,55 @@ def gravity_torque(p: TwoLinkParams, q) -> np.ndarray:
 def inverse_dynamics(p: TwoLinkParams, q, v, vdot) -> np.ndarray:
     """tau = M(q) vdot + C(q, v) v + G(q): a controller's (possibly wrong) model of the limb."""
     return mass_matrix(p, q) @ vdot + coriolis_vector(p, q, v) + gravity_torque(p, q)
+
+
+def two_link_coefficients(p: TwoLinkParams) -> tuple:
+    """``two_link_acceleration_kernel``'s constants (a11, a12, a22, b, g1, g2) of the closed form
+    (module docstring): M = [[a11 + 2 b cos q2, a12 + b cos q2], [a12 + b cos q2, a22]],
+    C v = b sin q2 [-(2 v1 v2 + v2^2), v1^2], G = [g1 sin q1 + g2 sin(q1 + q2), g2 sin(q1 + q2)]."""
+    m1, m2 = p.mass
+    c1, c2 = p.com
+    i1, i2 = p.inertia
+    l1 = p.length[0]
+    j1, j2 = p.reflected_inertia
+    return (float(i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1),
+            float(i2 + m2 * c2 * c2), float(i2 + m2 * c2 * c2 + j2), float(m2 * l1 * c2),
+            float(GRAVITY * (m1 * c1 + m2 * l1)), float(GRAVITY * m2 * c2))
+
+
+@kernel
+def two_link_acceleration_kernel(q, v, tau, a11, a12, a22, b, g1, g2):
+    """The forward dynamics v' = M(q)^-1 (tau - C(q, v) v - G(q)) in closed form (2 x 2
+    inverse; constants from ``two_link_coefficients``), any scalar type."""
+    cq, sq = np.cos(q[1]), np.sin(q[1])
+    m11, m12, h = a11 + 2.0 * b * cq, a12 + b * cq, b * sq
+    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
+    r1 = tau[0] + h * (2.0 * v[0] * v[1] + v[1] * v[1]) - g1 * s1 - g2 * s12
+    r2 = tau[1] - h * v[0] * v[0] - g2 * s12
+    det = m11 * a22 - m12 * m12
+    return np.array([(a22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+
+
+def add_coupled_geometry(builder, scene_graph, exo: TwoLinkParams, human: TwoLinkParams,
+                         positions):
+    """The exoskeleton and the human limb of ``add_coupled_plant`` as geometry only, posed by the
+    output port ``positions`` ([q_exo, q_human], 4 joint angles): for a loop that simulates the
+    two chains in closed form and still draws them. Returns the (unsimulated) plant, to keep it
+    alive."""
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    plant = MultibodyPlant(0.0)
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    parser = Parser(plant)
+    parser.AddModelsFromString(two_link_urdf(exo, "exo"), "urdf")
+    parser.AddModelsFromString(two_link_urdf(human, "human"), "urdf")
+    plant.Finalize()
+    to_pose = builder.AddNamedSystem("coupled_geometry_pose",
+                                     MultibodyPositionToGeometryPose(plant))
+    builder.Connect(positions, to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    return plant
 
 
 if __name__ == "__main__":
