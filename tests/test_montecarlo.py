@@ -132,3 +132,23 @@ def test_wilson_interval():
     lo, hi = wilson_interval(8, 10)
     assert lo == pytest.approx(0.4902, abs=1e-3) and hi == pytest.approx(0.9433, abs=1e-3)
     assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_a_study_script_without_a_main_guard_is_told_why_its_runs_failed(tmp_path):
+    """Spawned workers run the starting script again; each refuses to start the study a second
+    time and names the fix, and the parent's failed rows carry the same hint."""
+    script = tmp_path / "study.py"
+    script.write_text(
+        "from pydrake.common.schema import Deterministic\n"
+        "from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study\n"
+        "spec = MonteCarloSpec(parameters={'duration_s': Deterministic(0.1)})\n"
+        "rows = read_rows(run_study(spec, 'upper_limb', 2, 'out', workers=2, progress=False))\n"
+        "print('ERRORS', [r['error'] for r in rows])\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300, env=env)
+    guard = 'under `if __name__ == "__main__":`'
+    assert "run_study was called while a worker process was starting" in done.stderr
+    assert guard in done.stderr
+    errors = done.stdout.split("ERRORS", 1)[1]
+    assert errors.count("BrokenProcessPool") == 2 and errors.count(guard) == 2

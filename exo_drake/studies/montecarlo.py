@@ -29,6 +29,7 @@ import time
 import traceback
 import typing
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -362,6 +363,7 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
     SIGTERM cancels the pending runs, keeps every finished one and raises
     ``StudyInterrupted`` ("interrupted: k of N runs kept; --resume finishes the study").
     """
+    check_not_a_worker_start()
     validate_spec(spec, scenario)
     check_range("runs", runs, 1)
     check_range("workers", workers, 1)
@@ -439,6 +441,22 @@ class StudyInterrupted(RunStopped):
 
     def __init__(self, message: str):
         super().__init__("interrupted", message)
+
+
+MAIN_GUARD = ('put the code that starts the study under `if __name__ == "__main__":` (local '
+              'workers start with the spawn method, which runs the starting script again in '
+              'each worker)')
+
+
+def check_not_a_worker_start() -> None:
+    """Raises RuntimeError when a local worker, importing the script that started the study
+    (a script with no main guard), is about to start the study again."""
+    import multiprocessing
+    # _inheriting is set while a spawned process imports the parent's main script: what
+    # multiprocessing's own "bootstrapping phase" check reads
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError(f"run_study was called while a worker process was starting: "
+                           f"{MAIN_GUARD}")
 
 
 def _ignore_sigint():
@@ -566,10 +584,12 @@ def _result_or_failure(fut, task):
     try:
         return fut.result()
     except Exception as err:  # the worker process itself died
+        hint = (f" (if workers die as they start, {MAIN_GUARD})"
+                if isinstance(err, BrokenProcessPool) else "")
         return {"run_index": task["run_index"], "seed": task["seed"], "params": task["params"],
                 "fault": task["fault"],
                 "metrics": None, "status": "failed", "wall_time_s": 0.0,
-                "error": f"worker died: {type(err).__name__}: {err}".splitlines()[0]}
+                "error": f"worker died: {type(err).__name__}: {err}".splitlines()[0] + hint}
 
 
 def _spec_text(spec: MonteCarloSpec) -> str:
