@@ -172,7 +172,8 @@ def fit_stiffness_trend(sti, stiffness):
     return float(alpha), float(beta), r2
 
 
-def planar_two_link_jacobian(q, l1: float, l2: float):
+@kernel
+def planar_two_link_jacobian(q, l1, l2):
     """Translational Jacobian (3 x 2) of a planar 2-link arm's endpoint in the x-z plane.
 
     Angles from the downward vertical (q = 0: arm hanging), positive = flexion (forward):
@@ -212,11 +213,8 @@ def transferred_impedance_kernel(k_endpoint, q, l1, l2, nu):
     J = ``planar_two_link_jacobian``'s x and z rows at the joint angles q (rad) and
     K_P = diag(K_xx, K_zz) (N/m), and the viscosity of eq (12)'s form, nu sqrt(K_J): returns
     [K_J,11, K_J,22 (N m/rad), C_1, C_2 (N m s/rad)], any scalar type."""
-    c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
-    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
-    jx = np.array([l1 * c1 + l2 * c12, l2 * c12])
-    jz = np.array([l1 * s1 + l2 * s12, l2 * s12])
-    k = k_endpoint[0] * jx * jx + k_endpoint[1] * jz * jz
+    J = planar_two_link_jacobian(q, l1, l2)
+    k = k_endpoint[0] * J[0] * J[0] + k_endpoint[1] * J[2] * J[2]
     return np.concatenate((k, nu * np.sqrt(k)))
 
 
