@@ -151,10 +151,13 @@ class FusedCoupledArm(LeafSystem):
         self._human_step = human_activation_kernel.for_scalar(float)
         self._semg_step = semg_sample_kernel.for_scalar(float)
         self._hill = hill_kernel.for_scalar(float)
+        self._excitations = excitations_kernel.for_scalar(float)
+        self._transferred = transferred_impedance_kernel.for_scalar(float)
+        self._g, self._hill_args = joint_torque_matrix(muscles), hill_constants(muscles)
         self._arm = (strap_gain(cuffs)[:, np.argsort(STATE_ORDER)].copy(),
                      np.asarray(exo.effort_limit, float), np.asarray(arm.effort_limit, float),
-                     joint_torque_matrix(muscles), *two_link_coefficients(exo),
-                     *two_link_coefficients(arm), *hill_constants(muscles))
+                     self._g, *two_link_coefficients(exo), *two_link_coefficients(arm),
+                     *self._hill_args)
         muscle = (*excitation_constants(muscles), float(shape_factor))
         self._human_args = (*activation_rates(dynamics), *muscle)
         self._excitation_args = (*muscle, 2)
@@ -195,7 +198,7 @@ class FusedCoupledArm(LeafSystem):
                 "transferred_impedance", 4, self._calc_transferred,
                 prerequisites_of_calc={self.discrete_state_ticket(self._k)} | xc)
         self.DeclareVectorOutputPort(
-            "excitation", m, lambda c, o: o.SetFromVector(excitations_kernel(
+            "excitation", m, lambda c, o: o.SetFromVector(self._excitations(
                 *self._signals(c), *self._excitation_args)),
             prerequisites_of_calc={self._demand.ticket(), self._co.ticket()} | xc)
         self.DeclareVectorOutputPort("muscle_joint_torque", 2, self._calc_muscle_torque,
@@ -220,10 +223,10 @@ class FusedCoupledArm(LeafSystem):
     def _calc_muscle_torque(self, context, output):
         q_h = context.get_continuous_state_vector().CopyToVector()[2:4]
         a = context.get_discrete_state(self._human).CopyToVector()[self._m:]
-        output.SetFromVector(self._arm[3] @ self._hill(a, q_h, *self._arm[-9:])[0])
+        output.SetFromVector(self._g @ self._hill(a, q_h, *self._hill_args)[0])
 
     def _calc_transferred(self, context, output):
-        output.SetFromVector(transferred_impedance_kernel(
+        output.SetFromVector(self._transferred(
             context.get_discrete_state(self._k).CopyToVector(),
             context.get_continuous_state_vector().CopyToVector()[:2], *self._eq18))
 
