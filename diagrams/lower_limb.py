@@ -23,6 +23,7 @@ from exo_drake.cli_support import (
     experiment_parser,
     figures_or_warning,
     load_scenario,
+    partial_results_on_interrupt,
     prepare_out,
     run_main,
     stop_unless_finished,
@@ -146,38 +147,41 @@ def main(argv=None):
             write_metrics()
             stop_unless_finished({name: m}, out / "metrics.json")
 
-    for kind in CONTROLLERS:
-        print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles ({s.duration_s:.1f} s)")
-        built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html,
-                                                fast=not args.modular)
-        stop_if_interrupted(kind, results[kind])
-        if kind == "rbf_fvi":
-            write_diagram_svg(built.diagram, out / "diagram.svg")
-        m = results[kind]
-        err = m.get("max_error_deg")
-        err = f"max error hip {err[0]:.2f}, knee {err[1]:.2f} deg; " if err is not None else ""
-        print(f"  {m['status']}: {err}stops {m['safety_stops']}; realtime factor "
-              f"{m['realtime_factor']:.2f}")
+    with partial_results_on_interrupt(write_metrics, out / "metrics.json"):
+        for kind in CONTROLLERS:
+            print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles "
+                  f"({s.duration_s:.1f} s)")
+            built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html,
+                                                    fast=not args.modular)
+            stop_if_interrupted(kind, results[kind])
+            if kind == "rbf_fvi":
+                write_diagram_svg(built.diagram, out / "diagram.svg")
+            m = results[kind]
+            err = m.get("max_error_deg")
+            err = f"max error hip {err[0]:.2f}, knee {err[1]:.2f} deg; " if err is not None else ""
+            print(f"  {m['status']}: {err}stops {m['safety_stops']}; realtime factor "
+                  f"{m['realtime_factor']:.2f}")
 
-    if s.human_model == "active":
-        print("Section 5 (RBF-FVI): unloaded, over-range, emergency stop")
-        variants = {
-            "unloaded": dataclasses.replace(s, human_model="none"),
-            "overrange": dataclasses.replace(s, human=dataclasses.replace(
-                s.human, intent_scale=OVERRANGE_INTENT_SCALE)),
-            "estop": dataclasses.replace(s, estop_at_s=min(ESTOP_AT_S, s.duration_s / 2)),
-        }
-        for name, v in variants.items():
-            _, section5[name], logs[name] = _run(v, "rbf_fvi", fast=not args.modular)
-            stop_if_interrupted(f"section 5 {name}", section5[name])
-        section5["estop"]["estop_at_s"] = variants["estop"].estop_at_s
-        section5["safe_interaction_torque_Nm"] = SAFE_INTERACTION_TORQUE_NM
-        for name in ("overrange", "estop"):
-            m = section5[name]
-            stops = [(e["cause"], e["joint"], round(e["time_s"], 3)) for e in m["safety_events"]]
-            peak = m.get("max_abs_interaction_torque_Nm")
-            peak = f", max |interaction| {np.max(peak):.2f} N m" if peak is not None else ""
-            print(f"  {name}: {m['status']}, stops {stops}{peak}")
+        if s.human_model == "active":
+            print("Section 5 (RBF-FVI): unloaded, over-range, emergency stop")
+            variants = {
+                "unloaded": dataclasses.replace(s, human_model="none"),
+                "overrange": dataclasses.replace(s, human=dataclasses.replace(
+                    s.human, intent_scale=OVERRANGE_INTENT_SCALE)),
+                "estop": dataclasses.replace(s, estop_at_s=min(ESTOP_AT_S, s.duration_s / 2)),
+            }
+            for name, v in variants.items():
+                _, section5[name], logs[name] = _run(v, "rbf_fvi", fast=not args.modular)
+                stop_if_interrupted(f"section 5 {name}", section5[name])
+            section5["estop"]["estop_at_s"] = variants["estop"].estop_at_s
+            section5["safe_interaction_torque_Nm"] = SAFE_INTERACTION_TORQUE_NM
+            for name in ("overrange", "estop"):
+                m = section5[name]
+                stops = [(e["cause"], e["joint"], round(e["time_s"], 3))
+                         for e in m["safety_events"]]
+                peak = m.get("max_abs_interaction_torque_Nm")
+                peak = f", max |interaction| {np.max(peak):.2f} N m" if peak is not None else ""
+                print(f"  {name}: {m['status']}, stops {stops}{peak}")
     write_metrics()
     (out / "comparison.md").write_text(comparison_table(results))
     figures_or_warning(_figures, out, s, logs, section5)

@@ -79,6 +79,19 @@ def stop_unless_finished(runs: dict, written) -> None:
                                                f"partial results in {written}")
 
 
+@contextlib.contextmanager
+def partial_results_on_interrupt(write, written):
+    """For a script that runs several simulations: a signal that arrives between them (while a
+    diagram is built or metrics are computed; inside a simulation the run itself stops as
+    ``interrupted``) still calls ``write()`` to keep the finished runs, and ends as
+    ``RunStopped("interrupted", ...)`` naming ``written``."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        write()
+        raise RunStopped("interrupted", f"between runs; partial results in {written}") from None
+
+
 def figures_or_warning(draw, *args) -> bool:
     """Calls ``draw(*args)``; a failure prints one warning line instead of hiding the run's own
     status behind a plotting traceback. Returns whether the figures were written."""

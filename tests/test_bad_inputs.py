@@ -332,7 +332,10 @@ def test_a_signal_to_a_script_writes_partial_metrics_and_exits_130(tmp_path, arg
     data = json.loads((out / "metrics.json").read_text())
     runs = [data] if "status" in data else [v for v in data.values()
                                             if isinstance(v, dict) and "status" in v]
-    assert runs[-1]["status"] == "interrupted" and runs[-1]["simulated_s"] > 0
+    if "between runs" in _last_line(err):    # several runs: the signal came while one was built
+        assert runs and all(r["status"] == "ok" for r in runs)
+    else:
+        assert runs[-1]["status"] == "interrupted" and runs[-1]["simulated_s"] > 0
 
 
 # ---------------------------------------------------------------- Monte Carlo CLI (14 cases)

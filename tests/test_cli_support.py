@@ -1,0 +1,24 @@
+import pytest
+
+from exo_drake.cli_support import RunStopped, partial_results_on_interrupt, run_main
+
+
+def test_a_signal_between_runs_keeps_the_finished_ones_and_says_so(tmp_path, capsys):
+    written = []
+
+    def main(argv):
+        with partial_results_on_interrupt(lambda: written.append("metrics"), tmp_path / "m.json"):
+            raise KeyboardInterrupt("signal 15")      # as the handler raises outside a run
+
+    assert run_main(main, []) == 130
+    assert written == ["metrics"]
+    assert capsys.readouterr().err.strip() == (
+        f"interrupted: between runs; partial results in {tmp_path / 'm.json'}")
+
+
+def test_other_endings_pass_through_unwritten(tmp_path):
+    written = []
+    with pytest.raises(RunStopped, match="diverged"):
+        with partial_results_on_interrupt(lambda: written.append(1), tmp_path):
+            raise RunStopped("diverged", "diverged at t=1")
+    assert written == []
