@@ -16,6 +16,10 @@ DEFAULT_MAX_WALL_S = 600.0
 """Wall-time budget of one simulation in the scenarios and scripts unless set otherwise:
 generous (the slowest default run needs about 30 s on two cores)."""
 
+DEFAULT_ACCURACY = 1e-4
+"""``simulate``'s integrator accuracy: its error control rejects a step whose error estimate on
+the generalized positions (infinity norm) exceeds it."""
+
 
 _RUNNING = [0]
 _INTERRUPT_PENDING: list = []
@@ -136,7 +140,7 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     simulator = Simulator(diagram, context) if context is not None else Simulator(diagram)
     config = SimulatorConfig(integration_scheme=integrator,
                              max_step_size=max_step_s or 0.01,
-                             accuracy=accuracy or 1e-4, use_error_control=True,
+                             accuracy=accuracy or DEFAULT_ACCURACY, use_error_control=True,
                              publish_every_time_step=False)
     ApplySimulatorConfig(config, simulator)
     reason = {}

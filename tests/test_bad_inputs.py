@@ -304,7 +304,7 @@ def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files)
     """Observer epsilon 1e-9 makes the loop so stiff that it creeps at t = 0 for hours."""
     r, wall = _script([str(ROOT / "diagrams/upper_limb.py"), "--out", str(tmp_path / "o"),
                        "--config", files("c.yaml", "observer: {epsilon: 1.0e-9}\n"),
-                       "--no-html", "--max-wall-s", "3"])
+                       "--no-html", "--max-wall-s", "3", "--modular"])
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert _last_line(r.stderr).startswith("stalled:") and "wall time exceeded 3 s" in r.stderr
     data = json.loads((tmp_path / "o" / "metrics.json").read_text())

@@ -14,7 +14,9 @@ from exo_drake.experiments.upper_limb import (
     eq19_scenario,
     initial_context,
 )
-from exo_drake.faults import Fault
+from exo_drake.experiments.fused_arm import FusedCoupledArm
+from exo_drake.experiments.fused_loop import FusedSectionVLoop
+from exo_drake.faults import SENSOR_FAULTS, Fault
 from exo_drake.robot.actuators import DeadzoneParams
 from exo_drake.simulation import simulate
 
@@ -31,12 +33,13 @@ def replace(s, **kw):
     return s
 
 
-def largest_difference(s, fault=Fault()):
+def largest_difference(s, fault=Fault(), **build):
     """Runs the modular and the fast diagram of ``s``; returns the largest difference of every
     log they share (state in rad) and the two statuses."""
     logs, statuses = [], []
+    build = {"log_period_s": 2e-3} | build
     for fast in (False, True):
-        built = build_upper_limb(s, fast=fast, fault=fault, log_period_s=2e-3)
+        built = build_upper_limb(s, fast=fast, fault=fault, **build)
         result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
         statuses.append(result.status)
         logs.append({k: log.FindLog(result.context).data() for k, log in built.loggers.items()})
@@ -85,21 +88,51 @@ def test_fast_equals_modular_under_every_fault(kind):
     assert max(diff.values()) < AGREEMENT_RAD, diff
 
 
-@pytest.mark.parametrize("stiffness_source", ["eq18", "eq11"])
-def test_fast_equals_modular_active_human(stiffness_source):
-    s = UpperLimbScenario(duration_s=0.4, stiffness_source=stiffness_source)
-    fault = Fault("electrode_dropout", channel=0, onset_s=0.1) if stiffness_source == "eq18" \
-        else Fault()
-    diff, statuses = largest_difference(s, fault)
+def largest_difference_checked(s, fault, form, **build):
+    """``largest_difference`` after checking which fast form ``build_upper_limb`` picks."""
+    assert type(build_upper_limb(s, fast=True, fault=fault, **build).systems["plant"]) is form
+    return largest_difference(s, fault, **build)
+
+
+ACTIVE_CASES = {   # the whole-loop form's switches, a few per run
+    "eq18_electrode_dropout": ({}, Fault("electrode_dropout", channel=0, onset_s=0.1), {}),
+    "eq11_identified": ({"stiffness_source": "eq11"}, Fault(), {}),
+    "eq11_illustrative_no_deadzone_no_delay": (
+        {"stiffness_source": "eq11", "eq11_coefficients": "illustrative", "use_deadzone": False,
+         "motor__neural_delay_s": 0.0}, Fault(), {}),
+    "logged_every_control_period_weak_subject": (
+        {"motor__strength": 0.4, "controller__use_nn": False}, Fault(), {"log_period_s": 1e-3}),
+    "held_posture_saturating_electrode": (
+        {}, Fault("electrode_saturation", channel=2, onset_s=0.15, magnitude=0.02),
+        {"desired_posture": [0.2, 1.2]}),
+}
+
+
+@pytest.mark.parametrize("case", ACTIVE_CASES)
+def test_whole_loop_equals_modular_active_human(case):
+    """The whole active loop in one discrete system (``FusedSectionVLoop``) against the modular
+    diagram, every log."""
+    overrides, fault, build = ACTIVE_CASES[case]
+    s = replace(UpperLimbScenario(duration_s=0.4), **overrides)
+    diff, statuses = largest_difference_checked(s, fault, FusedSectionVLoop, **build)
     assert statuses == ["ok", "ok"]
     assert max(diff.values()) < AGREEMENT_RAD, diff
 
 
 @pytest.mark.parametrize("kind", FAULTS)
 def test_fast_equals_modular_active_human_under_every_fault(kind):
-    """The fused arm (closed-form arms, the human's muscles and sEMG chain in one system) and the
-    fused controller against the modular loop, the fault acting on its own piece."""
-    diff, statuses = largest_difference(UpperLimbScenario(duration_s=0.4), FAULTS[kind])
+    """Each fault acting on its own piece: the sEMG faults in the whole-loop form, the sensor and
+    actuator faults (which switch inside integration steps) in the fused arm and controller."""
+    form = FusedCoupledArm if kind in (*SENSOR_FAULTS, "actuator_loss") else FusedSectionVLoop
+    diff, statuses = largest_difference_checked(UpperLimbScenario(duration_s=0.4),
+                                                FAULTS[kind], form)
+    assert statuses == ["ok", "ok"]
+    assert max(diff.values()) < AGREEMENT_RAD, diff
+
+
+def test_fused_arm_form_equals_modular_when_the_log_period_is_not_whole_control_periods():
+    diff, statuses = largest_difference_checked(UpperLimbScenario(duration_s=0.2), Fault(),
+                                                FusedCoupledArm, log_period_s=2.5e-3)
     assert statuses == ["ok", "ok"]
     assert max(diff.values()) < AGREEMENT_RAD, diff
 

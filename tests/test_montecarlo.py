@@ -152,3 +152,14 @@ def test_a_study_script_without_a_main_guard_is_told_why_its_runs_failed(tmp_pat
     assert guard in done.stderr
     errors = done.stdout.split("ERRORS", 1)[1]
     assert errors.count("BrokenProcessPool") == 2 and errors.count(guard) == 2
+
+
+def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram():
+    """The fast path refuses a loop whose fixed steps are too coarse (``FusedSectionVLoop``); the
+    study runs that draw on the modular diagram instead and says so in the row."""
+    from exo_drake.studies.montecarlo import run_one
+    row = run_one({"run_index": 0, "seed": 1, "params": {"duration_s": 0.1}, "fault": {},
+                   "scenario": "upper_limb",
+                   "config_yaml": "observer: {epsilon: 3.0e-4}\nstiffness_source: eq11\n"})
+    assert row["status"] == "ok", row["error"]
+    assert any("modular diagram" in w for w in row["metrics"]["warnings"])

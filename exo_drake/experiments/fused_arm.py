@@ -122,6 +122,45 @@ def semg_sample_kernel(demand, cocontraction, q_h, semg, envelope, k, carrier, a
                            step[-m:], k_next))
 
 
+class FusedArmConstants:
+    """The kernels' constant arguments for the cuffed arms, the human's muscles and the sEMG
+    chain (``FusedCoupledArm``'s parameters): ``arm`` (``coupled_arm_kernel`` after x, the
+    actuation and the activation state), ``human`` (``human_activation_kernel`` after its four
+    signals), ``semg`` (``semg_sample_kernel`` after the sample's carrier, additive and limit),
+    ``excitation`` (``excitations_kernel`` after its three signals), ``hill``, ``g``, ``eq18``
+    (``transferred_impedance_kernel`` after K and q, or None), ``samples``
+    (``ExcitationSemgSamples``), ``floor`` (eq (16)'s initial K), ``human_rest`` (the activation
+    state at rest), ``m`` muscles and ``semg_size``."""
+
+    def __init__(self, exo, arm, cuffs, muscles, shape_factor, dynamics, fs, duration_s, seed,
+                 synthetic, mvc, filters, fault, endpoint):
+        m = self.m = len(muscles.names)
+        self.g, self.hill = joint_torque_matrix(muscles), hill_constants(muscles)
+        self.arm = (strap_gain(cuffs)[:, np.argsort(STATE_ORDER)].copy(),
+                    np.asarray(exo.effort_limit, float), np.asarray(arm.effort_limit, float),
+                    self.g, *two_link_coefficients(exo), *two_link_coefficients(arm), *self.hill)
+        muscle = (*excitation_constants(muscles), float(shape_factor))
+        self.human = (*activation_rates(dynamics), *muscle)
+        self.excitation = (*muscle, 2)
+        self.human_rest = np.concatenate([np.zeros(m), activation_kernel(np.zeros(m),
+                                                                           float(shape_factor))])
+        self.samples = ExcitationSemgSamples(m, fs, duration_s, seed, synthetic, fault)
+        (A1, B1, C1, _), (A2, B2, C2, D2) = semg_processing_matrices(fs, m, mvc, filters)
+        self.eq18 = None
+        if endpoint is None:       # eq (16) not used: a gain of zero keeps K at its floor
+            gain, floor = np.zeros((m, 2)), np.ones(2)
+        else:
+            (model, ago, anta, floor, period, n_channels), self.eq18 = endpoint
+            if abs(period * fs - 1.0) > 1e-12 or n_channels != m:
+                raise ValueError(f"endpoint: eq (16) is sampled with the sEMG here; period="
+                                 f"{period!r} and n_channels={n_channels!r} must be 1/fs="
+                                 f"{1.0 / fs!r} and {m}")
+            gain, floor = endpoint_stiffness_gain(model, ago, anta, m), np.asarray(floor, float)
+        self.floor = floor
+        self.semg = (A1, B1, C1, A2, B2, C2, D2, gain, floor, *muscle)
+        self.semg_size = 2 * m + A1.shape[0] + A2.shape[0]
+
+
 class FusedCoupledArm(LeafSystem):
     """The cuffed arms, the human's muscles and the robot's sEMG chain (module docstring).
 
@@ -145,44 +184,28 @@ class FusedCoupledArm(LeafSystem):
                  synthetic: SyntheticSemgParams = SyntheticSemgParams(), mvc=None,
                  filters: SemgFilterParams = SemgFilterParams(), fault=None, endpoint=None):
         super().__init__()
-        m = len(muscles.names)
-        self._m = m
+        c = FusedArmConstants(exo, arm, cuffs, muscles, shape_factor, dynamics, fs, duration_s,
+                              seed, synthetic, mvc, filters, fault, endpoint)
+        self.constants = c
+        m = self._m = c.m
         self._derivative = coupled_arm_kernel.for_scalar(float)
         self._human_step = human_activation_kernel.for_scalar(float)
         self._semg_step = semg_sample_kernel.for_scalar(float)
         self._hill = hill_kernel.for_scalar(float)
         self._excitations = excitations_kernel.for_scalar(float)
         self._transferred = transferred_impedance_kernel.for_scalar(float)
-        self._g, self._hill_args = joint_torque_matrix(muscles), hill_constants(muscles)
-        self._arm = (strap_gain(cuffs)[:, np.argsort(STATE_ORDER)].copy(),
-                     np.asarray(exo.effort_limit, float), np.asarray(arm.effort_limit, float),
-                     self._g, *two_link_coefficients(exo), *two_link_coefficients(arm),
-                     *self._hill_args)
-        muscle = (*excitation_constants(muscles), float(shape_factor))
-        self._human_args = (*activation_rates(dynamics), *muscle)
-        self._excitation_args = (*muscle, 2)
-        self._samples = ExcitationSemgSamples(m, fs, duration_s, seed, synthetic, fault)
-        (A1, B1, C1, _), (A2, B2, C2, D2) = semg_processing_matrices(fs, m, mvc, filters)
-        if endpoint is None:       # eq (16) not used: a gain of zero keeps K at its floor
-            gain, floor = np.zeros((m, 2)), np.ones(2)
-        else:
-            (model, ago, anta, floor, period, n_channels), self._eq18 = endpoint
-            if abs(period * fs - 1.0) > 1e-12 or n_channels != m:
-                raise ValueError(f"endpoint: eq (16) is sampled with the sEMG here; period="
-                                 f"{period!r} and n_channels={n_channels!r} must be 1/fs="
-                                 f"{1.0 / fs!r} and {m}")
-            gain, floor = endpoint_stiffness_gain(model, ago, anta, m), np.asarray(floor, float)
-        self._semg_args = (A1, B1, C1, A2, B2, C2, D2, gain, floor, *muscle)
+        self._g, self._hill_args, self._eq18 = c.g, c.hill, c.eq18
+        self._arm, self._human_args, self._semg_args = c.arm, c.human, c.semg
+        self._excitation_args, self._samples = c.excitation, c.samples
 
         self._tau = self.DeclareVectorInputPort("exo_torque", 2)
         self._demand = self.DeclareVectorInputPort("torque_demand", 2)
         self._co = self.DeclareVectorInputPort("cocontraction", 1)
         self.DeclareContinuousState(4, 4, 0)
-        self._human = self.DeclareDiscreteState(np.concatenate([
-            np.zeros(m), activation_kernel(np.zeros(m), float(shape_factor))]))
-        self._semg = self.DeclareDiscreteState(2 * m + A1.shape[0] + A2.shape[0])
+        self._human = self.DeclareDiscreteState(c.human_rest)
+        self._semg = self.DeclareDiscreteState(c.semg_size)
         self._env = self.DeclareDiscreteState(m)
-        self._k = self.DeclareDiscreteState(floor)
+        self._k = self.DeclareDiscreteState(c.floor)
         self.DeclarePeriodicDiscreteUpdateEvent(dynamics.period_s, 0.0, self._activation_update)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fs, 0.0, self._semg_update)
         self.DeclareStateOutputPort("state", ContinuousStateIndex(0))

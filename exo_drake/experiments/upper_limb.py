@@ -29,11 +29,12 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from exo_drake.robot.actuators import Deadzone, DeadzoneParams
+from exo_drake.robot.actuators import Deadzone, DeadzoneParams, enforce_assumption3
 from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
 from exo_drake.control.fused import FusedUpperLimbController, check_fusable
-from exo_drake.experiments.fused_arm import FusedCoupledArm
+from exo_drake.experiments.fused_arm import FusedArmConstants, FusedCoupledArm
+from exo_drake.experiments.fused_loop import FusedSectionVLoop
 from exo_drake.human.arm_chain import (
     HumanArmParams,
     add_impedance_estimate,
@@ -55,8 +56,17 @@ from exo_drake.human.semg import (
     SemgProcessing,
     cocontraction_profile,
 )
-from exo_drake.robot.observers import HighGainObserver, HighGainObserverParams
-from exo_drake.human.motor_control import HumanParams, add_human_motor_control
+from exo_drake.robot.observers import (
+    HighGainObserver,
+    HighGainObserverParams,
+    observer_matrices,
+)
+from exo_drake.human.motor_control import (
+    HumanParams,
+    add_human_motor_control,
+    feedback_matrix,
+    feedforward_trajectory,
+)
 from exo_drake.human.muscle_control import (
     ActivationDynamics,
     ActivationDynamicsParams,
@@ -200,6 +210,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     builder = DiagramBuilder()
     n = 2
     active = s.human_model == "active" and human_source != "constant"
+    desired_state = _add_desired(builder, s, desired_posture)
+    if fast and active and whole_loop_fusable(s, fault, log_period_s):
+        return _build_fused_loop(builder, s, fault, desired_state, desired_posture, meshcat,
+                                 log_period_s)
     extra_logs = {}
     if active:
         act = _add_active_human(builder, s, fault, fast, meshcat is not None)
@@ -249,25 +263,6 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
                 ("eq11_stiffness", "stiffness"), ("eq11_viscosity", "viscosity"))}
         human_ports = (*(transferred or (estimate["eq11_stiffness"],
                                          estimate["eq11_viscosity"])), estimate["joint_torque"])
-
-    if desired_posture is None:
-        desired = builder.AddNamedSystem("desired_trajectory", Sine(
-            s.desired_amplitude_rad, s.desired_frequency_rad_s, 0.0, n))
-        desired_state = builder.AddNamedSystem("desired_state", Multiplexer([n, n, n]))
-        position = desired.get_output_port(0)
-        if np.any(np.asarray(s.desired_offset_rad) != 0.0):
-            offset = builder.AddNamedSystem("desired_offset", ConstantVectorSource(
-                np.asarray(s.desired_offset_rad, float)))
-            shifted = builder.AddNamedSystem("desired_position", Adder(2, n))
-            builder.Connect(position, shifted.get_input_port(0))
-            builder.Connect(offset.get_output_port(), shifted.get_input_port(1))
-            position = shifted.get_output_port()
-        builder.Connect(position, desired_state.get_input_port(0))
-        for i in (1, 2):
-            builder.Connect(desired.get_output_port(i), desired_state.get_input_port(i))
-    else:
-        desired_state = builder.AddNamedSystem("desired_state", ConstantVectorSource(
-            np.concatenate([np.asarray(desired_posture, float), np.zeros(2 * n)])))
 
     observer = builder.AddSystem(HighGainObserver(s.observer))
     builder.Connect(q_port, observer.get_input_port())
@@ -325,14 +320,7 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     builder.Connect(total.get_output_port(), exo_actuation)
 
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
-        systems["visualizer"] = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
-        if active:     # the desired pose as a translucent ghost beside the simulated arm
-            split = builder.AddNamedSystem("ghost_positions", Demultiplexer([n, 2 * n]))
-            builder.Connect(desired_state.get_output_port(), split.get_input_port())
-            systems["ghost"] = add_ghost(builder, scene_graph, human_arm_params(),
-                                         split.get_output_port(0))
+        _add_visualizer(builder, scene_graph, meshcat, systems, active, desired_state)
 
     systems.update(observer=observer, controller=ctrl, desired=desired_state)
     if active:
@@ -353,6 +341,160 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
         "stiffness": LogVectorOutput(human_ports[0], builder, log_period_s),
         "joint_torque": LogVectorOutput(human_ports[2], builder, log_period_s),
     }
+    diagram = builder.Build()
+    diagram.set_name("upper_limb_section_v")
+    return Built(diagram, systems, loggers)
+
+
+def _add_desired(builder, s: UpperLimbScenario, desired_posture):
+    """The robot's desired state [q_d, q_d', q_d''] (6): the offset plus A sin(w t), or the held
+    ``desired_posture``; returns the system."""
+    n = 2
+    if desired_posture is not None:
+        return builder.AddNamedSystem("desired_state", ConstantVectorSource(
+            np.concatenate([np.asarray(desired_posture, float), np.zeros(2 * n)])))
+    desired = builder.AddNamedSystem("desired_trajectory", Sine(
+        s.desired_amplitude_rad, s.desired_frequency_rad_s, 0.0, n))
+    desired_state = builder.AddNamedSystem("desired_state", Multiplexer([n, n, n]))
+    position = desired.get_output_port(0)
+    if np.any(np.asarray(s.desired_offset_rad) != 0.0):
+        offset = builder.AddNamedSystem("desired_offset", ConstantVectorSource(
+            np.asarray(s.desired_offset_rad, float)))
+        shifted = builder.AddNamedSystem("desired_position", Adder(2, n))
+        builder.Connect(position, shifted.get_input_port(0))
+        builder.Connect(offset.get_output_port(), shifted.get_input_port(1))
+        position = shifted.get_output_port()
+    builder.Connect(position, desired_state.get_input_port(0))
+    for i in (1, 2):
+        builder.Connect(desired.get_output_port(i), desired_state.get_input_port(i))
+    return desired_state
+
+
+def desired_table(s: UpperLimbScenario, desired_posture, t) -> np.ndarray:
+    """``_add_desired``'s output at the times ``t`` (len(t) x 6), as Drake's ``Sine`` computes
+    it (A sin(w t), A w cos(w t), -A w^2 sin(w t)) plus the offset."""
+    t = np.asarray(t, float)[:, None]
+    if desired_posture is not None:
+        return np.tile(np.concatenate([np.asarray(desired_posture, float), np.zeros(4)]),
+                       (t.shape[0], 1))
+    a, w = s.desired_amplitude_rad, s.desired_frequency_rad_s
+    phase = w * t + np.zeros((1, 2))
+    return np.hstack([a * np.sin(phase) + np.asarray(s.desired_offset_rad, float),
+                      a * w * np.cos(phase), -a * w * w * np.sin(phase)])
+
+
+def _add_visualizer(builder, scene_graph, meshcat, systems, active, desired_state):
+    """Meshcat at 30 Hz and, with the active human, the desired pose as a translucent ghost."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+    systems["visualizer"] = MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
+    if active:
+        split = builder.AddNamedSystem("ghost_positions", Demultiplexer([2, 4]))
+        builder.Connect(desired_state.get_output_port(), split.get_input_port())
+        systems["ghost"] = add_ghost(builder, scene_graph, human_arm_params(),
+                                     split.get_output_port(0))
+
+
+def _add_truth(builder, muscles, arm: TwoLinkParams, activation, human_state, cuff) -> dict:
+    """The human's true joint and endpoint stiffness and its handle force, logged beside the
+    estimates; returns the systems, the q_h port and the truth logs."""
+    human_split = builder.AddNamedSystem("human_state_split", Demultiplexer([2, 2]))
+    builder.Connect(human_state, human_split.get_input_port())
+    q_h = human_split.get_output_port(0)
+    truth = builder.AddNamedSystem("true_joint_stiffness", TrueJointStiffness(muscles))
+    builder.Connect(activation, truth.GetInputPort("activation"))
+    builder.Connect(q_h, truth.GetInputPort("joint_angle"))
+    endpoint_truth = builder.AddNamedSystem("endpoint_truth", EndpointTruth(arm.length))
+    builder.Connect(cuff, endpoint_truth.GetInputPort("joint_torque"))
+    builder.Connect(truth.get_output_port(), endpoint_truth.GetInputPort("joint_stiffness"))
+    builder.Connect(q_h, endpoint_truth.GetInputPort("joint_angle"))
+    return {"truth": truth, "q_h": q_h, "logs": {
+        "true_stiffness": truth.get_output_port(),
+        "handle_force": endpoint_truth.GetOutputPort("handle_force"),
+        "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}}
+
+
+def whole_loop_fusable(s: UpperLimbScenario, fault: Fault, log_period_s: float) -> bool:
+    """Whether ``build_upper_limb(..., fast=True)`` can build the active loop as one
+    ``FusedSectionVLoop``: no fault that switches a signal inside an integration step (joint
+    sensor or actuator faults), every 1 kHz piece (controller, reference model, activation
+    dynamics, motor control) at one period, and the logging period a whole number of it."""
+    period = s.controller.period_s
+    ticks = log_period_s / period
+    return (fault.kind not in (*SENSOR_FAULTS, "actuator_loss")
+            and s.reference.period_s == period == s.activation_dynamics.period_s
+            == s.motor.period_s and abs(ticks - round(ticks)) < 1e-9 and round(ticks) >= 1)
+
+
+def section_v_loop(s: UpperLimbScenario, fault: Fault = Fault(), desired_posture=None,
+                   block_s: float | None = None) -> FusedSectionVLoop:
+    """The active-human loop of ``s`` as one ``FusedSectionVLoop`` updated every ``block_s``
+    (default: one control period), with its robot estimation (``robot_estimation``) in
+    ``loop.estimation``."""
+    exo, arm, muscles = s.plant_params(exo_only=True), human_arm_params(), s.human.muscles
+    estimation = robot_estimation(s)
+    eq18 = estimation["endpoint_estimator"]
+    constants = FusedArmConstants(
+        exo, arm, s.cuffs, muscles, s.human.activation.shape_factor, s.activation_dynamics,
+        s.human.fs, s.duration_s, s.human.seed, s.human.synthetic, synthetic_mvc(s.human),
+        s.human.filters, fault, None if eq18 is None else (
+            eq18, (*arm.length, np.asarray(s.human.impedance.nu, float))))
+    deadzone = s.deadzone if s.use_deadzone else None
+    if deadzone is not None:
+        enforce_assumption3(deadzone, stacklevel=5)
+    intent = desired_trajectory(s)
+    a, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
+    loop = FusedSectionVLoop(
+        constants, (muscles, s.human.activation, estimation["impedance"], s.reference,
+                    s.controller, deadzone, eq18 is not None),
+        (feedforward_trajectory(arm, intent, s.motor.period_s), intent,
+         feedback_matrix(arm, s.motor), np.asarray(s.motor.peak_torque_Nm, float),
+         s.motor.strength, s.motor.delay_steps, s.controller.period_s),
+        observer_matrices(s.observer)[:3], ([-a, -a], [w, w], [0.0, np.pi / 2]),
+        lambda t: desired_table(s, desired_posture, t), cocontraction_command(s),
+        s.controller.period_s if block_s is None else block_s, s.duration_s)
+    loop.estimation = estimation
+    return loop
+
+
+def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,
+                      desired_posture, meshcat, log_period_s: float) -> Built:
+    """The active-human loop as one ``FusedSectionVLoop`` (updated once per logging period),
+    with the same loggers as the modular diagram."""
+    arm, muscles = human_arm_params(), s.human.muscles
+    loop = builder.AddNamedSystem("section_v_loop", section_v_loop(
+        s, fault, desired_posture, log_period_s))
+    estimation = loop.estimation
+    eq18 = estimation["endpoint_estimator"]
+    exo_state, human_state = loop.GetOutputPort("exo_state"), loop.GetOutputPort("human_state")
+    cuff, _ = add_straps(builder, exo_state, human_state, s.cuffs)
+    truth = _add_truth(builder, muscles, arm, loop.GetOutputPort("human_activation"),
+                       human_state, cuff)
+    systems = {"plant": loop, "controller": loop, "desired": desired_state,
+               "true_joint_stiffness": truth["truth"], "scene_graph": None}
+    if estimation["calibration"] is not None:
+        systems["calibration"] = estimation["calibration"]
+    if meshcat is not None:
+        systems["scene_graph"] = builder.AddNamedSystem("scene_graph", SceneGraph())
+        systems["geometry"] = add_coupled_geometry(
+            builder, systems["scene_graph"], s.plant_params(exo_only=True), arm,
+            loop.GetOutputPort("positions"))
+        _add_visualizer(builder, systems["scene_graph"], meshcat, systems, True, desired_state)
+    port = loop.GetOutputPort
+    logs = {"human_state": human_state, "cuff_torque": cuff} | truth["logs"] | {
+        "excitation": port("excitation"), "human_activation": port("human_activation"),
+        "human_muscle_torque": port("muscle_joint_torque")}
+    if eq18 is not None:
+        logs["estimated_endpoint_stiffness"] = port("endpoint_stiffness")
+    logs |= {"estimated_activation": port("activation"), "sti": port("sti"),
+             "eq11_stiffness": port("eq11_stiffness"), "state": exo_state,
+             "desired": desired_state.get_output_port()}
+    logs |= {name: port(name) for name in (
+        "velocity_estimate", "torque_command", "applied_torque", "z2_estimate", "lambda",
+        "weight_norms")}
+    logs |= {"stiffness": port("stiffness" if eq18 is not None else "eq11_stiffness"),
+             "joint_torque": port("joint_torque")}
+    loggers = {k: LogVectorOutput(p, builder, log_period_s) for k, p in logs.items()}
     diagram = builder.Build()
     diagram.set_name("upper_limb_section_v")
     return Built(diagram, systems, loggers)
@@ -433,25 +575,13 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
     motor = add_human_motor_control(builder, arm, s.motor, desired_trajectory(s), human_state)
     builder.Connect(motor["torque"], world["torque_demand"])
     builder.Connect(co.get_output_port(), world["cocontraction"])
-    human_split = builder.AddNamedSystem("human_state_split", Demultiplexer([2, 2]))
-    builder.Connect(human_state, human_split.get_input_port())
-    q_h = human_split.get_output_port(0)
+    truth = _add_truth(builder, muscles, arm, world["activation"], human_state, world["cuff"])
     for port in world["human_joint_angle_inputs"]:
-        builder.Connect(q_h, port)
-    truth = builder.AddNamedSystem("true_joint_stiffness", TrueJointStiffness(muscles))
-    builder.Connect(world["activation"], truth.GetInputPort("activation"))
-    builder.Connect(q_h, truth.GetInputPort("joint_angle"))
-    endpoint_truth = builder.AddNamedSystem("endpoint_truth", EndpointTruth(arm.length))
-    builder.Connect(world["cuff"], endpoint_truth.GetInputPort("joint_torque"))
-    builder.Connect(truth.get_output_port(), endpoint_truth.GetInputPort("joint_stiffness"))
-    builder.Connect(q_h, endpoint_truth.GetInputPort("joint_angle"))
+        builder.Connect(truth["q_h"], port)
     transferred = None
-    logs = {"human_state": human_state, "cuff_torque": world["cuff"],
-            "true_stiffness": truth.get_output_port(), "excitation": world["excitation"],
-            "human_activation": world["activation"],
-            "human_muscle_torque": world["muscle_joint_torque"],
-            "handle_force": endpoint_truth.GetOutputPort("handle_force"),
-            "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}
+    logs = {"human_state": human_state, "cuff_torque": world["cuff"]} | truth["logs"] | {
+        "excitation": world["excitation"], "human_activation": world["activation"],
+        "human_muscle_torque": world["muscle_joint_torque"]}
     joint_angle_inputs = []
     if s.stiffness_source == "eq18":
         logs["estimated_endpoint_stiffness"] = world["endpoint_stiffness"]
@@ -471,7 +601,7 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
         "plant": world["plant"], "scene_graph": world["scene_graph"], "exo_state": exo_state,
         "exo_actuation": world["exo_actuation"], "cuff_on_exo": world["cuff_on_exo"],
         "systems": systems | world["systems"] | {"human_intent": motor["intent"],
-                                                 "true_joint_stiffness": truth},
+                                                 "true_joint_stiffness": truth["truth"]},
         "logs": logs,
     }
 
@@ -592,6 +722,9 @@ def initial_context(built: Built, s: UpperLimbScenario):
     ctx = built.diagram.CreateDefaultContext()
     plant = built.systems["plant"]
     q0 = np.asarray(s.desired_offset_rad, float)
+    if isinstance(plant, FusedSectionVLoop):
+        plant.set_rest(ctx, q0)
+        return ctx
     if isinstance(plant, FusedCoupledArm):
         plant.set_rest(ctx, q0)
     else:

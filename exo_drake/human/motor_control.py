@@ -34,6 +34,8 @@ Sources and readings:
 
 Built from Drake's C++ primitives (TrajectorySource, Multiplexer, MatrixGain,
 DiscreteTimeDelay, Adder, Saturation, Gain): no per-step Python, AutoDiff and symbolic for free.
+The fast active-human arm loop (``exo_drake.experiments.fused_loop``) evaluates the same command
+inside its own update with ``feedback_matrix`` and ``motor_command_kernel``.
 """
 
 from __future__ import annotations
@@ -52,7 +54,9 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from exo_drake.kernels import kernel
 from exo_drake.params import check_positive, check_range, check_size
+from exo_drake.scalar import clip
 from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics, mass_matrix
 
 
@@ -98,6 +102,19 @@ def feedback_gains(limb: TwoLinkParams, p: HumanParams):
     return m * w * w, 2.0 * p.feedback_damping_ratio * m * w
 
 
+def feedback_matrix(limb: TwoLinkParams, p: HumanParams) -> np.ndarray:
+    """(2 x 10): Kp_h (theta_i - q) + Kd_h (theta_i' - v) from [theta_i, theta_i', theta_i'', q,
+    v], the feedback before its delay (``feedback_gains``)."""
+    kp, kd = feedback_gains(limb, p)
+    return np.hstack([kp, kd, np.zeros((2, 2)), -kp, -kd])
+
+
+@kernel
+def motor_command_kernel(feedforward, feedback, peak, strength):
+    """tau_h = strength * sat_peak(ID_h + delayed feedback) (module docstring)."""
+    return strength * clip(feedforward + feedback, -peak, peak)
+
+
 def feedforward_trajectory(limb: TwoLinkParams, intent: PiecewisePolynomial,
                            period_s: float) -> PiecewisePolynomial:
     """ID_h along the intent, sampled every ``period_s`` (first-order hold)."""
@@ -124,10 +141,7 @@ def add_human_motor_control(builder, limb: TwoLinkParams, p: HumanParams,
     error_in = builder.AddNamedSystem("human_error_inputs", Multiplexer([6, 4]))
     builder.Connect(source.get_output_port(), error_in.get_input_port(0))
     builder.Connect(limb_state, error_in.get_input_port(1))
-    kp, kd = feedback_gains(limb, p)
-    # Kp (theta_i - q) + Kd (theta_i' - v) from [theta_i, theta_i', theta_i'', q, v]
-    gain = np.hstack([kp, kd, np.zeros((2, 2)), -kp, -kd])
-    feedback = builder.AddNamedSystem("human_feedback", MatrixGain(gain))
+    feedback = builder.AddNamedSystem("human_feedback", MatrixGain(feedback_matrix(limb, p)))
     builder.Connect(error_in.get_output_port(), feedback.get_input_port())
     delayed = feedback.get_output_port()
     if p.delay_steps > 0:

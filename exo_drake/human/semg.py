@@ -295,7 +295,7 @@ class ExcitationSemgSamples:
                  params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
         samples = int(np.ceil(duration_s * fs)) + 2
         self._carrier, self._additive = semg_components(samples, n, fs, seed, params)
-        self._clip, self._clip_from = np.full(n, np.inf), 0.0
+        clip, clip_from = np.full(n, np.inf), 0.0
         if fault is not None and fault.kind in SEMG_FAULTS:
             if fault.channel >= n:
                 raise ValueError(f"fault channel={fault.channel} but there are {n} channels")
@@ -303,16 +303,19 @@ class ExcitationSemgSamples:
                 self._carrier[min(int(round(fault.onset_s * fs)), samples):, fault.channel] = 0.0
                 self._additive = apply_semg_fault(self._additive, fs, fault)
             else:                                   # clipping depends on u: applied per sample
-                self._clip_from, self._clip[fault.channel] = fault.onset_s, fault.magnitude
-        self._fs = fs
+                clip_from, clip[fault.channel] = fault.onset_s, fault.magnitude
+        self._limit = np.where((np.arange(samples) / fs >= clip_from)[:, None], clip, np.inf)
+        self.fs = fs
 
-        self._no_clip = np.full(n, np.inf)
+    def tables(self) -> tuple:
+        """(carrier, additive, limit), one row per sample k (at t = k / fs; the last row serves
+        every later sample): ``row``'s values for all samples at once."""
+        return self._carrier, self._additive, self._limit
 
     def row(self, t: float) -> tuple:
         """``raw_semg_kernel``'s (carrier, additive, limit) at the sample t (s)."""
-        k = min(int(round(t * self._fs)), self._carrier.shape[0] - 1)
-        return (self._carrier[k], self._additive[k],
-                self._clip if t >= self._clip_from else self._no_clip)
+        k = min(int(round(t * self.fs)), self._carrier.shape[0] - 1)
+        return self._carrier[k], self._additive[k], self._limit[k]
 
     def __call__(self, u, t: float) -> np.ndarray:
         return raw_semg_kernel(np.asarray(u, float), *self.row(t))

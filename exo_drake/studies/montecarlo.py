@@ -261,10 +261,19 @@ def run_one(task: dict) -> dict:
         fault = Fault(**task["fault"])
         if task["scenario"] == "upper_limb":
             from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
+            from exo_drake.experiments.fused_loop import TOO_STIFF
             built = build_upper_limb(s, fault=fault, fast=True)     # same runs, faster
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                               max_wall_s=_wall_budget(s))
+            stiff = result.status == "error" and TOO_STIFF in result.message
+            if stiff:   # the modular diagram's error control takes the steps this draw needs
+                built = build_upper_limb(s, fault=fault)
+                result = simulate(built.diagram, s.duration_s,
+                                  context=initial_context(built, s), max_wall_s=_wall_budget(s))
             m = metrics(built, result, s)
+            if stiff:
+                m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram: "
+                                 + TOO_STIFF]
         else:
             from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
             built = build_lower_limb(s, task["controller"], fault=fault, fast=True)
