@@ -11,15 +11,20 @@ symbolic conversion see exactly the same equations. A kernel may call another ke
 Without numba (``pip install numba``; a dependency, so normally present) or with
 ``EXO_DRAKE_NO_JIT=1`` in the environment, every call runs the plain function.
 
-Compiled code is cached on disk (numba's ``cache=True``: next to the source when that is
-writable, else numba's per-user cache; ``NUMBA_CACHE_DIR`` overrides), so a new process (a
-Monte Carlo worker, a test) loads it instead of compiling again.
+Compiled code is cached on disk (numba's ``cache=True``), so a new process (a Monte Carlo worker,
+a test) loads it instead of compiling again. The cache lives in a directory named by a hash of
+the package's sources (``kernel_cache_dir``; ``NUMBA_CACHE_DIR`` overrides): numba checks only
+the file of the function it loads, so a kernel whose callee in another file was edited (a pull,
+a local change) would otherwise load the old compiled callee.
 """
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import os
+import shutil
+from pathlib import Path
 
 import numpy as np
 
@@ -32,6 +37,28 @@ try:
     from numba.extending import overload
 except ImportError:  # plain Python everywhere
     numba = None
+
+def kernel_cache_dir() -> Path:
+    """Where compiled kernels are cached: ``$XDG_CACHE_HOME/exo_drake/numba/<hash>`` (default
+    ``~/.cache``), the hash of every source file of the package. Of the directories older
+    sources left, the three most recently written are kept (another checkout may be running)."""
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha1()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(str(path.relative_to(package)).encode())
+        digest.update(path.read_bytes())
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "exo_drake" / "numba"
+    here = root / digest.hexdigest()[:16]
+    if root.is_dir():
+        others = sorted((p for p in root.iterdir() if p.is_dir() and p != here),
+                        key=lambda p: p.stat().st_mtime, reverse=True)
+        for old in others[3:]:
+            shutil.rmtree(old, ignore_errors=True)
+    return here
+
+
+if numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = str(kernel_cache_dir())
 
 KERNELS: list = []
 """Every kernel defined so far."""

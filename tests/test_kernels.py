@@ -41,7 +41,8 @@ def test_compiled_force_length_cuts_outside_the_fibre_range():
     l = np.array([0.3, 0.49, 0.5, 1.0, 1.5, 1.51, 2.0])
     np.testing.assert_allclose(force_length_kernel.compiled(l, False),
                                force_length_kernel.generic(l, False), atol=1e-15)
-    assert force_length_kernel.compiled(l, False)[[0, 1, 5, 6]].tolist() == [0.0] * 4
+    outside = force_length_kernel.compiled(l, False)[:, [0, 1, 5, 6]]
+    assert outside.ravel().tolist() == [0.0] * 8       # value and slope
 
 
 @needs_numba

@@ -103,3 +103,25 @@ def test_scalar_conversion_and_derivative(scalar_conversion):
     fd = (hill_muscle(a, q + dq, MuscleSetParams())["force"]
           - hill_muscle(a, q - dq, MuscleSetParams())["force"]) / (2 * h)
     np.testing.assert_allclose(grads[0][:, 5], fd, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("form", ["paper", "continuous"])
+def test_force_slope_is_the_autodiff_derivative_of_the_force(form):
+    """The slope row (the joint-stiffness truth) against Drake's AutoDiff of eqs (2)-(8) along
+    each muscle's joint, over the joint range, at rest and fully active, with every muscle
+    taut; and zero where the tendon is slack."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+    p = MuscleSetParams(force_length=form)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(*p.joint_range_rad, 2)
+        a = rng.uniform(0.0, 1.0, len(p.names))
+        slope = hill_muscle(a, q, p)["force_slope"]
+        force = hill_muscle(a, InitializeAutoDiff(q).reshape(-1), p)["force"]
+        gradient = ExtractGradient(np.asarray(force))          # (muscles x joints)
+        want = gradient[np.arange(len(p.names)), p.arrays["joint"]]
+        np.testing.assert_allclose(slope, want, rtol=1e-12, atol=1e-9)
+        assert np.max(np.abs(want)) > 1.0                       # the comparison is not 0 = 0
+    slack = dataclasses.replace(p, joint_range_rad=(-0.1, 0.1))
+    out = hill_muscle(np.full(4, 0.5), np.array([0.0, 20.0]), slack)   # BILH far too short
+    assert out["force"][0] == 0.0 and out["force_slope"][0] == 0.0

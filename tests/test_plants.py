@@ -105,3 +105,16 @@ def test_closed_form_acceleration_inverts_the_inverse_dynamics(p):
         q_ad = np.asarray(InitializeAutoDiff(q).ravel(), dtype=AutoDiffXd)   # generic path
         np.testing.assert_allclose(ExtractValue(two_link_acceleration_kernel(
             q_ad, v.astype(AutoDiffXd), tau.astype(AutoDiffXd), *c)).ravel(), acc, rtol=1e-12)
+
+
+def test_inverse_dynamics_of_many_instants_equals_one_at_a_time():
+    """Columns (2, N) at once, as the motor control's feed-forward table uses it."""
+    from exo_drake.robot.plants import human_arm_params, inverse_dynamics, mass_matrix
+    p = human_arm_params()
+    rng = np.random.default_rng(8)
+    q, v, a = (rng.uniform(-2.0, 2.0, (2, 7)) for _ in range(3))
+    batch = inverse_dynamics(p, q, v, a)
+    assert batch.shape == (2, 7) and mass_matrix(p, q).shape == (2, 2, 7)
+    for k in range(7):
+        np.testing.assert_allclose(batch[:, k], inverse_dynamics(p, q[:, k], v[:, k], a[:, k]),
+                                   rtol=1e-14, atol=1e-12)

@@ -151,7 +151,8 @@ def stack_weights(W, W_tau) -> np.ndarray:
     return np.concatenate([W.reshape(-1, order="F"), W_tau.reshape(-1, order="F")])
 
 
-def weight_norms(W, W_tau) -> np.ndarray:
+@kernel
+def weight_norms(W, W_tau):
     """[||W||_F, ||W_tau||_F] (any scalar type)."""
     # + tiny: the derivative of sqrt at 0 is infinite; the norm is a diagnostic only
     return np.array([np.sqrt(np.sum(W * W) + 1e-300), np.sqrt(np.sum(W_tau * W_tau) + 1e-300)])

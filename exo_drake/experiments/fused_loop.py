@@ -166,6 +166,57 @@ def section_v_block_kernel(t, ticks, X, layout, period, sample_period, desired, 
     return np.append(X, worst)
 
 
+OUTPUT_ORDER = ("exo_state", "human_state", "positions", "velocity_estimate", "torque_command",
+                "applied_torque", "weight_norms", "z2_estimate", "lambda", "activation",
+                "joint_torque", "sti", "eq11_stiffness", "eq11_viscosity", "human_activation",
+                "excitation", "muscle_joint_torque", "semg_envelope", "endpoint_stiffness",
+                "stiffness", "viscosity")
+"""``section_v_outputs_kernel``'s entries in order (``output_size``)."""
+
+
+def output_size(name: str, m: int) -> int:
+    """The size of output ``name`` with m muscles."""
+    if name in ("activation", "human_activation", "excitation", "semg_envelope"):
+        return m
+    return 4 if name in ("exo_state", "human_state", "positions") else 2
+
+
+@kernel
+def section_v_outputs_kernel(k, X, layout, desired, tick_intent, tick_ff, tick_co, fb_gain, peak,
+                             strength, delayed, obs_c, excitation, hill, g, human_estimate,
+                             match, eq18, transferred, w_size):
+    """Every output of ``FusedSectionVLoop`` (``OUTPUT_ORDER``) from X at control instant k,
+    as the modular blocks compute them: the arms' states, the observer's x2_hat, the
+    controller's torques and weight norms, the reference model's z2_hat and Lambda
+    (``matching_kernel``), eqs (1), (9)-(12) of the envelope, the human's activation,
+    excitations and muscle torque, the envelope, eq (16)'s K and eq (18)."""
+    ic, ih, isg, ie, ik, ib, iend = (layout[2], layout[3], layout[4], layout[5], layout[6],
+                                     layout[7], layout[8])
+    m = ik - ie
+    y = X[:ic]
+    q_e, q_h = y[0:2], y[2:4]
+    v_hat = obs_c @ y[8:12]
+    ctrl = X[ic:ih]
+    a_h = X[ih + m:isg]
+    env, K = X[ie:ik], X[ik:ib]
+    a, torque, sti, k_l, c_l = impedance_estimate_kernel(env, q_e, *human_estimate)
+    eq18_out = transferred_impedance_kernel(K, q_e, *eq18)
+    if transferred:
+        k_ref, c_ref = eq18_out[:2], eq18_out[2:]
+    else:
+        k_ref, c_ref = k_l, c_l
+    quantities = matching_kernel(q_e, v_hat, desired[k], k_ref, c_ref, torque, ctrl[4:6], *match)
+    demand = human_command(k, y, X[ib:iend], tick_ff, tick_intent, fb_gain, peak, strength,
+                           delayed)
+    u = excitations_kernel(demand, tick_co[k], q_h, *excitation)
+    force = hill_kernel(a_h, q_h, *hill)[0]
+    weights = ctrl[6:]
+    return np.concatenate((
+        y[np.array([0, 1, 4, 5])], y[np.array([2, 3, 6, 7])], y[:4], v_hat, ctrl[:4],
+        weight_norms(weights[:w_size], weights[w_size:]), quantities[6:10], a, torque, sti, k_l,
+        c_l, a_h, u, g @ force, env, K, eq18_out))
+
+
 class FusedSectionVLoop(LeafSystem):
     """The whole active-human Section V loop in one discrete state (module docstring).
 
@@ -227,14 +278,15 @@ class FusedSectionVLoop(LeafSystem):
         A, B, C = (np.asarray(a, float) for a in observer)
         self._obs_c = C
         amplitude, frequency, phase = (np.asarray(a, float) for a in disturbance)
+        command = (np.asarray(fb_gain, float), np.asarray(peak, float), float(strength))
+        # without eq (18), placeholders of its types (the kernels compile once for both)
+        self._eq18 = arm.eq18 if arm.eq18 is not None else (1.0, 1.0, np.zeros(2))
         self._args = (self._layout, float(period), 1.0 / arm.samples.fs, *self._tables,
-                      np.asarray(fb_gain, float), np.asarray(peak, float), float(strength),
-                      amplitude, frequency, phase, A, B, C, arm.arm, arm.human, arm.semg,
-                      arm.eq18 if arm.eq18 is not None else (1.0, 1.0, np.zeros(2)),
-                      self._transferred, self._constants)
+                      *command, amplitude, frequency, phase, A, B, C, arm.arm, arm.human,
+                      arm.semg, self._eq18, self._transferred, self._constants)
         self._derivative_constants = (amplitude, frequency, phase, A, B, arm.arm)
         self._step = section_v_block_kernel.for_scalar(float)
-        self._motor = (fb_gain, peak, strength, delay > 0)
+        self._motor = (*command, delay > 0)
         controller_rest = np.zeros(n_ctrl)
         if deadzone is not None:
             controller_rest[2:4] = deadzone_kernel(np.zeros(2), *deadzone_constants(deadzone))
@@ -277,68 +329,27 @@ class FusedSectionVLoop(LeafSystem):
         discrete_state.set_value(self._X, X[:-1])
 
     # ----------------------------------------------------------------------------------------
-    def _part(self, i):
-        lo, hi = self._layout[i], self._layout[i + 1]
-        return lambda c: c.get_discrete_state(self._X).value()[lo:hi]
-
     def _k(self, context):
         return min(int(round(context.get_time() / self._period)),
                    self._tables[0].shape[0] - 1)
 
     def _declare_outputs(self, m, transferred, w_size):
-        ticket = {self.discrete_state_ticket(self._X)}
-        x, pi, ctrl, human = self._part(0), self._part(1), self._part(2), self._part(3)
-        env, K, buffer = self._part(5), self._part(6), self._part(7)
-        hill, excite = hill_kernel.for_scalar(float), excitations_kernel.for_scalar(float)
-        estimate = impedance_estimate_kernel.for_scalar(float)
-        match = matching_kernel.for_scalar(float)
-        transfer = transferred_impedance_kernel.for_scalar(float)
-        command = human_command.for_scalar(float)
-        arm, obs_c = self._arm, self._obs_c
-        tables = self._tables
-
-        def demand(c):
-            return command(self._k(c), x(c), buffer(c), tables[2], tables[1], *self._motor)
-
-        def impedance(c):
-            return np.concatenate(estimate(env(c), x(c)[:2], *self._human_estimate))
-
-        def matching(c):
-            est = impedance(c)[-8:]
-            k_l, c_l = (transfer(K(c), x(c)[:2], *arm.eq18).reshape(2, 2) if self._transferred
-                        else (est[4:6], est[6:8]))
-            return match(x(c)[:2], obs_c @ pi(c), tables[0][self._k(c)], k_l, c_l, est[:2],
-                         ctrl(c)[4:6], *self._match_args)
-
-        outputs = {
-            "exo_state": (4, lambda c: x(c)[[0, 1, 4, 5]]),
-            "human_state": (4, lambda c: x(c)[[2, 3, 6, 7]]),
-            "positions": (4, lambda c: x(c)[:4]),
-            "velocity_estimate": (2, lambda c: obs_c @ pi(c)),
-            "torque_command": (2, lambda c: ctrl(c)[:2]),
-            "applied_torque": (2, lambda c: ctrl(c)[2:4]),
-            "weight_norms": (2, lambda c: weight_norms(*np.split(ctrl(c)[6:], [w_size]))),
-            "z2_estimate": (2, lambda c: matching(c)[6:8]),
-            "lambda": (2, lambda c: matching(c)[8:10]),
-            "activation": (m, lambda c: impedance(c)[:m]),
-            "joint_torque": (2, lambda c: impedance(c)[m:m + 2]),
-            "sti": (2, lambda c: impedance(c)[m + 2:m + 4]),
-            "eq11_stiffness": (2, lambda c: impedance(c)[m + 4:m + 6]),
-            "eq11_viscosity": (2, lambda c: impedance(c)[m + 6:m + 8]),
-            "human_activation": (m, lambda c: human(c)[m:]),
-            "excitation": (m, lambda c: excite(demand(c), tables[3][self._k(c)], x(c)[2:4],
-                                               *arm.excitation)),
-            "muscle_joint_torque": (2, lambda c: arm.g @ hill(human(c)[m:], x(c)[2:4],
-                                                              *arm.hill)[0]),
-            "semg_envelope": (m, env),
-        }
-        if transferred:
-            outputs |= {
-                "endpoint_stiffness": (2, K),
-                "stiffness": (2, lambda c: transfer(K(c), x(c)[:2], *arm.eq18)[:2]),
-                "viscosity": (2, lambda c: transfer(K(c), x(c)[:2], *arm.eq18)[2:]),
-            }
-        for name, (size, calc) in outputs.items():
-            self.DeclareVectorOutputPort(
-                name, size, lambda c, o, calc=calc: o.SetFromVector(calc(c)),
-                prerequisites_of_calc=ticket)
+        calc = section_v_outputs_kernel.for_scalar(float)
+        arm, tables = self._arm, self._tables
+        constants = (self._layout, *tables[:4], *self._motor, self._obs_c, arm.excitation,
+                     arm.hill, arm.g, self._human_estimate, self._match_args, self._eq18,
+                     self._transferred, w_size)
+        everything = self.DeclareVectorOutputPort(
+            "outputs", sum(output_size(name, m) for name in OUTPUT_ORDER),
+            lambda c, o: o.SetFromVector(calc(self._k(c), c.get_discrete_state(
+                self._X).value(), *constants)),
+            prerequisites_of_calc={self.discrete_state_ticket(self._X)})
+        ticket = {everything.cache_entry().ticket()}
+        lo = 0
+        for name in OUTPUT_ORDER:
+            size = output_size(name, m)
+            if transferred or name not in ("endpoint_stiffness", "stiffness", "viscosity"):
+                self.DeclareVectorOutputPort(
+                    name, size, lambda c, o, lo=lo, hi=lo + size: o.SetFromVector(
+                        everything.Eval(c)[lo:hi]), prerequisites_of_calc=ticket)
+            lo += size

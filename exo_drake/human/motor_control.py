@@ -120,10 +120,9 @@ def feedforward_trajectory(limb: TwoLinkParams, intent: PiecewisePolynomial,
     """ID_h along the intent, sampled every ``period_s`` (first-order hold)."""
     t = np.arange(intent.start_time(), intent.end_time() + 0.5 * period_s, period_s)
     t[-1] = min(t[-1], intent.end_time())
-    d1, d2 = intent.derivative(1), intent.derivative(2)
-    tau = np.column_stack([inverse_dynamics(limb, intent.value(s).ravel(), d1.value(s).ravel(),
-                                            d2.value(s).ravel()) for s in t])
-    return PiecewisePolynomial.FirstOrderHold(t, tau)
+    q, v, vdot = (intent.derivative(k).vector_values(t) if k else intent.vector_values(t)
+                  for k in range(3))
+    return PiecewisePolynomial.FirstOrderHold(t, inverse_dynamics(limb, q, v, vdot))
 
 
 def add_human_motor_control(builder, limb: TwoLinkParams, p: HumanParams,

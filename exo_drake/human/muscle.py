@@ -45,7 +45,14 @@ from exo_drake.params import (
     check_size,
     load_yaml,
 )
-from exo_drake.scalar import greater_equal, less_equal, positive_part, quiet_for_objects, select
+from exo_drake.scalar import (
+    greater,
+    greater_equal,
+    less_equal,
+    positive_part,
+    quiet_for_objects,
+    select,
+)
 
 FORCE_LENGTH_Q = (-2.06, 6.16, -3.13)
 FIBER_RANGE = (0.5, 1.5)
@@ -166,36 +173,48 @@ def load_muscle_set(path: str | Path = MODELS_DIR / "upper_limb_muscles.yaml") -
 
 def force_length(l, form: str = "paper"):
     """Eq (4): active normalised force-length curve, any scalar type."""
-    out = force_length_kernel(as_array(l), form == "continuous")
+    out = force_length_kernel(as_array(l), form == "continuous")[0]
     return out if np.ndim(l) else out[0]
 
 
 @kernel
 def force_length_kernel(l, continuous):
-    """Eq (4) on an array ``l``; ``continuous`` clips the quadratic at zero instead of cutting
-    it outside ``FIBER_RANGE``."""
+    """Eq (4) on an array ``l``, rows f_l and its slope d f_l / d l; ``continuous`` clips the
+    quadratic at zero instead of cutting it outside ``FIBER_RANGE``."""
     q0, q1, q2 = FORCE_LENGTH_Q
     quad = q0 + q1 * l + q2 * l * l
-    if continuous:
-        return positive_part(quad)
+    slope = q1 + 2.0 * q2 * l
     zero = 0.0 * l
-    inside = select(greater_equal(l, FIBER_RANGE[0]), quad, zero)
-    return select(less_equal(l, FIBER_RANGE[1]), inside, zero)
+    if continuous:
+        return np.stack((positive_part(quad), select(greater(quad, zero), slope, zero)))
+    lo, hi = greater_equal(l, FIBER_RANGE[0]), less_equal(l, FIBER_RANGE[1])
+    return np.stack((select(hi, select(lo, quad, zero), zero),
+                     select(hi, select(lo, slope, zero), zero)))
 
 
 @kernel
 def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
-    """Eqs (2)-(8) on arrays: rows force F_mt, fibre length l_m, normalised length l, cos psi
-    (one array: each array a compiled kernel returns costs a boxing of about 1.5 us)."""
+    """Eqs (2)-(8) on arrays: rows force F_mt, fibre length l_m, normalised length l, cos psi,
+    and dF_mt / d theta (N/rad, along the muscle's own joint angle: the chain rule through
+    l_mt = b0 + b1 theta; the truth of the human's joint stiffness). One array: each array a
+    compiled kernel returns costs a boxing of about 1.5 us."""
     theta = q[joint]
     l_mt = b0 + b1 * theta                                               # (7)
-    along = positive_part(l_mt - l_s)                                    # (6), rigid tendon;
+    slack = l_mt - l_s
+    along = positive_part(slack)                                         # (6), rigid tendon;
     l_m = np.sqrt(along * along + h * h + 1e-12)                         # slack: no force
     cos_psi = along / l_m                                                # (3)+(6); 1 um floor
-    l_norm = l_m / (l_opt * (gamma * (1.0 - a) + 1.0))                   # (5)
-    f_l = force_length_kernel(l_norm, continuous)                        # (4)
+    scale = l_opt * (gamma * (1.0 - a) + 1.0)
+    l_norm = l_m / scale                                                 # (5)
+    f_l = force_length_kernel(l_norm, continuous)                        # (4) and its slope
     f_p = np.exp(10.0 * l_norm - 15.0)
-    return np.stack((f_max * (f_l * a + f_p) * cos_psi, l_m, l_norm, cos_psi))   # (2)
+    d_along = select(greater(slack, 0.0 * slack), b1, 0.0 * b1)
+    d_l_m = along * d_along / l_m
+    d_cos = (d_along - cos_psi * d_l_m) / l_m
+    d_force = f_max * ((f_l[1] * a + 10.0 * f_p) * (d_l_m / scale) * cos_psi
+                       + (f_l[0] * a + f_p) * d_cos)
+    return np.stack((f_max * (f_l[0] * a + f_p) * cos_psi, l_m, l_norm, cos_psi,   # (2)
+                     d_force))
 
 
 def hill_constants(params: MuscleSetParams) -> tuple:
@@ -215,12 +234,14 @@ def hill_muscle(activation, joint_angles, params: MuscleSetParams):
     """Eqs (2)-(8) for every muscle at once, any scalar type (``hill_kernel``).
 
     Returns a dict of arrays (one entry per muscle): ``force`` F_mt (N), ``torque`` tau_i (N m),
-    ``moment_arm`` (m), ``fiber_length`` l_m (m), ``normalized_length`` l, ``pennation_cos``.
+    ``moment_arm`` (m), ``fiber_length`` l_m (m), ``normalized_length`` l, ``pennation_cos``,
+    ``force_slope`` dF_mt / d theta along the muscle's joint (N/rad).
     """
-    force, l_m, l_norm, cos_psi = hill_kernel(*hill_arguments(activation, joint_angles, params))
+    force, l_m, l_norm, cos_psi, slope = hill_kernel(*hill_arguments(activation, joint_angles,
+                                                                     params))
     b1 = params.arrays["b1"]
     return {"force": force, "torque": force * b1, "moment_arm": b1, "fiber_length": l_m,
-            "normalized_length": l_norm, "pennation_cos": cos_psi}
+            "normalized_length": l_norm, "pennation_cos": cos_psi, "force_slope": slope}
 
 
 def hill_muscle_checked(activation, joint_angles, params: MuscleSetParams):

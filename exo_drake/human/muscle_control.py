@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -212,10 +211,10 @@ ActivationDynamics = ActivationDynamics_[None]
 
 
 def true_joint_stiffness(activation, joint_angles, muscles: MuscleSetParams) -> np.ndarray:
-    """K_j = -d tau_h,j / d q_j at the given activations (float in, float out; AutoDiff)."""
-    q = InitializeAutoDiff(np.asarray(joint_angles, float)).reshape(-1)
-    tau = muscle_joint_torque(np.asarray(activation, float), q, muscles)
-    return -np.diag(ExtractGradient(np.asarray(tau, dtype=AutoDiffXd)))
+    """K_j = -d tau_h,j / d q_j at the given activations: -G dF/dtheta (``hill_kernel``'s
+    slope row; each muscle spans one joint, so G's row j sums joint j's muscles)."""
+    return -joint_torque_matrix(muscles) @ hill_muscle(
+        np.asarray(activation, float), np.asarray(joint_angles, float), muscles)["force_slope"]
 
 
 class TrueJointStiffness(LeafSystem):

@@ -348,7 +348,8 @@ def add_ghost(builder, scene_graph, p: TwoLinkParams, positions):
 
 
 def mass_matrix(p: TwoLinkParams, q) -> np.ndarray:
-    """Closed-form M(q) (module docstring), any scalar type."""
+    """Closed-form M(q) (module docstring), any scalar type; with q of shape (2, N), M of shape
+    (2, 2, N)."""
     m1, m2 = p.mass
     c1, c2 = p.com
     i1, i2 = p.inertia
@@ -357,7 +358,7 @@ def mass_matrix(p: TwoLinkParams, q) -> np.ndarray:
     cq2 = np.cos(q[1])
     m12 = i2 + m2 * (c2 * c2 + l1 * c2 * cq2)
     return np.array([[i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2 + 2 * l1 * c2 * cq2) + j1,
-                      m12], [m12, i2 + m2 * c2 * c2 + j2]])
+                      m12], [m12, i2 + m2 * c2 * c2 + j2 + 0.0 * cq2]])
 
 
 def coriolis_vector(p: TwoLinkParams, q, v) -> np.ndarray:
@@ -375,8 +376,11 @@ def gravity_torque(p: TwoLinkParams, q) -> np.ndarray:
 
 
 def inverse_dynamics(p: TwoLinkParams, q, v, vdot) -> np.ndarray:
-    """tau = M(q) vdot + C(q, v) v + G(q): a controller's (possibly wrong) model of the limb."""
-    return mass_matrix(p, q) @ vdot + coriolis_vector(p, q, v) + gravity_torque(p, q)
+    """tau = M(q) vdot + C(q, v) v + G(q): a controller's (possibly wrong) model of the limb;
+    q, v, vdot of shape (2,) or (2, N) (N instants at once)."""
+    m = mass_matrix(p, q)
+    inertial = m @ vdot if np.ndim(vdot) == 1 else np.einsum("ijn,jn->in", m, vdot)
+    return inertial + coriolis_vector(p, q, v) + gravity_torque(p, q)
 
 
 def two_link_coefficients(p: TwoLinkParams) -> tuple:
