@@ -3,6 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.symbolic import Evaluate, Expression, MakeVectorVariable
 
 from exo_drake.control.adaptive import AdaptiveControllerParams
@@ -15,7 +16,7 @@ from exo_drake.experiments.upper_limb import (
     initial_context,
 )
 from exo_drake.experiments.fused_arm import FusedCoupledArm
-from exo_drake.experiments.fused_loop import FusedSectionVLoop
+from exo_drake.experiments.fused_loop import FusedEq19Loop, FusedSectionVLoop
 from exo_drake.faults import SENSOR_FAULTS, Fault
 from exo_drake.robot.actuators import DeadzoneParams
 from exo_drake.simulation import simulate
@@ -47,6 +48,12 @@ def largest_difference(s, fault=Fault(), **build):
     return {k: float(np.max(np.abs(logs[0][k] - logs[1][k]))) for k in logs[0]}, statuses
 
 
+def largest_difference_checked(s, fault, form, **build):
+    """``largest_difference`` after checking which fast form ``build_upper_limb`` picks."""
+    assert type(build_upper_limb(s, fast=True, fault=fault, **build).systems["plant"]) is form
+    return largest_difference(s, fault, **build)
+
+
 EQ19_CASES = {   # every switch both diagrams support, a few per run
     "default": {},
     "no_deadzone_no_nn_printed_eta": {"use_deadzone": False, "controller__use_nn": False,
@@ -64,8 +71,11 @@ EQ19_CASES = {   # every switch both diagrams support, a few per run
 
 @pytest.mark.parametrize("case", EQ19_CASES)
 def test_fast_equals_modular_eq19(case):
+    """Eq (19)'s loop in one discrete system (``FusedEq19Loop``; with online sEMG processing,
+    the fused controller beside Drake's plant) against the modular diagram."""
     s = replace(eq19_scenario(duration_s=0.4), **EQ19_CASES[case])
-    diff, statuses = largest_difference(s)
+    form = MultibodyPlant if case == "online_semg" else FusedEq19Loop
+    diff, statuses = largest_difference_checked(s, Fault(), form)
     assert statuses == ["ok", "ok"]
     assert diff["state"] < AGREEMENT_RAD, diff
     assert max(diff.values()) < 1e-9, diff
@@ -83,15 +93,11 @@ FAULTS = {
 
 @pytest.mark.parametrize("kind", FAULTS)
 def test_fast_equals_modular_under_every_fault(kind):
-    diff, statuses = largest_difference(eq19_scenario(duration_s=0.4), FAULTS[kind])
+    form = MultibodyPlant if kind in (*SENSOR_FAULTS, "actuator_loss") else FusedEq19Loop
+    diff, statuses = largest_difference_checked(eq19_scenario(duration_s=0.4), FAULTS[kind],
+                                                form)
     assert statuses == ["ok", "ok"]
     assert max(diff.values()) < AGREEMENT_RAD, diff
-
-
-def largest_difference_checked(s, fault, form, **build):
-    """``largest_difference`` after checking which fast form ``build_upper_limb`` picks."""
-    assert type(build_upper_limb(s, fast=True, fault=fault, **build).systems["plant"]) is form
-    return largest_difference(s, fault, **build)
 
 
 ACTIVE_CASES = {   # the whole-loop form's switches, a few per run

@@ -9,6 +9,7 @@ from exo_drake.experiments.fused_loop import loop_derivative, rk3_step
 from exo_drake.experiments.upper_limb import (
     UpperLimbScenario,
     build_upper_limb,
+    eq19_scenario,
     initial_context,
     section_v_loop,
     whole_loop_fusable,
@@ -77,6 +78,12 @@ def test_whole_loop_form_only_where_it_equals_the_modular_diagram():
     assert not whole_loop_fusable(S, Fault(), 2.5e-3)
     slower_motor = dataclasses.replace(S, motor=HumanParams(period_s=2e-3, neural_delay_s=0.02))
     assert not whole_loop_fusable(slower_motor, Fault(), 0.01)
+    eq19 = eq19_scenario()
+    assert whole_loop_fusable(eq19, Fault("electrode_saturation", magnitude=0.1), 0.01)
+    online = dataclasses.replace(eq19, human=dataclasses.replace(eq19.human, semg_mode="online"))
+    assert not whole_loop_fusable(online, Fault(), 0.01)
+    assert not whole_loop_fusable(eq19, Fault(), 0.01, meshcat=object())
+    assert whole_loop_fusable(S, Fault(), 0.01, meshcat=object())     # draws both arms
 
 
 def test_block_must_be_whole_control_periods():
@@ -102,11 +109,13 @@ def test_rk3_error_estimate_is_second_order():
     assert errors[0] / errors[1] == pytest.approx(8.0, rel=0.02)
 
 
-def test_a_loop_too_stiff_for_its_fixed_steps_stops_with_a_clear_error():
+@pytest.mark.parametrize("scenario", [S, eq19_scenario(duration_s=0.05)], ids=["active", "eq19"])
+def test_a_loop_too_stiff_for_its_fixed_steps_stops_with_a_clear_error(scenario):
     """An observer this fast (epsilon 3e-4 s instead of 0.015 s) needs the smaller steps the
-    modular diagram's error control takes (9 rejected steps in its first 0.1 s): the fast path
-    says so instead of returning a different trajectory."""
-    s = dataclasses.replace(S, observer=dataclasses.replace(S.observer, epsilon=3e-4))
+    modular diagram's error control takes (9 rejected steps in the active loop's first 0.1 s):
+    the fast path says so instead of returning a different trajectory."""
+    s = dataclasses.replace(scenario, observer=dataclasses.replace(scenario.observer,
+                                                                   epsilon=3e-4))
     built = build_upper_limb(s, fast=True)
     result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
     assert result.status == "error"

@@ -1,37 +1,46 @@
-"""The active-human Section V loop as one discrete system: the fast path's whole-loop form.
+"""The Section V loop as one discrete system: the fast path's whole-loop form.
 
 ``FusedCoupledArm`` and ``FusedUpperLimbController`` (the form ``build_upper_limb(...,
-fast=True)`` falls back on, see there) still leave Drake integrating the arms and the high-gain
-observer, two steps per millisecond (the 1 kHz control samples and the 1024 Hz sEMG samples cut
-the steps), with a Python derivative at every stage. ``FusedSectionVLoop`` holds every state of
-the loop in one discrete vector,
+fast=True)`` falls back on, see ``whole_loop_fusable``) still leave Drake integrating the arms and
+the high-gain observer, two steps per millisecond with the active human (the 1 kHz control
+samples and the 1024 Hz sEMG samples cut the steps), with a Python derivative at every stage.
+``FusedSectionVLoop`` holds every state of the active-human loop in one discrete vector,
 
     X = [x (8: q_e, q_h, v_e, v_h), pi (4: observer), controller (``fused_update_kernel``'s x),
          [u_n, a] (activation state), sEMG filter state, envelope, eq (16)'s K,
          motor delay line (2 (N + 1), N = neural delay in control periods)],
 
 and advances it one block of control periods per update (a block is the logging period, so the
-loggers read X at the instants it holds). Each control period t_k -> t_k+1 does what Drake does
-to the modular diagram in that interval, in the same order and with the same functions:
+loggers read X at the instants it holds: Drake publishes before it updates). Each control period
+t_k -> t_k+1 does what Drake does to the modular diagram in that interval, in the same order and
+with the same functions:
 
 1. the updates due at t_k, each on the values from before them: the controller sample
    (``fused_update_kernel``, on eq (18) of the held K), one step of the human's activation
    (``human_activation_kernel``), the motor control's delay line and, when an sEMG sample falls
-   on t_k, that sample (``semg_sample_kernel``);
-2. Drake's fixed-step RK3 (``RungeKutta3Integrator``: x_a = x_0 + h/2 k_0, x_b = x_0 - h k_0 +
-   2 h k_a, x_1 = x_0 + h/6 (k_0 + 4 k_a + k_b)) of [x, pi] up to each sEMG sample inside the
-   period, the sample, and on to t_k+1. The derivative is ``coupled_arm_kernel`` with the held
-   torque plus the disturbance A sin(w t + phi) (Drake's ``Sine``) and the observer's
-   A pi + B q_e (``observer_matrices``).
+   on t_k, that sample (``semg_sample_kernel``, reading the delay line before it moves);
+2. Drake's RK3 (``RungeKutta3Integrator``: x_a = x_0 + h/2 k_0, x_b = x_0 - h k_0 + 2 h k_a,
+   x_1 = x_0 + h/6 (k_0 + 4 k_a + k_b)) of [x, pi] up to each sEMG sample inside the period,
+   the sample, and on to t_k+1. The derivative is ``coupled_arm_kernel`` with the held torque
+   plus the disturbance A sin(w t + phi) (Drake's ``Sine``) and the observer's A pi + B q_e
+   (``observer_matrices``).
 
 The human's command at each sample is ``motor_command_kernel`` of the feed-forward and the delayed
-feedback (``feedback_matrix``), the human's intent, feed-forward and co-contraction command are
-tables of the same trajectories at the control and sEMG instants. So the two diagrams agree to
-round-off wherever the modular diagram's error-controlled RK3 takes exactly the event-to-event
-steps (it does unless a signal jumps inside a step: the sensor and actuator faults, which switch
-at their onset and, for sensor noise, at every sample; ``build_upper_limb`` keeps the system-level
-fused form for those). Between updates the outputs show X of the last block start: a recording
-drawn at 30 Hz lags by up to one block. Float only, like the rest of the active loop.
+feedback (``feedback_matrix``); the human's intent, feed-forward and co-contraction command are
+tables of the same trajectories at the control and sEMG instants. ``FusedEq19Loop`` does the same
+for eq (19)'s loop: the arm alone, the controller on the precomputed envelope, one RK3 step per
+control period.
+
+So each loop equals its modular diagram to round-off wherever ``simulate``'s error-controlled RK3
+takes exactly the event-to-event steps, that is, wherever its error estimate stays within the
+accuracy. Both loops check this at every step and stop with an error naming the fix
+(``TOO_STIFF``, ``--modular``) otherwise, for instance for a much faster observer. Signals that
+jump inside a step (the joint-sensor and actuator faults) make the modular diagram take smaller
+steps, so ``build_upper_limb`` keeps the system-level fused form for them. The update at a
+block start t_b stores X(t_b + block): the loggers read X at t_b before that update (where it is
+exact), but between block starts the outputs, and the final context of a run that stops inside a
+block, are up to one block ahead (a recording drawn at 30 Hz runs up to one block early). Float
+only, like the modular active loop.
 """
 
 from __future__ import annotations
@@ -52,25 +61,40 @@ from exo_drake.experiments.fused_arm import (
 )
 from exo_drake.human.arm_chain import impedance_estimate_constants, impedance_estimate_kernel
 from exo_drake.human.motor_control import motor_command_kernel
-from exo_drake.human.muscle import hill_kernel
-from exo_drake.human.muscle_control import excitations_kernel
+from exo_drake.human.muscle import hill_constants, hill_kernel
+from exo_drake.human.muscle_control import excitations_kernel, joint_torque_matrix
 from exo_drake.human.stiffness_transfer import transferred_impedance_kernel
 from exo_drake.kernels import kernel
 from exo_drake.robot.actuators import deadzone_constants, deadzone_kernel
+from exo_drake.robot.plants import (
+    TwoLinkParams,
+    two_link_acceleration_kernel,
+    two_link_coefficients,
+)
+from exo_drake.scalar import clip
 from exo_drake.simulation import DEFAULT_ACCURACY
 
 
 TOO_STIFF = "the loop is too stiff for the fast path"
-"""In the error of a run whose fixed steps are too coarse (``FusedSectionVLoop``)."""
+"""In the error of a run whose event-to-event steps are too coarse (module docstring)."""
 
 
 @kernel
 def loop_derivative(t, y, applied, human, amplitude, frequency, phase, obs_a, obs_b, arm):
     """d/dt [x, pi] (module docstring, step 2) with the controller's held torque ``applied``
-    and the activation state ``human``; ``arm``: ``coupled_arm_kernel``'s constants."""
+    and the activation state ``human``; ``arm``: ``coupled_arm_kernel``'s constants. With x of
+    4 entries ([q, v] of eq (19)'s arm alone, ``FusedEq19Loop``): that arm's closed form with
+    ``arm``'s exoskeleton limit and coefficients (its other entries are placeholders)."""
     tau = applied + amplitude * np.sin(frequency * t + phase)
-    dx = coupled_arm_kernel(y[:8], tau, human, *arm)
-    return np.concatenate((dx, obs_a @ y[8:] + obs_b @ y[:2]))
+    n = y.shape[0] - 4
+    if n == 8:
+        dx = coupled_arm_kernel(y[:8], tau, human, *arm)
+    else:
+        limit = arm[1]
+        dx = np.concatenate((y[2:4], two_link_acceleration_kernel(
+            y[:2], y[2:4], clip(tau, -limit, limit), arm[4], arm[5], arm[6], arm[7], arm[8],
+            arm[9])))
+    return np.concatenate((dx, obs_a @ y[n:] + obs_b @ y[:2]))
 
 
 @kernel
@@ -166,6 +190,52 @@ def section_v_block_kernel(t, ticks, X, layout, period, sample_period, desired, 
     return np.append(X, worst)
 
 
+@kernel
+def eq19_block_kernel(t, ticks, X, layout, period, desired, envelope, placeholder, amplitude,
+                      frequency, phase, obs_a, obs_b, obs_c, arm, ctrl_c):
+    """``ticks`` control periods of eq (19)'s loop, X = [q, v, pi, controller] (``layout``: the
+    start of each part), from t: the controller sample on the held envelope (``envelope``, one
+    row per control instant: the recording is open loop) and one RK3 step of [q, v, pi] per
+    period (nothing else cuts the steps). Returns X after them and the largest error estimate."""
+    ic, iend = layout[2], layout[3]
+    X = X.copy()
+    worst = 0.0
+    k0 = int(round(t / period))
+    zero = np.zeros(2)
+    for i in range(ticks):
+        k = k0 + i
+        tk = t if i == 0 else k * period
+        y = X[:ic].copy()
+        ctrl = fused_update_kernel(y[:2], obs_c @ y[4:8], desired[k], envelope[k], y[:2], zero,
+                                   zero, X[ic:iend], *ctrl_c)
+        X[ic:iend] = ctrl
+        y, error = rk3_step(tk, (k + 1) * period - tk, y, ctrl[2:4], placeholder, amplitude,
+                            frequency, phase, obs_a, obs_b, arm)
+        worst = max(worst, error)
+        X[:ic] = y
+    return np.append(X, worst)
+
+
+EQ19_OUTPUTS = ("state", "velocity_estimate", "torque_command", "applied_torque",
+                "weight_norms", "z2_estimate", "lambda", "activation", "joint_torque", "sti",
+                "eq11_stiffness", "eq11_viscosity")
+"""``eq19_outputs_kernel``'s entries in order (``output_size``)."""
+
+
+@kernel
+def eq19_outputs_kernel(k, X, layout, desired, envelope, obs_c, human_estimate, match, w_size):
+    """Every output of ``FusedEq19Loop`` (``EQ19_OUTPUTS``) from X at control instant k."""
+    ic = layout[2]
+    q = X[:2]
+    v_hat = obs_c @ X[4:8]
+    ctrl = X[ic:layout[3]]
+    a, torque, sti, k_l, c_l = impedance_estimate_kernel(envelope[k], q, *human_estimate)
+    quantities = matching_kernel(q, v_hat, desired[k], k_l, c_l, torque, ctrl[4:6], *match)
+    weights = ctrl[6:]
+    return np.concatenate((X[:4], v_hat, ctrl[:4], weight_norms(weights[:w_size],
+                           weights[w_size:]), quantities[6:10], a, torque, sti, k_l, c_l))
+
+
 OUTPUT_ORDER = ("exo_state", "human_state", "positions", "velocity_estimate", "torque_command",
                 "applied_torque", "weight_norms", "z2_estimate", "lambda", "activation",
                 "joint_torque", "sti", "eq11_stiffness", "eq11_viscosity", "human_activation",
@@ -178,7 +248,7 @@ def output_size(name: str, m: int) -> int:
     """The size of output ``name`` with m muscles."""
     if name in ("activation", "human_activation", "excitation", "semg_envelope"):
         return m
-    return 4 if name in ("exo_state", "human_state", "positions") else 2
+    return 4 if name in ("exo_state", "human_state", "positions", "state") else 2
 
 
 @kernel
@@ -217,7 +287,80 @@ def section_v_outputs_kernel(k, X, layout, desired, tick_intent, tick_ff, tick_c
         c_l, a_h, u, g @ force, env, K, eq18_out))
 
 
-class FusedSectionVLoop(LeafSystem):
+def _controller_rest(n_ctrl: int, deadzone) -> np.ndarray:
+    """``fused_update_kernel``'s state at rest: zero torques, the deadzone's output of zero."""
+    rest = np.zeros(n_ctrl)
+    if deadzone is not None:
+        rest[2:4] = deadzone_kernel(np.zeros(2), *deadzone_constants(deadzone))
+    return rest
+
+
+class _BlockLoop(LeafSystem):
+    """What the fused loops share: one discrete state X advanced by ``self._step(t, ticks, X,
+    *self._args)`` once per block of ``ticks`` control periods (the kernel returns X and its
+    largest RK3 error estimate), tables indexed by the control instant, outputs sliced from one
+    kernel's vector."""
+
+    def __init__(self, block_s: float, period: float, duration_s: float, accuracy: float):
+        super().__init__()
+        ticks = block_s / period
+        if abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1:
+            raise ValueError(f"block_s={block_s!r} must be a whole number of the control "
+                             f"period {period!r} s")
+        self._block, self._ticks, self._period = float(block_s), int(round(ticks)), float(period)
+        self._accuracy = float(accuracy)
+        self._ticks_t = np.arange(int(math.ceil(duration_s / period)) + self._ticks + 1) * period
+        self._span = self._ticks_t[-self._ticks - 1]
+
+    def _declare_state(self, rest):
+        self._X = self.DeclareDiscreteState(rest)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._block, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        t, name = context.get_time(), type(self).__name__
+        if t > self._span:
+            raise RuntimeError(f"{name}: t={t:.4f} s is past the tables' span "
+                               f"{self._span:.4f} s (duration_s of the scenario)")
+        X = self._step(t, self._ticks, context.get_discrete_state(self._X).CopyToVector(),
+                       *self._args)
+        if X[-1] > self._accuracy:
+            raise RuntimeError(
+                f"{name}: an RK3 step between t={t:.4f} s and "
+                f"{t + self._ticks * self._period:.4f} s has an error estimate of {X[-1]:.3g}, "
+                f"above the accuracy {self._accuracy:g} at which simulate's error control "
+                f"takes smaller steps than the fast path's: {TOO_STIFF} here; build it with "
+                f"fast=False (the scripts' --modular)")
+        discrete_state.set_value(self._X, X[:-1])
+
+    def _k(self, context):
+        return min(int(round(context.get_time() / self._period)), self._ticks_t.shape[0] - 1)
+
+    def _declare_outputs(self, calc, constants, names, m, skip=()):
+        """An ``outputs`` port of ``calc(k, X, *constants)`` and one port per entry of
+        ``names`` (sizes ``output_size``) but ``skip``."""
+        everything = self.DeclareVectorOutputPort(
+            "outputs", sum(output_size(name, m) for name in names),
+            lambda c, o: o.SetFromVector(calc(self._k(c), c.get_discrete_state(
+                self._X).value(), *constants)),
+            prerequisites_of_calc={self.discrete_state_ticket(self._X)})
+        ticket = {everything.cache_entry().ticket()}
+        lo = 0
+        for name in names:
+            size = output_size(name, m)
+            if name not in skip:
+                self.DeclareVectorOutputPort(
+                    name, size, lambda c, o, lo=lo, hi=lo + size: o.SetFromVector(
+                        everything.Eval(c)[lo:hi]), prerequisites_of_calc=ticket)
+            lo += size
+
+    def _set_rest(self, context, y):
+        ctx = self.GetMyMutableContextFromRoot(context)
+        X = ctx.get_discrete_state(self._X).CopyToVector()
+        X[:y.shape[0]] = y
+        ctx.SetDiscreteState(self._X, X)
+
+
+class FusedSectionVLoop(_BlockLoop):
     """The whole active-human Section V loop in one discrete state (module docstring).
 
     ``arm``: ``FusedArmConstants`` of the arms, the human's muscles and the sEMG chain;
@@ -240,17 +383,12 @@ class FusedSectionVLoop(LeafSystem):
     def __init__(self, arm: FusedArmConstants, controller: tuple, motor: tuple, observer: tuple,
                  disturbance: tuple, desired, cocontraction, block_s: float, duration_s: float,
                  accuracy: float = DEFAULT_ACCURACY):
-        super().__init__()
         muscles, activation, impedance, reference, ctrl, deadzone, transferred = controller
         ff, intent, fb_gain, peak, strength, delay, period = motor
-        ticks = block_s / period
-        if abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1:
-            raise ValueError(f"block_s={block_s!r} must be a whole number of the control "
-                             f"period {period!r} s")
+        super().__init__(block_s, period, duration_s, accuracy)
         if transferred and arm.eq18 is None:
             raise ValueError("transferred=True needs eq (18)'s constants in arm (endpoint)")
-        self._arm, self._ticks, self._period = arm, int(round(ticks)), float(period)
-        self._accuracy = float(accuracy)
+        self._arm = arm
         basis, basis_tau = controller_bases(ctrl)
         m, n_ctrl = arm.m, 6 + 2 * (basis.size + basis_tau.size)
         sizes = [8, 4, n_ctrl, 2 * m, arm.semg_size, m, 2, 2 * (delay + 1) if delay else 0]
@@ -260,10 +398,9 @@ class FusedSectionVLoop(LeafSystem):
         self._human_estimate = impedance_estimate_constants(activation, muscles, impedance)
         self._transferred = bool(transferred)
         # tables of the trajectories at the control instants and the sEMG samples
-        ticks_t = np.arange(int(math.ceil(duration_s / period)) + self._ticks + 1) * period
+        ticks_t = self._ticks_t
         samples_t = np.arange(int(math.ceil(duration_s * arm.samples.fs)) + 2 * int(
             math.ceil(block_s * arm.samples.fs)) + 2) * (1.0 / arm.samples.fs)
-        self._span = ticks_t[-self._ticks - 1]
 
         def table(trajectory, times, derivatives=0):
             rows = [trajectory.vector_values(times)]
@@ -287,24 +424,21 @@ class FusedSectionVLoop(LeafSystem):
         self._derivative_constants = (amplitude, frequency, phase, A, B, arm.arm)
         self._step = section_v_block_kernel.for_scalar(float)
         self._motor = (*command, delay > 0)
-        controller_rest = np.zeros(n_ctrl)
-        if deadzone is not None:
-            controller_rest[2:4] = deadzone_kernel(np.zeros(2), *deadzone_constants(deadzone))
-        rest = np.concatenate([np.zeros(12), controller_rest, arm.human_rest,
-                               np.zeros(arm.semg_size), np.zeros(m), arm.floor,
-                               np.zeros(sizes[-1])])
-        self._X = self.DeclareDiscreteState(rest)
-        self.DeclarePeriodicDiscreteUpdateEvent(block_s, 0.0, self._update)
-        self._declare_outputs(m, transferred, 2 * basis.size)
+        self._declare_state(np.concatenate([
+            np.zeros(12), _controller_rest(n_ctrl, deadzone), arm.human_rest,
+            np.zeros(arm.semg_size), np.zeros(m), arm.floor, np.zeros(sizes[-1])]))
+        self._declare_outputs(
+            section_v_outputs_kernel.for_scalar(float),
+            (self._layout, *self._tables[:4], *self._motor, self._obs_c, arm.excitation,
+             arm.hill, arm.g, self._human_estimate, self._match_args, self._eq18,
+             self._transferred, 2 * basis.size), OUTPUT_ORDER, m,
+            () if transferred else ("endpoint_stiffness", "stiffness", "viscosity"))
 
     # ----------------------------------------------------------------------------------------
     def set_rest(self, context, q):
         """Both arms at rest at the joint angles ``q`` (2, rad), the observer settled there."""
         q = np.asarray(q, float)
-        ctx = self.GetMyMutableContextFromRoot(context)
-        X = ctx.get_discrete_state(self._X).CopyToVector()
-        X[:12] = np.concatenate([q, q, np.zeros(4), q, np.zeros(2)])
-        ctx.SetDiscreteState(self._X, X)
+        self._set_rest(context, np.concatenate([q, q, np.zeros(4), q, np.zeros(2)]))
 
     def derivative_args(self, applied, human) -> tuple:
         """``loop_derivative``'s arguments after (t, y) for the held torque ``applied`` (2, N m)
@@ -312,44 +446,55 @@ class FusedSectionVLoop(LeafSystem):
         return (np.asarray(applied, float), np.asarray(human, float),
                 *self._derivative_constants)
 
-    def _update(self, context, discrete_state):
-        t = context.get_time()
-        if t > self._span:
-            raise RuntimeError(f"FusedSectionVLoop: t={t:.4f} s is past the tables' span "
-                               f"{self._span:.4f} s (duration_s of the scenario)")
-        X = self._step(t, self._ticks, context.get_discrete_state(self._X).CopyToVector(),
-                       *self._args)
-        if X[-1] > self._accuracy:
-            raise RuntimeError(
-                f"FusedSectionVLoop: an RK3 step between t={t:.4f} s and "
-                f"{t + self._ticks * self._period:.4f} s has an error estimate of {X[-1]:.3g}, "
-                f"above the accuracy {self._accuracy:g} at which simulate's error control "
-                f"takes smaller steps than the fast path's: {TOO_STIFF} here; build it with "
-                f"fast=False (the scripts' --modular)")
-        discrete_state.set_value(self._X, X[:-1])
 
-    # ----------------------------------------------------------------------------------------
-    def _k(self, context):
-        return min(int(round(context.get_time() / self._period)),
-                   self._tables[0].shape[0] - 1)
+class FusedEq19Loop(_BlockLoop):
+    """Eq (19)'s Section V loop (the human as added mass, its sEMG open loop) in one discrete
+    state X = [q, v (the arm), pi (the observer), the controller's state], advanced by
+    ``eq19_block_kernel``: each control period the controller sample and one RK3 step of
+    ``loop_derivative`` on the arm alone, as Drake steps the modular diagram (the control
+    instants are its only events).
 
-    def _declare_outputs(self, m, transferred, w_size):
-        calc = section_v_outputs_kernel.for_scalar(float)
-        arm, tables = self._arm, self._tables
-        constants = (self._layout, *tables[:4], *self._motor, self._obs_c, arm.excitation,
-                     arm.hill, arm.g, self._human_estimate, self._match_args, self._eq18,
-                     self._transferred, w_size)
-        everything = self.DeclareVectorOutputPort(
-            "outputs", sum(output_size(name, m) for name in OUTPUT_ORDER),
-            lambda c, o: o.SetFromVector(calc(self._k(c), c.get_discrete_state(
-                self._X).value(), *constants)),
-            prerequisites_of_calc={self.discrete_state_ticket(self._X)})
-        ticket = {everything.cache_entry().ticket()}
-        lo = 0
-        for name in OUTPUT_ORDER:
-            size = output_size(name, m)
-            if transferred or name not in ("endpoint_stiffness", "stiffness", "viscosity"):
-                self.DeclareVectorOutputPort(
-                    name, size, lambda c, o, lo=lo, hi=lo + size: o.SetFromVector(
-                        everything.Eval(c)[lo:hi]), prerequisites_of_calc=ticket)
-            lo += size
+    ``plant``: the exoskeleton with the human's mass (``UpperLimbScenario.plant_params()``);
+    ``controller``: ``FusedUpperLimbController``'s arguments (``transferred=False``);
+    ``observer``, ``disturbance``, ``desired``, ``block_s``, ``duration_s``: as
+    ``FusedSectionVLoop``; ``envelope``: the processed sEMG as a trajectory (the precomputed
+    envelope's playback); ``period``: the control period.
+    Outputs (``EQ19_OUTPUTS``): ``state`` [q, v], ``velocity_estimate``, ``torque_command``,
+    ``applied_torque``, ``weight_norms``, ``z2_estimate``, ``lambda`` and eqs (1), (9)-(12) of
+    the envelope.
+    """
+
+    def __init__(self, plant: TwoLinkParams, controller: tuple, observer: tuple,
+                 disturbance: tuple, desired, envelope, block_s: float, duration_s: float,
+                 period: float, accuracy: float = DEFAULT_ACCURACY):
+        muscles, activation, impedance, reference, ctrl, deadzone, transferred = controller
+        if transferred:
+            raise ValueError("eq (19)'s loop reads eqs (11)-(12): transferred must be False")
+        super().__init__(block_s, period, duration_s, accuracy)
+        basis, basis_tau = controller_bases(ctrl)
+        n_ctrl, m = 6 + 2 * (basis.size + basis_tau.size), len(muscles.names)
+        self._layout = np.array([0, 4, 8, 8 + n_ctrl], dtype=np.int64)
+        tables = (np.ascontiguousarray(desired(self._ticks_t)),
+                  np.ascontiguousarray(envelope.vector_values(self._ticks_t).T))
+        limit = np.asarray(plant.effort_limit, float)
+        coefficients = two_link_coefficients(plant)
+        # coupled_arm_kernel's argument types, the human's entries placeholders: one compiled
+        # loop_derivative serves both loops
+        arm = (np.zeros((2, 8)), limit, limit, joint_torque_matrix(muscles), *coefficients,
+               *coefficients, *hill_constants(muscles))
+        A, B, C = (np.asarray(a, float) for a in observer)
+        amplitude, frequency, phase = (np.asarray(a, float) for a in disturbance)
+        self._args = (self._layout, float(period), *tables, np.zeros(2 * m), amplitude,
+                      frequency, phase, A, B, C, arm, fused_constants(*controller))
+        self._step = eq19_block_kernel.for_scalar(float)
+        self._declare_state(np.concatenate([np.zeros(8), _controller_rest(n_ctrl, deadzone)]))
+        self._declare_outputs(
+            eq19_outputs_kernel.for_scalar(float),
+            (self._layout, *tables, C, impedance_estimate_constants(activation, muscles,
+                                                                    impedance),
+             matching_constants(reference), 2 * basis.size), EQ19_OUTPUTS, m)
+
+    def set_rest(self, context, q):
+        """The arm at rest at the joint angles ``q`` (2, rad), the observer settled there."""
+        q = np.asarray(q, float)
+        self._set_rest(context, np.concatenate([q, np.zeros(2), q, np.zeros(2)]))

@@ -34,7 +34,7 @@ from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralC
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
 from exo_drake.control.fused import FusedUpperLimbController, check_fusable
 from exo_drake.experiments.fused_arm import FusedArmConstants, FusedCoupledArm
-from exo_drake.experiments.fused_loop import FusedSectionVLoop
+from exo_drake.experiments.fused_loop import FusedEq19Loop, FusedSectionVLoop
 from exo_drake.human.arm_chain import (
     HumanArmParams,
     add_impedance_estimate,
@@ -55,6 +55,8 @@ from exo_drake.human.semg import (
     MuscleActivation,
     SemgProcessing,
     cocontraction_profile,
+    semg_envelope,
+    semg_playback_trajectory,
 )
 from exo_drake.robot.observers import (
     HighGainObserver,
@@ -194,13 +196,17 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     viscosity nu sqrt(K) (eq 12) and zero torque (the relaxed level; for linearisation, where
     the sampled sEMG chain is not wanted); default: the full chain. ``desired_posture``: hold
     q_d at this posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
-    ``fast``: the robot's 1 kHz chain (the sEMG impedance estimate, reference model, controller
-    and deadzone) as one fused update (``exo_drake.control.fused``) and, with the active human,
-    the two arms (closed form), the human's muscles and the sEMG chain as one system
-    (``exo_drake.experiments.fused_arm``): the same trajectories to round-off, several times
-    faster; the default modular diagram is the one to inspect, convert and linearise. Not with
-    ``human_source="constant"`` (there is no sEMG chain to fuse). With the fast active human,
-    ``systems["plant"]`` is the ``FusedCoupledArm`` (state [q_e, q_h, v_e, v_h]).
+    ``fast``: the same trajectories to round-off, many times faster (the default modular
+    diagram is the one to inspect, convert and linearise). Where ``whole_loop_fusable`` allows
+    (nominal runs and sEMG faults, logs every whole number of control periods), the whole loop
+    is one discrete system (``exo_drake.experiments.fused_loop``: ``FusedSectionVLoop`` for the
+    active human, ``FusedEq19Loop`` for eq (19)), which is then ``systems["plant"]`` and
+    ``systems["controller"]``; otherwise the robot's 1 kHz chain (the sEMG impedance estimate,
+    reference model, controller and deadzone) is one fused update
+    (``exo_drake.control.fused``) and, with the active human, the two arms (closed form), the
+    human's muscles and the sEMG chain one ``FusedCoupledArm``
+    (``exo_drake.experiments.fused_arm``, state [q_e, q_h, v_e, v_h]). Not with
+    ``human_source="constant"`` (there is no sEMG chain to fuse).
     """
     if fast and human_source == "constant":
         raise ValueError("fast=True fuses the sEMG chain, which human_source='constant' "
@@ -211,9 +217,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     n = 2
     active = s.human_model == "active" and human_source != "constant"
     desired_state = _add_desired(builder, s, desired_posture)
-    if fast and active and whole_loop_fusable(s, fault, log_period_s):
-        return _build_fused_loop(builder, s, fault, desired_state, desired_posture, meshcat,
-                                 log_period_s)
+    if fast and human_source != "constant" and whole_loop_fusable(s, fault, log_period_s,
+                                                                  meshcat):
+        build = _build_fused_loop if active else _build_fused_eq19_loop
+        return build(builder, s, fault, desired_state, desired_posture, meshcat, log_period_s)
     extra_logs = {}
     if active:
         act = _add_active_human(builder, s, fault, fast, meshcat is not None)
@@ -414,16 +421,51 @@ def _add_truth(builder, muscles, arm: TwoLinkParams, activation, human_state, cu
         "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}}
 
 
-def whole_loop_fusable(s: UpperLimbScenario, fault: Fault, log_period_s: float) -> bool:
-    """Whether ``build_upper_limb(..., fast=True)`` can build the active loop as one
-    ``FusedSectionVLoop``: no fault that switches a signal inside an integration step (joint
-    sensor or actuator faults), every 1 kHz piece (controller, reference model, activation
-    dynamics, motor control) at one period, and the logging period a whole number of it."""
+def whole_loop_fusable(s: UpperLimbScenario, fault: Fault, log_period_s: float,
+                       meshcat=None) -> bool:
+    """Whether ``build_upper_limb(..., fast=True)`` can build the loop as one discrete system
+    (``FusedSectionVLoop``, or ``FusedEq19Loop`` for eq (19)): no fault that switches a signal
+    inside an integration step (joint sensor or actuator faults), the 1 kHz pieces (controller,
+    reference model and, with the active human, activation dynamics and motor control) at one
+    period, the logging period a whole number of it; for eq (19) also the precomputed sEMG
+    envelope (online processing adds sample events) and no meshcat (nothing draws its arm)."""
     period = s.controller.period_s
     ticks = log_period_s / period
-    return (fault.kind not in (*SENSOR_FAULTS, "actuator_loss")
-            and s.reference.period_s == period == s.activation_dynamics.period_s
-            == s.motor.period_s and abs(ticks - round(ticks)) < 1e-9 and round(ticks) >= 1)
+    common = (fault.kind not in (*SENSOR_FAULTS, "actuator_loss")
+              and s.reference.period_s == period and abs(ticks - round(ticks)) < 1e-9
+              and round(ticks) >= 1)
+    if s.human_model == "active":
+        return common and s.activation_dynamics.period_s == period == s.motor.period_s
+    return common and s.human.semg_mode == "precomputed" and meshcat is None
+
+
+def _build_fused_eq19_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,
+                           desired_posture, meshcat, log_period_s: float) -> Built:
+    """Eq (19)'s loop as one ``FusedEq19Loop`` (updated once per logging period), with the same
+    loggers as the modular diagram."""
+    raw, _, mvc = synthetic_recording(s.human, s.duration_s)
+    envelope = semg_playback_trajectory(semg_envelope(
+        apply_semg_fault(raw, s.human.fs, fault), s.human.fs, mvc, s.human.filters), s.human.fs)
+    deadzone = s.deadzone if s.use_deadzone else None
+    if deadzone is not None:
+        enforce_assumption3(deadzone, stacklevel=4)
+    a, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
+    loop = builder.AddNamedSystem("section_v_loop", FusedEq19Loop(
+        s.plant_params(), (s.human.muscles, s.human.activation, s.human.impedance, s.reference,
+                           s.controller, deadzone, False),
+        observer_matrices(s.observer)[:3], ([-a, -a], [w, w], [0.0, np.pi / 2]),
+        lambda t: desired_table(s, desired_posture, t), envelope, log_period_s, s.duration_s,
+        s.controller.period_s))
+    port = loop.GetOutputPort
+    logs = {"state": port("state"), "desired": desired_state.get_output_port()} | {
+        name: port(name) for name in ("velocity_estimate", "torque_command", "applied_torque",
+                                      "z2_estimate", "lambda", "weight_norms")} | {
+        "stiffness": port("eq11_stiffness"), "joint_torque": port("joint_torque")}
+    loggers = {k: LogVectorOutput(p, builder, log_period_s) for k, p in logs.items()}
+    diagram = builder.Build()
+    diagram.set_name("upper_limb_section_v")
+    return Built(diagram, {"plant": loop, "controller": loop, "desired": desired_state,
+                           "scene_graph": None}, loggers)
 
 
 def section_v_loop(s: UpperLimbScenario, fault: Fault = Fault(), desired_posture=None,
@@ -722,7 +764,7 @@ def initial_context(built: Built, s: UpperLimbScenario):
     ctx = built.diagram.CreateDefaultContext()
     plant = built.systems["plant"]
     q0 = np.asarray(s.desired_offset_rad, float)
-    if isinstance(plant, FusedSectionVLoop):
+    if isinstance(plant, (FusedSectionVLoop, FusedEq19Loop)):
         plant.set_rest(ctx, q0)
         return ctx
     if isinstance(plant, FusedCoupledArm):

@@ -328,17 +328,18 @@ def raw_semg_kernel(u, carrier, additive, limit):
     return clip(clip(u, 0.0, 1.0) * carrier + additive, -limit, limit)
 
 
-def semg_playback_source(raw, fs: float) -> TrajectorySource:
-    """A Drake source that plays back a raw sEMG array (recorded or synthetic), sample-and-hold.
-
-    Sample k is output on [k/fs, (k+1)/fs); after the last sample the last value holds. Output port
-    0 (named "y0" by Drake) has one entry per channel.
-    """
+def semg_playback_trajectory(raw, fs: float) -> PiecewisePolynomial:
+    """A raw sEMG array (recorded or synthetic) as a sample-and-hold trajectory: sample k on
+    [k/fs, (k+1)/fs); after the last sample the last value holds (one row per channel)."""
     raw = _check_raw(raw)
-    n = raw.shape[0]
-    times = np.arange(n + 1) / fs
-    values = np.vstack([raw, raw[-1:]]).T
-    source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values))
+    times = np.arange(raw.shape[0] + 1) / fs
+    return PiecewisePolynomial.ZeroOrderHold(times, np.vstack([raw, raw[-1:]]).T)
+
+
+def semg_playback_source(raw, fs: float) -> TrajectorySource:
+    """A Drake source that plays back a raw sEMG array (``semg_playback_trajectory``). Output
+    port 0 (named "y0" by Drake) has one entry per channel."""
+    source = TrajectorySource(semg_playback_trajectory(raw, fs))
     source.set_name("semg_playback")
     return source
 
