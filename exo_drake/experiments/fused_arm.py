@@ -186,7 +186,6 @@ class FusedCoupledArm(LeafSystem):
         super().__init__()
         c = FusedArmConstants(exo, arm, cuffs, muscles, shape_factor, dynamics, fs, duration_s,
                               seed, synthetic, mvc, filters, fault, endpoint)
-        self.constants = c
         m = self._m = c.m
         self._derivative = coupled_arm_kernel.for_scalar(float)
         self._human_step = human_activation_kernel.for_scalar(float)

@@ -119,13 +119,20 @@ def rk3_step(t, h, y, applied, human, amplitude, frequency, phase, obs_a, obs_b,
 
 
 @kernel
+def human_feedback(k, y, table_intent, fb_gain):
+    """The motor control's feedback before its delay at row k of the intent table, with the
+    limb state [q_h, v_h] in y (``feedback_matrix``)."""
+    return fb_gain @ np.concatenate((table_intent[k], y[2:4], y[6:8]))
+
+
+@kernel
 def human_command(k, y, buffer, table_ff, table_intent, fb_gain, peak, strength, delayed):
     """The motor control's torque demand at row k of the tables with the limb state in y: the
     feed-forward plus the delay line's output (``delayed``) or the feedback now."""
     if delayed:
         feedback = buffer[:2]
     else:
-        feedback = fb_gain @ np.concatenate((table_intent[k], y[2:4], y[6:8]))
+        feedback = human_feedback(k, y, table_intent, fb_gain)
     return motor_command_kernel(table_ff[k], feedback, peak, strength)
 
 
@@ -159,7 +166,7 @@ def section_v_block_kernel(t, ticks, X, layout, period, sample_period, desired, 
         ctrl = fused_update_kernel(y[:2], obs_c @ y[8:12], desired[k], X[ie:ik], y[:2],
                                    impedance[:2], impedance[2:], X[ic:ih], *ctrl_c)
         human = human_activation_kernel(demand, tick_co[k], y[2:4], X[ih:isg], *human_c)
-        feedback = fb_gain @ np.concatenate((tick_intent[k], y[2:4], y[6:8]))
+        feedback = human_feedback(k, y, tick_intent, fb_gain)
         X[ic:ih], X[ih:isg] = ctrl, human
         # 2. each sEMG sample of [t_k, t_k+1) (one at t_k reads the delay line before it moves)
         #    and RK3 between them; one call site per kernel (each is compiled once per site)
