@@ -20,8 +20,8 @@ The chain (Li et al. 2017's muscles, ``exo_drake.human.muscle``, acting on the h
   u_n <- u_n + (1 - exp(-T / tau)) (u - u_n). Time constants 15 ms and 50 ms: the defaults of
   OpenSim's Thelen2003Muscle (Thelen 2003, J. Biomech. Eng. 125(1):70-77).
 - ``TrueJointStiffness``: the truth the sEMG estimate is compared with, K_j = -d tau_h,j / d q_j of
-  the muscle torques at the current activations (active and passive), by AutoDiff through
-  ``hill_muscle``.
+  the muscle torques at the current activations (active and passive): -G dF/dtheta, the
+  chain rule through eqs (2)-(8) (``hill_kernel``'s slope row, checked against AutoDiff).
 Passive joint structures other than the muscles' parallel elastic element (f_p of eq 4) are not
 modelled.
 """
