@@ -98,6 +98,14 @@ def fused_constants(muscles: MuscleSetParams, activation: ActivationParams,
             *deadzone_constants(dz))
 
 
+def applied_at_rest(deadzone: DeadzoneParams | None, n: int = 2) -> np.ndarray:
+    """The held applied torque before the first sample: D(0), the deadzone's output of a zero
+    command (zeros without a deadzone)."""
+    if deadzone is None:
+        return np.zeros(n)
+    return deadzone_kernel(np.zeros(n), *deadzone_constants(deadzone))
+
+
 def check_fusable(reference: ReferenceModelParams, controller: AdaptiveControllerParams):
     """The fused update needs the reference model sampled with the controller."""
     if reference.period_s != controller.period_s:
@@ -155,10 +163,8 @@ def FusedUpperLimbController_(T):
             sizes = {"desired_state": 3 * n, "semg_envelope": m}
             self._in = {name: self.DeclareVectorInputPort(name, sizes.get(name, n))
                         for name in ports}
-            applied_0 = (deadzone_kernel(np.zeros(n), *deadzone_constants(deadzone))
-                         if deadzone is not None else np.zeros(n))
             self._tau = self.DeclareDiscreteState(n)
-            self._applied = self.DeclareDiscreteState(applied_0)
+            self._applied = self.DeclareDiscreteState(applied_at_rest(deadzone, n))
             self._eta = self.DeclareDiscreteState(n)
             self._weights = self.DeclareDiscreteState(n * sum(self._nodes))
             self._groups = (self._tau, self._applied, self._eta, self._weights)

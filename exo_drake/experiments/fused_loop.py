@@ -51,7 +51,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from exo_drake.control.adaptive import controller_bases, weight_norms
-from exo_drake.control.fused import fused_constants, fused_update_kernel
+from exo_drake.control.fused import applied_at_rest, fused_constants, fused_update_kernel
 from exo_drake.control.reference_model import matching_constants, matching_kernel
 from exo_drake.experiments.fused_arm import (
     FusedArmConstants,
@@ -65,7 +65,6 @@ from exo_drake.human.muscle import hill_constants, hill_kernel
 from exo_drake.human.muscle_control import excitations_kernel, joint_torque_matrix
 from exo_drake.human.stiffness_transfer import transferred_impedance_kernel
 from exo_drake.kernels import kernel
-from exo_drake.robot.actuators import deadzone_constants, deadzone_kernel
 from exo_drake.robot.plants import (
     TwoLinkParams,
     two_link_acceleration_kernel,
@@ -297,8 +296,7 @@ def section_v_outputs_kernel(k, X, layout, desired, tick_intent, tick_ff, tick_c
 def _controller_rest(n_ctrl: int, deadzone) -> np.ndarray:
     """``fused_update_kernel``'s state at rest: zero torques, the deadzone's output of zero."""
     rest = np.zeros(n_ctrl)
-    if deadzone is not None:
-        rest[2:4] = deadzone_kernel(np.zeros(2), *deadzone_constants(deadzone))
+    rest[2:4] = applied_at_rest(deadzone)
     return rest
 
 
