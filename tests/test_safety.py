@@ -145,3 +145,30 @@ def test_rules_kernel_compiled_equals_plain_python_and_ranks_the_causes():
     # a window opened at t = -0.01 at these angles; the angles then moved 0.5 rad at v = 0
     window = np.array([-0.4, -0.5, 0.0, 0.0, 0.0, 0.0, -0.01, 1.0])
     np.testing.assert_array_equal(causes([300, 10], ok, 1.0, window), [4, 3])
+
+
+def test_safe_torque_kernel_at_hand_computed_latch_states():
+    """Free: the command (a non-finite entry cut to zero); held: the brake
+    1000 (q_latched - q) - 30 v clipped to 200 N m; after an emergency stop: zero."""
+    from exo_drake.robot.safety import brake_gain, holding, safe_torque_kernel
+
+    p = SafetyParams()
+    brake, limit = brake_gain(p), p.torque_limit_Nm
+    x = np.array([0.45, 0.3, 0.2, -7.0])
+    free = np.zeros(8)
+    held = np.array([1.0, 1.0, 0.2, 0.2, 1.0, 0.0, 0.5, 0.1])    # range stop at [0.5, 0.1]
+    estop = held.copy()
+    estop[4:6] = 3.0
+    tau = np.array([12.0, -3.0])
+    assert not holding(free) and holding(held)
+    np.testing.assert_array_equal(safe_torque_kernel(free, tau, x, brake, limit), tau)
+    np.testing.assert_array_equal(safe_torque_kernel(free, np.array([np.nan, 2.0]), x, brake,
+                                                     limit), [0.0, 2.0])
+    np.testing.assert_allclose(safe_torque_kernel(held, tau, x, brake, limit), [44.0, 10.0],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(safe_torque_kernel(held, tau, np.array([0.0, 0.3, 0.0, 0.0]),
+                                                  brake, limit), [200.0, -200.0])
+    # a non-finite angle poisons the whole brake product (0 x NaN): power cut on both joints
+    np.testing.assert_array_equal(safe_torque_kernel(held, tau, np.array([np.nan, 0.3, 0, 0]),
+                                                     brake, limit), [0.0, 0.0])
+    np.testing.assert_array_equal(safe_torque_kernel(estop, tau, x, brake, limit), [0.0, 0.0])

@@ -113,16 +113,36 @@ class FuzzyInference:
         self.universe = np.linspace(-1.0, 1.0, resolution)
         self.output_mf = np.ascontiguousarray(memberships(self.universe, -1.0, 1.0).T)  # (7, R)
 
+    @property
+    def kernel_arguments(self) -> tuple:
+        """``fuzzy_kernel``'s arguments after e and ec."""
+        return (float(self.e_range[0]), float(self.e_range[1]), *self._e_sets,
+                float(self.ec_range[0]), float(self.ec_range[1]), *self._ec_sets, self.tables,
+                self.output_mf, self.universe)
+
     def __call__(self, e, ec) -> np.ndarray:
         e, ec = np.atleast_1d(np.asarray(e, float)), np.atleast_1d(np.asarray(ec, float))
-        return mamdani_kernel(_memberships(e, *self.e_range, *self._e_sets),
-                              _memberships(ec, *self.ec_range, *self._ec_sets), self.tables,
-                              self.output_mf, self.universe)
+        return fuzzy_kernel(e, ec, *self.kernel_arguments)
 
 
+@kernel
 def _memberships(x, low, high, centres, half):
-    x = np.clip(x, low, high)
-    return np.maximum(0.0, 1.0 - np.abs(x[:, None] - centres[None, :]) / half)
+    """(k, 7) memberships of x (k,) clipped to [low, high] in the triangles at ``centres``."""
+    out = np.zeros((x.shape[0], centres.shape[0]))
+    for n in range(x.shape[0]):
+        xn = min(max(x[n], low), high)
+        for i in range(centres.shape[0]):
+            out[n, i] = max(0.0, 1.0 - abs(xn - centres[i]) / half)
+    return out
+
+
+@kernel
+def fuzzy_kernel(e, ec, e_low, e_high, e_centres, e_half, ec_low, ec_high, ec_centres, ec_half,
+                 tables, output_mf, universe):
+    """``FuzzyInference`` of e, ec (k,): (k, n_tables) (``FuzzyInference.kernel_arguments``)."""
+    return mamdani_kernel(_memberships(e, e_low, e_high, e_centres, e_half),
+                          _memberships(ec, ec_low, ec_high, ec_centres, ec_half), tables,
+                          output_mf, universe)
 
 
 @kernel

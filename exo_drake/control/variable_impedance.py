@@ -68,22 +68,28 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference
+from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference, fuzzy_kernel
 from exo_drake.control.rbf import gaussian_per_node
 from exo_drake.kernels import kernel
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.robot.plants import (
     TwoLinkParams,
-    inverse_dynamics,
     lower_limb_params,
     mass_matrix,
+    two_link_coefficients,
+    two_link_inverse_dynamics_kernel,
 )
+from exo_drake.scalar import clip
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
 K_IMP = 17.0
 GAIN_NAMES = ("K", "B", "M", "Kp", "Ki", "Kd", "f")
 N_NODES = 5
 """Nodes per RBF network (Section 4.1)."""
+GAINS_AT = 9
+"""Where ``LegControlLaw``'s state records the gains."""
+N_FIXED = GAINS_AT + 2 * len(GAIN_NAMES)
+"""``LegControlLaw``'s state entries before the RBF parameters."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -248,8 +254,8 @@ class LegControlLaw:
     parameters before].
     """
 
-    gains_at = 9
-    n_fixed = gains_at + 2 * len(GAIN_NAMES)
+    gains_at = GAINS_AT
+    n_fixed = N_FIXED
 
     def __init__(self, p: LegControllerParams, model: TwoLinkParams):
         self.p, self.model = p, model
@@ -268,6 +274,7 @@ class LegControlLaw:
             self.net_k.bounds(), self.net_b.bounds()))
         self.n_rbf = 2 * self.n_net if p.kind == "rbf_fvi" else 0
         self.size = self.n_fixed + 2 * self.n_rbf
+        self._arguments = None
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(self.size)
@@ -301,80 +308,99 @@ class LegControlLaw:
         """The gains recorded in state ``x``: (7, 2), rows ``GAIN_NAMES``."""
         return np.asarray(x[self.gains_at:self.n_fixed]).reshape(len(GAIN_NAMES), 2)
 
+    @property
+    def kernel_arguments(self) -> tuple:
+        """``leg_law_kernel``'s arguments after (x, q, v, desired, tau_int)."""
+        p = self.p
+        c = np.array([p.period_s, p.tf_kp, p.tf_ki, p.tf_kd, p.tf_gain_scale, p.imp_M, p.imp_B,
+                      p.imp_K, p.fvi_M0, p.fvi_B0, p.fvi_K0, p.dM_max, p.dB_max, p.dK_max,
+                      self.k_e, self.k_ec, self.e_ref, self.ec_ref, self.tau_ref, p.k_imp,
+                      p.learning_rate, p.momentum], float)
+        return (CONTROLLERS.index(p.kind), c, np.asarray(self.kp0, float),
+                np.asarray(self.kd0, float), np.asarray(self.lam, float),
+                np.array(two_link_coefficients(self.model)), *self.fuzzy.kernel_arguments,
+                self.net_k.input_weights, self.rbf_low, self.rbf_high)
+
     def step(self, x, q, v, desired, tau_int):
-        p, T = self.p, self.p.period_s
-        qd, qd_dot, qd_ddot = desired[:2], desired[2:4], desired[4:6]
-        started = x[8]
-        integral, tau_prev = x[:2], started * x[2:4] + (1.0 - started) * tau_int
-        x_next = np.array(x, copy=True)
-        x_next[8] = 1.0
-        if p.kind == "torque_feedback":
-            g = p.tf_gain_scale
-            tau = (inverse_dynamics(self.model, qd, qd_dot, qd_ddot)
-                   + g * (p.tf_kp * tau_int + p.tf_ki * integral
-                          + p.tf_kd * (tau_int - tau_prev) / T))
-            x_next[:2] = integral + T * tau_int
-            x_next[2:4] = tau_int
-            return tau, x_next
-        return self._impedance_step(x, x_next, q, v, qd, qd_dot, qd_ddot, tau_int)
+        """(tau, x_next): one sample of the controller (``leg_law_kernel``)."""
+        if self._arguments is None:
+            self._arguments = self.kernel_arguments
+        return leg_law_kernel(x, q, v, desired, tau_int, *self._arguments)
 
-    def _impedance_step(self, x, x_next, q, v, qd, qd_dot, qd_ddot, tau_int):
-        p, T = self.p, self.p.period_s
-        theta_ref, theta_ref_dot = x[4:6], x[6:8]
-        kp, ki, kd = self.kp0, 0.0 * self.kp0, self.kd0
-        if p.kind == "impedance":
-            M, B, K = p.imp_M, p.imp_B, p.imp_K
-            f_hat = 0.0 * self.kp0
-        else:
-            e_prev = qd - theta_ref - q
-            ec_prev = qd_dot - theta_ref_dot - v
-            u = self.fuzzy(self.k_e * e_prev, self.k_ec * ec_prev)   # (2 joints, 6 tables)
-            kp = self.kp0 * (1.0 + 0.5 * u[:, 0])
-            ki = 0.5 * self.kp0 * np.clip(u[:, 1], 0.0, 1.0)
-            kd = self.kd0 * (1.0 + 0.5 * u[:, 2])
-            dK, dB, dM = p.dK_max * u[:, 3], p.dB_max * u[:, 4], p.dM_max * u[:, 5]
-            f_hat = np.zeros(2)
-            if p.kind == "rbf_fvi":
-                dK, dB, f_hat = self._rbf(x, x_next, q, v, qd, qd_dot, tau_int, theta_ref,
-                                          theta_ref_dot, kp, dK, dB)
-            M = np.maximum(p.fvi_M0 + dM, 0.2)
-            B = np.maximum(p.fvi_B0 + dB, 0.02)
-            K = np.maximum(p.fvi_K0 + dK, 5.0)
-        theta_ref_ddot = (-tau_int - B * theta_ref_dot - K * theta_ref) / M      # (9)
-        qt, qt_dot = qd - theta_ref, qd_dot - theta_ref_dot                     # (10)
-        qt_ddot = qd_ddot - theta_ref_ddot
-        e, e_dot = qt - q, qt_dot - v
-        integral = x[:2]
-        tau = (inverse_dynamics(self.model, qt, qt_dot, qt_ddot)               # (11)
-               + kp * e + ki * integral + kd * e_dot + f_hat)                  # (12)
-        x_next[:2] = integral + T * e
-        x_next[6:8] = theta_ref_dot + T * theta_ref_ddot
-        x_next[4:6] = theta_ref + T * x_next[6:8]
-        self._record_gains(x_next, K, B, M, kp, ki, kd, f_hat)
+
+@kernel
+def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_low, e_high,
+                   e_centres, e_half, ec_low, ec_high, ec_centres, ec_half, tables, output_mf,
+                   universe, input_weights, rbf_low, rbf_high):
+    """One sample of controller ``kind`` (the index in ``CONTROLLERS``; module docstring, items
+    1-4): (tau, x_next) from ``LegControlLaw``'s state x, the measured q, v, the desired
+    [theta_d, theta_d', theta_d''] and tau_int. ``c``: [T, tf_kp, tf_ki, tf_kd, tf_gain_scale,
+    imp_M, imp_B, imp_K, M0, B0, K0, dM_max, dB_max, dK_max, k_e, k_ec, e_ref, ec_ref, tau_ref,
+    k_imp, learning rate, momentum]; kp0, kd0, lam = Kp0 / Kd0 per joint; ``model``:
+    ``two_link_coefficients`` of the controller's model; then ``fuzzy_kernel``'s arguments and
+    the RBF layer's input weights and bounds (``LegControlLaw.kernel_arguments``). Any scalar
+    type for torque feedback and impedance; FVI and RBF-FVI in double only."""
+    T = c[0]
+    qd, qd_dot, qd_ddot = desired[:2], desired[2:4], desired[4:6]
+    started = x[8]
+    integral, tau_prev = x[:2], started * x[2:4] + (1.0 - started) * tau_int
+    x_next = x.copy()
+    x_next[8] = 1.0
+    a11, a12, a22, b, g1, g2 = model[0], model[1], model[2], model[3], model[4], model[5]
+    if kind == 0:                                             # 1. torque feedback
+        tau = (two_link_inverse_dynamics_kernel(qd, qd_dot, qd_ddot, a11, a12, a22, b, g1, g2)
+               + c[4] * (c[1] * tau_int + c[2] * integral + c[3] * (tau_int - tau_prev) / T))
+        x_next[:2] = integral + T * tau_int
+        x_next[2:4] = tau_int
         return tau, x_next
-
-    def _rbf(self, x, x_next, q, v, qd, qd_dot, tau_int, theta_ref, theta_ref_dot, kp, dK, dB):
-        p, nk, n = self.p, self.net_k, self.n_net
-        lo = self.n_fixed
-        now = x[lo:lo + self.n_rbf].reshape(2, n)
-        before = x[lo + self.n_rbf:].reshape(2, n)
-        K_now = np.maximum(p.fvi_K0 + dK, 5.0)
-        e_n = (qd - q) / self.e_ref
-        ec_n = (qd_dot - v) / self.ec_ref
-        f_n = tau_int / self.tau_ref
-        s = (qd_dot - v) + self.lam * (qd - q)
-        common = -self.lam * kp / (kp + p.k_imp)
-        g = common[:, None] * np.column_stack([p.dK_max * theta_ref / K_now,
-                                               p.dB_max * theta_ref_dot / K_now,
-                                               self.tau_ref / kp])
-        layer = rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, nk.input_weights,
-                                 self.rbf_low, self.rbf_high, p.learning_rate, p.momentum)
-        x_next[lo:lo + self.n_rbf] = layer[:self.n_rbf]
-        x_next[lo + self.n_rbf:] = now.ravel()
-        out = layer[self.n_rbf:].reshape(2, 3)
-        dK = np.clip(dK + p.dK_max * out[:, 0], -p.dK_max, p.dK_max)
-        dB = np.clip(dB + p.dB_max * out[:, 1], -p.dB_max, p.dB_max)
-        return dK, dB, self.tau_ref * out[:, 2]
+    theta_ref, theta_ref_dot = x[4:6], x[6:8]
+    kp, ki, kd = kp0, 0.0 * kp0, kd0
+    if kind == 1:                                             # 2. impedance
+        M, B, K = c[5] + 0.0 * kp0, c[6] + 0.0 * kp0, c[7] + 0.0 * kp0
+        f_hat = 0.0 * kp0
+    else:                                                     # 3. FVI
+        u = fuzzy_kernel(c[14] * (qd - theta_ref - q), c[15] * (qd_dot - theta_ref_dot - v),
+                         e_low, e_high, e_centres, e_half, ec_low, ec_high, ec_centres,
+                         ec_half, tables, output_mf, universe)        # (2 joints, 6 tables)
+        kp = kp0 * (1.0 + 0.5 * u[:, 0])
+        ki = 0.5 * kp0 * clip(u[:, 1], 0.0, 1.0)
+        kd = kd0 * (1.0 + 0.5 * u[:, 2])
+        dK, dB, dM = c[13] * u[:, 3], c[12] * u[:, 4], c[11] * u[:, 5]
+        f_hat = np.zeros(2)
+        if kind == 3:                                         # 4. RBF-FVI
+            lo, n = N_FIXED, rbf_low.shape[0]
+            now = x[lo:lo + 2 * n].copy().reshape(2, n)
+            before = x[lo + 2 * n:].copy().reshape(2, n)
+            K_now = np.maximum(c[10] + dK, 5.0)
+            common = -lam * kp / (kp + c[19])
+            g = np.empty((2, 3))
+            g[:, 0] = common * (c[13] * theta_ref / K_now)
+            g[:, 1] = common * (c[12] * theta_ref_dot / K_now)
+            g[:, 2] = common * (c[18] / kp)
+            layer = rbf_layer_kernel(now, before, tau_int / c[18], (qd - q) / c[16],
+                                     (qd_dot - v) / c[17], (qd_dot - v) + lam * (qd - q), g,
+                                     input_weights, rbf_low, rbf_high, c[20], c[21])
+            x_next[lo:lo + 2 * n] = layer[:2 * n]
+            x_next[lo + 2 * n:] = x[lo:lo + 2 * n]
+            out = layer[2 * n:].copy().reshape(2, 3)
+            dK = clip(dK + c[13] * out[:, 0], -c[13], c[13])
+            dB = clip(dB + c[12] * out[:, 1], -c[12], c[12])
+            f_hat = c[18] * out[:, 2]
+        M = np.maximum(c[8] + dM, 0.2)
+        B = np.maximum(c[9] + dB, 0.02)
+        K = np.maximum(c[10] + dK, 5.0)
+    theta_ref_ddot = (-tau_int - B * theta_ref_dot - K * theta_ref) / M      # (9)
+    qt, qt_dot = qd - theta_ref, qd_dot - theta_ref_dot                     # (10)
+    qt_ddot = qd_ddot - theta_ref_ddot
+    e, e_dot = qt - q, qt_dot - v
+    tau = (two_link_inverse_dynamics_kernel(qt, qt_dot, qt_ddot, a11, a12, a22, b, g1, g2)
+           + kp * e + ki * integral + kd * e_dot + f_hat)                   # (11)-(12)
+    x_next[:2] = integral + T * e
+    x_next[6:8] = theta_ref_dot + T * theta_ref_ddot
+    x_next[4:6] = theta_ref + T * x_next[6:8]
+    for i, row in enumerate((K, B, M, kp, ki, kd, f_hat)):    # the gain record, GAIN_NAMES
+        x_next[GAINS_AT + 2 * i:GAINS_AT + 2 * i + 2] = row
+    return tau, x_next
 
 
 @TemplateSystem.define("LegController_")

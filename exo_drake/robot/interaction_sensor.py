@@ -35,7 +35,12 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_integer, check_positive, check_range
-from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics
+from exo_drake.kernels import kernel
+from exo_drake.robot.plants import (
+    TwoLinkParams,
+    two_link_coefficients,
+    two_link_inverse_dynamics_kernel,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,11 +74,19 @@ def interaction_estimate(model: TwoLinkParams, period_s: float, noise, t: float,
     """The estimate (module docstring) at time ``t`` from the measured state ``x`` = [q, v], the
     previous sample's velocity and the motor torque ``tau`` the sensor reads (plus ``noise``'s
     row of this sample)."""
-    q, v = x[:2], x[2:]
-    vdot = (v - v_prev) / period_s
     if noise is not None:
         tau = tau + noise[min(int(round(t / period_s)), noise.shape[0] - 1)]
-    return inverse_dynamics(model, q, v, vdot) - tau
+    return interaction_estimate_kernel(x, v_prev, tau, period_s, *two_link_coefficients(model))
+
+
+@kernel
+def interaction_estimate_kernel(x, v_prev, tau, period_s, a11, a12, a22, b, g1, g2):
+    """The estimate (module docstring) from the measured x = [q, v], the previous sample's
+    velocity and the torque the sensor reads (noise included), with the model's
+    ``two_link_coefficients``."""
+    v = x[2:]
+    return two_link_inverse_dynamics_kernel(x[:2], v, (v - v_prev) / period_s, a11, a12, a22, b,
+                                            g1, g2) - tau
 
 
 @TemplateSystem.define("InteractionTorqueEstimator_")

@@ -34,6 +34,7 @@ the 1 kHz controllers. The integrator stops at every controller sample anyway.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -377,12 +378,14 @@ def gravity_torque(p: TwoLinkParams, q) -> np.ndarray:
 
 def inverse_dynamics(p: TwoLinkParams, q, v, vdot) -> np.ndarray:
     """tau = M(q) vdot + C(q, v) v + G(q): a controller's (possibly wrong) model of the limb;
-    q, v, vdot of shape (2,) or (2, N) (N instants at once)."""
-    m = mass_matrix(p, q)
-    inertial = m @ vdot if np.ndim(vdot) == 1 else np.einsum("ijn,jn->in", m, vdot)
-    return inertial + coriolis_vector(p, q, v) + gravity_torque(p, q)
+    q, v, vdot of shape (2,) or (2, N) (N instants at once), any scalar type
+    (``two_link_inverse_dynamics_kernel``)."""
+    if np.ndim(q) == 2:       # N instants: the same equations on rows of N (NumPy, not compiled)
+        return two_link_inverse_dynamics_kernel.generic(q, v, vdot, *two_link_coefficients(p))
+    return two_link_inverse_dynamics_kernel(q, v, vdot, *two_link_coefficients(p))
 
 
+@functools.lru_cache(maxsize=64)
 def two_link_coefficients(p: TwoLinkParams) -> tuple:
     """``two_link_acceleration_kernel``'s constants (a11, a12, a22, b, g1, g2) of the closed form
     (module docstring): M = [[a11 + 2 b cos q2, a12 + b cos q2], [a12 + b cos q2, a22]],
@@ -395,6 +398,17 @@ def two_link_coefficients(p: TwoLinkParams) -> tuple:
     return (float(i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1),
             float(i2 + m2 * c2 * c2), float(i2 + m2 * c2 * c2 + j2), float(m2 * l1 * c2),
             float(GRAVITY * (m1 * c1 + m2 * l1)), float(GRAVITY * m2 * c2))
+
+
+@kernel
+def two_link_inverse_dynamics_kernel(q, v, vdot, a11, a12, a22, b, g1, g2):
+    """tau = M(q) vdot + C(q, v) v + G(q) in closed form (constants from
+    ``two_link_coefficients``), any scalar type."""
+    cq, h = np.cos(q[1]), b * np.sin(q[1])
+    m12, s12 = a12 + b * cq, np.sin(q[0] + q[1])
+    return np.array([(a11 + 2.0 * b * cq) * vdot[0] + m12 * vdot[1]
+                     - h * (2.0 * v[0] * v[1] + v[1] * v[1]) + g1 * np.sin(q[0]) + g2 * s12,
+                     m12 * vdot[0] + a22 * vdot[1] + h * v[0] * v[0] + g2 * s12])
 
 
 @kernel

@@ -188,6 +188,29 @@ def torque_parts_kernel(latch, tau, torque_limit):
     return out
 
 
+def holding(latch) -> bool:
+    """Whether a latch state holds the joints (any joint latched)."""
+    return bool(np.any(np.asarray(latch)[:len(latch) // 4] > 0.0))
+
+
+@kernel
+def safe_torque_kernel(latch, tau, x, brake, torque_limit):
+    """The safe torque (module docstring) of the command ``tau`` under a latch state: the
+    passed command (``torque_parts_kernel``) plus the holding brake ``brake`` [latched angle,
+    q, v] at the measured x = [q, v], clipped to the torque limit; a non-finite result is
+    replaced by zero (power cut). x is read only while a joint is held."""
+    parts = torque_parts_kernel(latch, tau, torque_limit)
+    n = tau.shape[0]
+    out = parts[0].copy()
+    if np.any(parts[1] > 0.0):
+        hold = brake @ np.concatenate((latch[3 * n:], x))
+        for j in range(n):
+            out[j] += min(max(hold[j], -parts[1, j]), parts[1, j])
+            if not np.isfinite(out[j]):
+                out[j] = 0.0
+    return out
+
+
 def brake_gain(p: SafetyParams) -> np.ndarray:
     """The n x 3n matrix of the holding brake on [latched angle, q, v]:
     K_hold (q_latched - q) - D_hold v."""
@@ -240,6 +263,7 @@ class SafetySupervisor(LeafSystem):
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self._brake = brake_gain(p)
         self._limits = supervise_limits(p)
+        self._no_state = np.zeros(2 * n)
 
     def _update(self, context, discrete_state):
         out = supervise_kernel(
@@ -252,17 +276,12 @@ class SafetySupervisor(LeafSystem):
         discrete_state.set_value(self._window, out[4 * n:])
 
     def _calc_torque(self, context, output):
-        n = self._n
         s = context.get_discrete_state(self._state).get_value()
-        tau, limit = torque_parts_kernel(s, self._tau.Eval(context),
-                                         self.params.torque_limit_Nm)
-        if np.any(limit > 0):
-            x = self._x.Eval(context)       # read only while holding: it costs a call
-            with np.errstate(invalid="ignore"):       # a non-finite x: replaced below
-                hold = self._brake @ np.concatenate([s[3 * n:], x])
-                tau = tau + np.clip(hold, -limit, limit)
-            tau = np.where(np.isfinite(tau), tau, 0.0)
-        output.SetFromVector(tau)
+        tau = self._tau.Eval(context)
+        # the joint state is read only while holding: it costs a call
+        x = self._x.Eval(context) if holding(s) else self._no_state
+        output.SetFromVector(safe_torque_kernel(s, tau, x, self._brake,
+                                                self.params.torque_limit_Nm))
 
     def events(self, root_context) -> list[dict]:
         """The latched stops recorded in the diagram's root context: time, joint, cause."""
