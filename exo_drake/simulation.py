@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import time
@@ -17,8 +18,10 @@ DEFAULT_MAX_WALL_S = 600.0
 generous (the slowest default run needs about 30 s on two cores)."""
 
 DEFAULT_ACCURACY = 1e-4
-"""``simulate``'s integrator accuracy: its error control rejects a step whose error estimate on
-the generalized positions (infinity norm) exceeds it."""
+"""``simulate``'s integrator accuracy: its error control rejects a step whose error estimate
+(infinity norm over every continuous state, Drake's default unit weights) exceeds it."""
+DEFAULT_MAX_STEP_S = 0.01
+"""``simulate``'s largest integration step (s) unless told otherwise."""
 
 
 _RUNNING = [0]
@@ -122,6 +125,22 @@ def set_full_state(context, x):
         k += n
 
 
+@functools.lru_cache(maxsize=8)
+def initial_step_target(max_step_s: float = DEFAULT_MAX_STEP_S,
+                        accuracy: float = DEFAULT_ACCURACY) -> float:
+    """The first step ``simulate``'s error-controlled RK3 attempts (s), as Drake sets it: read
+    from a Drake integrator configured as ``simulate`` configures its own."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
+    from pydrake.systems.primitives import Integrator
+
+    simulator = Simulator(Integrator(1))
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3",
+                                         max_step_size=max_step_s, accuracy=accuracy,
+                                         use_error_control=True), simulator)
+    simulator.Initialize()
+    return float(simulator.get_integrator().get_initial_step_size_target())
+
+
 def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1e6,
              max_step_s: float | None = None, accuracy: float | None = None,
              integrator: str = "runge_kutta3", progress: bool = False,
@@ -139,7 +158,7 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
 
     simulator = Simulator(diagram, context) if context is not None else Simulator(diagram)
     config = SimulatorConfig(integration_scheme=integrator,
-                             max_step_size=max_step_s or 0.01,
+                             max_step_size=max_step_s or DEFAULT_MAX_STEP_S,
                              accuracy=accuracy or DEFAULT_ACCURACY, use_error_control=True,
                              publish_every_time_step=False)
     ApplySimulatorConfig(config, simulator)

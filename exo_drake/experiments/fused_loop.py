@@ -65,6 +65,7 @@ from exo_drake.human.muscle import hill_constants, hill_kernel
 from exo_drake.human.muscle_control import excitations_kernel, joint_torque_matrix
 from exo_drake.human.stiffness_transfer import transferred_impedance_kernel
 from exo_drake.kernels import kernel
+from exo_drake.rk3 import rk3_combine, rk3_stage
 from exo_drake.robot.plants import (
     TwoLinkParams,
     two_link_acceleration_kernel,
@@ -98,23 +99,14 @@ def loop_derivative(t, y, applied, human, amplitude, frequency, phase, obs_a, ob
 
 @kernel
 def rk3_step(t, h, y, applied, human, amplitude, frequency, phase, obs_a, obs_b, arm):
-    """One step of Drake's ``RungeKutta3Integrator`` (module docstring) of y = [x, pi]: (y_1,
-    its error estimate max |y_0 + h k_a - y_1|, the norm Drake's error control compares with
-    the accuracy). One call site of the derivative: each call site is compiled (and inlined)
-    once more."""
+    """One step of Drake's RK3 (``exo_drake.rk3``) of y = [x, pi]: (y_1, its error estimate).
+    One call site of the derivative: each call site is compiled (and inlined) once more."""
     k = np.empty((3, y.shape[0]))
     for stage in range(3):
-        if stage == 0:
-            t_s, y_s = t, y
-        elif stage == 1:
-            t_s, y_s = t + h / 2, y + (h / 2) * k[0]
-        else:
-            t_s, y_s = t + h, y - h * k[0] + (2 * h) * k[1]
+        t_s, y_s = rk3_stage(stage, t, h, y, k)
         k[stage] = loop_derivative(t_s, y_s, applied, human, amplitude, frequency, phase,
                                    obs_a, obs_b, arm)
-    h6 = h / 6.0
-    y1 = y + h6 * k[0] + (4 * h6) * k[1] + h6 * k[2]
-    return y1, np.max(np.abs(y + h * k[1] - y1))
+    return rk3_combine(y, h, k)
 
 
 @kernel
@@ -293,6 +285,15 @@ def section_v_outputs_kernel(k, X, layout, desired, tick_intent, tick_ff, tick_c
         c_l, a_h, u, g @ force, env, K, eq18_out))
 
 
+def trajectory_table(trajectory, times, derivatives: int = 0) -> np.ndarray:
+    """(len(times), size x (derivatives + 1)): the trajectory and its first ``derivatives``
+    derivatives at ``times``, one row per time (held at the ends, as a ``TrajectorySource``)."""
+    rows = [trajectory.vector_values(times)]
+    for order in range(1, derivatives + 1):
+        rows.append(trajectory.derivative(order).vector_values(times))
+    return np.ascontiguousarray(np.vstack(rows).T)
+
+
 def _controller_rest(n_ctrl: int, deadzone) -> np.ndarray:
     """``fused_update_kernel``'s state at rest: zero torques, the deadzone's output of zero."""
     rest = np.zeros(n_ctrl)
@@ -300,7 +301,7 @@ def _controller_rest(n_ctrl: int, deadzone) -> np.ndarray:
     return rest
 
 
-class _BlockLoop(LeafSystem):
+class BlockLoop(LeafSystem):
     """What the fused loops share: one discrete state X advanced by ``self._step(t, ticks, X,
     *self._args)`` once per block of ``ticks`` control periods (the kernel returns X and its
     largest RK3 error estimate), tables indexed by the control instant, outputs sliced from one
@@ -328,30 +329,34 @@ class _BlockLoop(LeafSystem):
                                f"{self._span:.4f} s (duration_s of the scenario)")
         X = self._step(t, self._ticks, context.get_discrete_state(self._X).CopyToVector(),
                        *self._args)
-        if X[-1] > self._accuracy:
+        self._check(t, X[-1])
+        discrete_state.set_value(self._X, X[:-1])
+
+    def _check(self, t, worst):
+        """Raises unless the block's largest RK3 error estimate ``worst`` is within the
+        accuracy (the kernels' extra entry)."""
+        if worst > self._accuracy:
             raise RuntimeError(
-                f"{name}: an RK3 step between t={t:.4f} s and "
-                f"{t + self._ticks * self._period:.4f} s has an error estimate of {X[-1]:.3g}, "
+                f"{type(self).__name__}: an RK3 step between t={t:.4f} s and "
+                f"{t + self._ticks * self._period:.4f} s has an error estimate of {worst:.3g}, "
                 f"above the accuracy {self._accuracy:g} at which simulate's error control "
                 f"takes smaller steps than the fast path's: {TOO_STIFF} here; build it with "
                 f"fast=False (the scripts' --modular)")
-        discrete_state.set_value(self._X, X[:-1])
 
     def _k(self, context):
         return min(int(round(context.get_time() / self._period)), self._ticks_t.shape[0] - 1)
 
-    def _declare_outputs(self, calc, constants, names, m, skip=()):
+    def _declare_outputs(self, calc, constants, names, sizes, skip=()):
         """An ``outputs`` port of ``calc(k, X, *constants)`` and one port per entry of
-        ``names`` (sizes ``output_size``) but ``skip``."""
+        ``names`` (of ``sizes``) but ``skip``."""
         everything = self.DeclareVectorOutputPort(
-            "outputs", sum(output_size(name, m) for name in names),
+            "outputs", sum(sizes),
             lambda c, o: o.SetFromVector(calc(self._k(c), c.get_discrete_state(
                 self._X).value(), *constants)),
             prerequisites_of_calc={self.discrete_state_ticket(self._X)})
         ticket = {everything.cache_entry().ticket()}
         lo = 0
-        for name in names:
-            size = output_size(name, m)
+        for name, size in zip(names, sizes):
             if name not in skip:
                 self.DeclareVectorOutputPort(
                     name, size, lambda c, o, lo=lo, hi=lo + size: o.SetFromVector(
@@ -365,7 +370,7 @@ class _BlockLoop(LeafSystem):
         ctx.SetDiscreteState(self._X, X)
 
 
-class FusedSectionVLoop(_BlockLoop):
+class FusedSectionVLoop(BlockLoop):
     """The whole active-human Section V loop in one discrete state (module docstring).
 
     ``arm``: ``FusedArmConstants`` of the arms, the human's muscles and the sEMG chain;
@@ -407,12 +412,7 @@ class FusedSectionVLoop(_BlockLoop):
         samples_t = np.arange(int(math.ceil(duration_s * arm.samples.fs)) + 2 * int(
             math.ceil(block_s * arm.samples.fs)) + 2) * (1.0 / arm.samples.fs)
 
-        def table(trajectory, times, derivatives=0):
-            rows = [trajectory.vector_values(times)]
-            for order in range(1, derivatives + 1):
-                rows.append(trajectory.derivative(order).vector_values(times))
-            return np.ascontiguousarray(np.vstack(rows).T)
-
+        table = trajectory_table
         self._tables = (np.ascontiguousarray(desired(ticks_t)), table(intent, ticks_t, 2),
                         table(ff, ticks_t), table(cocontraction, ticks_t)[:, 0],
                         table(intent, samples_t, 2), table(ff, samples_t),
@@ -436,7 +436,8 @@ class FusedSectionVLoop(_BlockLoop):
             section_v_outputs_kernel.for_scalar(float),
             (self._layout, *self._tables[:4], *self._motor, self._obs_c, arm.excitation,
              arm.hill, arm.g, self._human_estimate, self._match_args, self._eq18,
-             self._transferred, 2 * basis.size), OUTPUT_ORDER, m,
+             self._transferred, 2 * basis.size), OUTPUT_ORDER,
+            [output_size(name, m) for name in OUTPUT_ORDER],
             () if transferred else ("endpoint_stiffness", "stiffness", "viscosity"))
 
     # ----------------------------------------------------------------------------------------
@@ -452,7 +453,7 @@ class FusedSectionVLoop(_BlockLoop):
                 *self._derivative_constants)
 
 
-class FusedEq19Loop(_BlockLoop):
+class FusedEq19Loop(BlockLoop):
     """Eq (19)'s Section V loop (the human as added mass, its sEMG open loop) in one discrete
     state X = [q, v (the arm), pi (the observer), the controller's state], advanced by
     ``eq19_block_kernel``: each control period the controller sample and one RK3 step of
@@ -497,7 +498,8 @@ class FusedEq19Loop(_BlockLoop):
             eq19_outputs_kernel.for_scalar(float),
             (self._layout, *tables, C, impedance_estimate_constants(activation, muscles,
                                                                     impedance),
-             matching_constants(reference), 2 * basis.size), EQ19_OUTPUTS, m)
+             matching_constants(reference), 2 * basis.size), EQ19_OUTPUTS,
+            [output_size(name, m) for name in EQ19_OUTPUTS])
 
     def set_rest(self, context, q):
         """The arm at rest at the joint angles ``q`` (2, rad), the observer settled there."""

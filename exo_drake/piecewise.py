@@ -1,0 +1,58 @@
+"""A Drake ``PiecewisePolynomial`` as arrays a compiled kernel evaluates at any time.
+
+A fast path that integrates with Drake's error-controlled steps (``exo_drake.rk3``) reads its
+trajectories at stage times no table can know in advance; ``piecewise_arrays`` takes the
+trajectory's breaks and each segment's polynomial coefficients (Drake's own, in the segment's
+local time t - t_i), and ``piecewise_value`` evaluates them as ``PiecewisePolynomial.value``
+and its derivatives do: the segment i with t_i <= t < t_i+1 (the last one at the end time), t
+held within the trajectory's span, to round-off (Horner's rule instead of Drake's sum of
+powers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from exo_drake.kernels import kernel
+
+
+def piecewise_arrays(trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """(breaks (n + 1), coefficients (n segments, rows, degree + 1)) of a column trajectory."""
+    if trajectory.cols() != 1:
+        raise ValueError(f"a trajectory of {trajectory.rows()} x {trajectory.cols()}: "
+                         f"only column trajectories (cols = 1) are evaluated here")
+    n, rows = trajectory.get_number_of_segments(), trajectory.rows()
+    degree = max(trajectory.getSegmentPolynomialDegree(i) for i in range(n))
+    coefficients = np.zeros((n, rows, degree + 1))
+    for i in range(n):
+        for r in range(rows):
+            c = trajectory.getPolynomial(i, r, 0).GetCoefficients()
+            coefficients[i, r, :len(c)] = c
+    return np.asarray(trajectory.get_segment_times(), float), coefficients
+
+
+@kernel
+def piecewise_value(breaks, coefficients, t, derivatives):
+    """[value (rows), first derivative (rows), ..., ``derivatives``-th] of the trajectory of
+    ``piecewise_arrays`` at t (module docstring)."""
+    n, rows, order = coefficients.shape[0], coefficients.shape[1], coefficients.shape[2]
+    t = min(max(t, breaks[0]), breaks[n])
+    lo, hi = 0, n - 1
+    while lo < hi:                                  # the last break at or before t
+        mid = (lo + hi + 1) // 2
+        if breaks[mid] <= t:
+            lo = mid
+        else:
+            hi = mid - 1
+    tau = t - breaks[lo]
+    out = np.zeros(rows * (derivatives + 1))
+    for d in range(derivatives + 1):
+        for r in range(rows):
+            value = 0.0
+            for j in range(order - 1, d - 1, -1):
+                factor = 1.0
+                for m in range(d):
+                    factor *= j - m
+                value = value * tau + factor * coefficients[lo, r, j]
+            out[d * rows + r] = value
+    return out
