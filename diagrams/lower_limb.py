@@ -7,9 +7,10 @@ exoskeleton), then, with RBF-FVI, the exoskeleton unloaded (no human), the delib
 test (the human asks for a larger hip range) and an emergency stop. Writes metrics.json,
 comparison.md, tracking_hip.png, tracking_knee.png, errors.png, torques.png (Figs 16-17),
 currents.png (Figs 14-15, point S), gains.png, diagram.svg and (unless --no-html)
-recording_<controller>.html into DIR. Each loop runs on the fast path (controller and safety
-supervisor as one update, ``exo_drake.control.fused_leg``: the same trajectories, faster);
-``--modular`` builds one system per block.
+recording_<controller>.html into DIR. Each loop runs on the fast path (the same trajectories,
+faster: the whole loop as one system, ``exo_drake.experiments.fused_leg_loop``, or with a
+recording the controller and safety supervisor as one update, ``exo_drake.control.fused_leg``);
+``--modular`` builds one system per block. diagram.svg is the modular diagram either way.
 """
 
 from __future__ import annotations
@@ -151,11 +152,11 @@ def main(argv=None):
         for kind in CONTROLLERS:
             print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles "
                   f"({s.duration_s:.1f} s)")
-            built, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html,
-                                                    fast=not args.modular)
+            _, results[kind], logs[kind] = _run(s, kind, out, record=not args.no_html,
+                                                fast=not args.modular)
             stop_if_interrupted(kind, results[kind])
             if kind == "rbf_fvi":
-                write_diagram_svg(built.diagram, out / "diagram.svg")
+                write_diagram_svg(build_lower_limb(s, kind).diagram, out / "diagram.svg")
             m = results[kind]
             err = m.get("max_error_deg")
             err = f"max error hip {err[0]:.2f}, knee {err[1]:.2f} deg; " if err is not None else ""

@@ -2,12 +2,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from exo_drake.control.fused_leg import FusedLegController, add_fused_leg_controller
-from exo_drake.control.variable_impedance import CONTROLLERS, LegControllerParams
+from exo_drake.control.variable_impedance import CONTROLLERS, LegControlLaw, LegControllerParams
+from exo_drake.experiments.fused_leg_loop import FusedLegLoop
 from exo_drake.experiments.lower_limb import (
     LowerLimbScenario,
     build_lower_limb,
@@ -15,25 +16,34 @@ from exo_drake.experiments.lower_limb import (
     metrics,
 )
 from exo_drake.faults import Fault
+from exo_drake.human.motor_control import HumanParams
 from exo_drake.robot.interaction_sensor import InteractionSensorParams
 from exo_drake.robot.plants import lower_limb_params
 from exo_drake.robot.safety import SafetyParams
-from exo_drake.simulation import simulate
+from exo_drake.simulation import DEFAULT_ACCURACY, DEFAULT_MAX_STEP_S, simulate
 
 AGREEMENT_RAD = 1e-9
+RELATIVE = 1e-8
+"""Every other log within RELATIVE of its largest magnitude (plus 1e-9): the whole loop's
+closed-form dynamics differ from Drake's articulated-body algorithm in round-off, which the
+controllers' gains amplify in the torques (torque feedback on the estimate, the RBF learning)."""
 
 
-def runs(s, kind, fault=Fault()):
+def runs(s, kind, fault=Fault(), form=FusedLegLoop):
     """The modular and the fast loop of ``s`` with ``kind``: (every shared log's largest
-    difference, the two metrics)."""
+    difference, over the log's largest magnitude, the two metrics). The fast loop must be of
+    ``form``."""
     logs, results = [], []
     for fast in (False, True):
         built = build_lower_limb(s, kind, fault=fault, fast=fast, log_period_s=2e-3)
+        if fast:
+            assert type(built.systems["controller"]) is form
         result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
         results.append(metrics(built, result))
         logs.append({k: log.FindLog(result.context).data() for k, log in built.loggers.items()})
     assert logs[0].keys() == logs[1].keys()
-    return {k: float(np.max(np.abs(logs[0][k] - logs[1][k]))) for k in logs[0]}, results
+    return {k: (float(np.max(np.abs(logs[0][k] - logs[1][k]))),
+                float(np.max(np.abs(logs[0][k])))) for k in logs[0]}, results
 
 
 def short(**kw) -> LowerLimbScenario:
@@ -43,14 +53,28 @@ def short(**kw) -> LowerLimbScenario:
 def assert_same(diff, results):
     modular, fast = results
     assert modular["status"] == fast["status"] == "ok"
-    assert diff["state"] < AGREEMENT_RAD, diff
-    assert max(diff.values()) < 1e-9, diff
+    for angles in ("state", "human_state"):
+        assert diff.get(angles, (0.0,))[0] < AGREEMENT_RAD, diff
+    for name, (largest, scale) in diff.items():
+        assert largest <= 1e-9 + RELATIVE * scale, (name, diff)
     assert [(e["joint"], e["cause"]) for e in modular["safety_events"]] == [
         (e["joint"], e["cause"]) for e in fast["safety_events"]]
     assert [e["time_s"] for e in modular["safety_events"]] == pytest.approx(
         [e["time_s"] for e in fast["safety_events"]], abs=1e-12)
     np.testing.assert_allclose(fast["max_motor_current_A"], modular["max_motor_current_A"],
-                               rtol=0, atol=1e-9)
+                               rtol=RELATIVE, atol=1e-9)
+
+
+def error_control_shrinks(s, kind) -> int:
+    """How many steps the modular diagram's error control rejected over the run."""
+    built = build_lower_limb(s, kind)
+    simulator = Simulator(built.diagram, initial_context(built, s))
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3",
+                                         max_step_size=DEFAULT_MAX_STEP_S,
+                                         accuracy=DEFAULT_ACCURACY, use_error_control=True),
+                         simulator)
+    simulator.AdvanceTo(s.duration_s)
+    return simulator.get_integrator().get_num_step_shrinkages_from_error_control()
 
 
 @pytest.mark.parametrize("kind", CONTROLLERS)
@@ -84,8 +108,9 @@ FAULTS = {
 
 @pytest.mark.parametrize("fault", FAULTS)
 def test_fast_equals_modular_under_every_fault(fault):
+    """A fault switching inside a step: the controller-level fused form."""
     s = short(safety=SafetyParams(consistency_window_s=0.05))   # the freeze latches cause 4
-    assert_same(*runs(s, "rbf_fvi", FAULTS[fault]))
+    assert_same(*runs(s, "rbf_fvi", FAULTS[fault], form=FusedLegController))
 
 
 @pytest.mark.parametrize("human_model, source, noise", [
@@ -95,6 +120,30 @@ def test_fast_equals_modular_for_every_human_and_sensor(human_model, source, noi
     s = dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, source=source,
                                                           noise_Nm=noise))
     assert_same(*runs(s, "fvi"))
+
+
+@pytest.mark.parametrize("kind", CONTROLLERS)
+def test_the_whole_loop_takes_the_steps_drakes_error_control_takes(kind):
+    """The short active-human gait is fast enough that the modular diagram's error control
+    rejects steps; the whole loop takes the same smaller steps and stays equal."""
+    s = short()
+    assert error_control_shrinks(s, kind) > 0
+    assert_same(*runs(s, kind))
+
+
+@pytest.mark.parametrize("change", ["no_delay", "posture", "weak"])
+def test_fast_equals_modular_for_the_human_and_gait_variants(change):
+    s = {"no_delay": short(human=HumanParams(neural_delay_s=0.0)),
+         "posture": short(), "weak": short(human=HumanParams(strength=0.1))}[change]
+    posture = {"desired_posture": [0.3, -0.4]} if change == "posture" else {}
+    logs = []
+    for fast in (False, True):
+        built = build_lower_limb(s, "impedance", fast=fast, log_period_s=5e-3, **posture)
+        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+        assert result.ok
+        logs.append({k: log.FindLog(result.context).data() for k, log in built.loggers.items()})
+    for name in ("state", "human_state"):
+        assert np.max(np.abs(logs[0][name] - logs[1][name])) < AGREEMENT_RAD
 
 
 def test_the_assembled_safe_torque_is_the_brake_while_holding():
@@ -132,3 +181,16 @@ def test_the_fast_path_refuses_what_it_cannot_fuse():
         FusedLegController(LegControllerParams(), lower_limb_params(), SafetyParams(),
                            (None, None), (lower_limb_params(),
                                           InteractionSensorParams(period_s=2e-3), 1.0))
+    law = LegControlLaw(LegControllerParams(), lower_limb_params())
+    with pytest.raises(ValueError, match="safety.period_s=0.002"):
+        FusedLegLoop("kinematic", lower_limb_params(), None, law, SafetyParams(period_s=2e-3),
+                     None, s.straps, None, None, [0.0, 0.0], ([0.0] * 2,) * 3, None, 2e-3, 1.0)
+    with pytest.raises(ValueError, match="the active human needs"):
+        FusedLegLoop("active", lower_limb_params(), None, law, SafetyParams(), None, s.straps,
+                     None, None, [0.0, 0.0], ([0.0] * 2,) * 3, None, 2e-3, 1.0)
+    # the fused forms the builder picks: the whole loop, or the controller alone where a
+    # signal switches inside a step or meshcat draws the modular plant
+    assert type(build_lower_limb(s, "fvi", fast=True).systems["controller"]) is FusedLegLoop
+    for fault in FAULTS.values():
+        assert type(build_lower_limb(s, "fvi", fast=True, fault=fault).systems[
+            "controller"]) is FusedLegController

@@ -1,5 +1,6 @@
 """Zhang et al.'s controller, Section 5's supervisor and the interaction sensor as one discrete
-update: the fast path of the lower-limb loop.
+update: the lower-limb fast path where the whole loop is not one system (a joint-sensor or
+actuator fault, meshcat; ``exo_drake.experiments.fused_leg_loop`` otherwise).
 
 At every 1 kHz sample the modular loop (``exo_drake.experiments.lower_limb``) updates the
 controller (``LegController``), the safety supervisor (``SafetySupervisor``) and, where the

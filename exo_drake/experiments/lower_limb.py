@@ -45,7 +45,9 @@ from exo_drake.control.variable_impedance import (
     GAIN_NAMES,
     LegController,
     LegControllerParams,
+    LegControlLaw,
 )
+from exo_drake.experiments.fused_leg_loop import FusedLegLoop
 from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
 from exo_drake.human.gait import SPEEDS, gait_source, gait_trajectory
 from exo_drake.human.motor_control import HumanParams, add_human_motor_control
@@ -127,10 +129,11 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
 
     ``fault``: a joint-sensor or actuator fault (``exo_drake.faults``). ``desired_posture``: the
     gait and the human's intent held at this posture instead of walking. ``with_safety=False``
-    leaves the supervisor out (it is double only; for linearisation). ``fast``: the controller
-    and the supervisor as one update, the safe torque assembled by Drake's own systems
-    (``exo_drake.control.fused_leg``): the same run to round-off, faster; the default modular
-    diagram is the one to inspect and linearise.
+    leaves the supervisor out (it is double only; for linearisation). ``fast``: the same run to
+    round-off, faster: the whole loop as one discrete system (``FusedLegLoop``) where
+    ``whole_loop_fusable`` allows, else the controller and the supervisor as one update, the
+    safe torque assembled by Drake's own systems (``exo_drake.control.fused_leg``); the default
+    modular diagram is the one to inspect and linearise.
     """
     check_choice("kind", kind, set(CONTROLLERS))
     if fast and not with_safety:
@@ -138,18 +141,17 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
                          "with_safety=False needs the modular diagram (fast=False)")
     if fault.kind in SEMG_FAULTS:
         raise ValueError(f"fault kind={fault.kind!r}: the lower-limb scenario has no sEMG")
+    if fast and whole_loop_fusable(s, fault, log_period_s, meshcat):
+        return _build_fused_leg_loop(s, kind, desired_posture, log_period_s)
     builder = DiagramBuilder()
     n = 2
     systems = {}
     if desired_posture is None:
         gait = builder.AddSystem(gait_source(s.speed, s.cycle_s, s.cycles))
-        intent = gait_trajectory(s.speed, s.cycle_s, s.cycles, s.human.intent_scale)
     else:
-        posture = np.asarray(desired_posture, float)
         gait = builder.AddNamedSystem("desired_gait", ConstantVectorSource(
-            np.concatenate([posture, np.zeros(2 * n)])))
-        intent = PiecewisePolynomial.CubicShapePreserving(
-            [0.0, s.duration_s / 2, s.duration_s], np.column_stack([posture] * 3), True)
+            _held_posture(desired_posture)))
+    intent = _intent(s, desired_posture)
 
     # plant: the exoskeleton with the human leg strapped to it, or the combined chain
     human_torque = strap = None
@@ -194,8 +196,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     safety = estop = None
     # the robot estimates the interaction torque (sensor minus model) unless it reads the
     # straps (a load cell, or the kinematic human's coupling read directly)
-    estimated = s.human_model == "none" or (s.human_model == "active"
-                                            and s.sensor.source == "estimate")
+    estimated = _estimated(s)
     sensor_model = lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale)
     if fast:
         ctrl, applied = add_fused_leg_controller(
@@ -293,17 +294,104 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     return Built(diagram, systems, loggers)
 
 
+def _held_posture(posture) -> np.ndarray:
+    """The desired state [theta_d, 0, 0] of the gait held at ``posture``."""
+    return np.concatenate([np.asarray(posture, float), np.zeros(4)])
+
+
+def _intent(s: LowerLimbScenario, desired_posture):
+    """The human's intent: the gait (scaled by ``intent_scale``), or held at the posture."""
+    if desired_posture is None:
+        return gait_trajectory(s.speed, s.cycle_s, s.cycles, s.human.intent_scale)
+    posture = np.asarray(desired_posture, float)
+    return PiecewisePolynomial.CubicShapePreserving(
+        [0.0, s.duration_s / 2, s.duration_s], np.column_stack([posture] * 3), True)
+
+
+def _estop_trajectory(s: LowerLimbScenario):
+    """The emergency switch as a trajectory: a step to 1 at ``estop_at_s``, or None (never)."""
+    if s.estop_at_s < 0:
+        return None
+    t = max(s.estop_at_s, 1e-6)
+    return PiecewisePolynomial.ZeroOrderHold([0.0, t, t + s.duration_s + 1.0],
+                                             np.array([[0.0, 1.0, 1.0]]))
+
+
 def _estop_source(s: LowerLimbScenario):
     """The emergency switch: 0, or a step to 1 at ``estop_at_s``."""
-    if s.estop_at_s < 0:
-        return ConstantVectorSource([0.0])
-    t = max(s.estop_at_s, 1e-6)
-    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
-        [0.0, t, t + s.duration_s + 1.0], np.array([[0.0, 1.0, 1.0]])))
+    step = _estop_trajectory(s)
+    return ConstantVectorSource([0.0]) if step is None else TrajectorySource(step)
+
+
+def whole_loop_fusable(s: LowerLimbScenario, fault: Fault, log_period_s: float,
+                       meshcat=None) -> bool:
+    """Whether ``build_lower_limb(..., fast=True)`` can build the loop as one discrete system
+    (``FusedLegLoop``): no fault that switches a signal inside an integration step (joint sensor
+    or actuator faults), the 1 kHz pieces (controller, supervisor, interaction sensor, the
+    human's motor control) at one period, the logging period a whole number of it, no meshcat
+    (it draws the modular plant) and a noiseless sensor when the straps are read directly."""
+    period = s.controller.period_s
+    ticks = log_period_s / period
+    periods = {s.safety.period_s, s.sensor.period_s, period}
+    if s.human_model == "active":
+        periods.add(s.human.period_s)
+    return (fault.kind not in (*SENSOR_FAULTS, "actuator_loss") and meshcat is None
+            and periods == {period} and abs(ticks - round(ticks)) < 1e-9 and round(ticks) >= 1
+            and not (s.human_model == "active" and s.sensor.source == "strap"
+                     and s.sensor.noise_Nm > 0))
+
+
+def _build_fused_leg_loop(s: LowerLimbScenario, kind: str, desired_posture,
+                          log_period_s: float) -> Built:
+    """The loop as one ``FusedLegLoop`` (updated once per logging period), with the same loggers
+    as the modular diagram."""
+    builder = DiagramBuilder()
+    active = s.human_model == "active"
+    if s.human_model == "kinematic":
+        plant, human = lower_limb_params().scaled(s.plant_mass_scale, s.plant_mass_scale), None
+    else:
+        plant = lower_limb_exo_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
+        human = (human_leg_params().scaled(s.plant_mass_scale, s.plant_mass_scale) if active
+                 else None)
+    model = lower_limb_params().scaled(s.model_mass_scale, s.model_inertia_scale)
+    law = LegControlLaw(dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp), model)
+    sensor = ((lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale),
+               s.sensor) if _estimated(s) else None)
+    if desired_posture is None:
+        gait = gait_trajectory(s.speed, s.cycle_s, s.cycles)
+    else:
+        posture = np.asarray(desired_posture, float)[:, None]
+        gait = PiecewisePolynomial.ZeroOrderHold([0.0, s.duration_s + 1.0],
+                                                 np.hstack([posture, posture]))
+    loop = builder.AddNamedSystem("lower_limb_loop", FusedLegLoop(
+        s.human_model, plant, human, law, s.safety, sensor, s.straps,
+        (s.human, _intent(s, desired_posture)) if active else None, gait, s.friction_Nms,
+        ([s.disturbance_amplitude_Nm] * 2, [s.disturbance_frequency_rad_s] * 2, [0.0, 1.0]),
+        _estop_trajectory(s), log_period_s, s.duration_s))
+    names = ["state", "desired", "interaction_torque", "measured_interaction_torque",
+             "exo_torque", "gains", "safe_torque"]
+    if active:
+        names += ["human_state", "human_torque", "intent"]
+    loggers = {k: LogVectorOutput(loop.GetOutputPort(k), builder, log_period_s) for k in names}
+    diagram = builder.Build()
+    diagram.set_name(f"lower_limb_{kind}")
+    systems = {"plant": loop, "loop": loop, "controller": loop, "safety": loop,
+               "safety_params": s.safety, "estop": None, "gait": None, "scene_graph": None}
+    return Built(diagram, systems, loggers)
+
+
+def _estimated(s: LowerLimbScenario) -> bool:
+    """Whether the robot estimates the interaction torque (sensor minus model) rather than read
+    the straps (a load cell) or the kinematic human's coupling directly."""
+    return s.human_model == "none" or (s.human_model == "active"
+                                       and s.sensor.source == "estimate")
 
 
 def set_posture(built: Built, context, q, v=(0.0, 0.0)):
     """Puts the exoskeleton (and the human leg, if any) at joint angles q, velocities v."""
+    if "loop" in built.systems:
+        built.systems["loop"].set_posture(context, q, v)
+        return
     plant = built.systems["plant"]
     pc = plant.GetMyMutableContextFromRoot(context)
     k = plant.num_positions() // 2
@@ -320,6 +408,11 @@ def initial_context(built: Built, s: LowerLimbScenario):
     The human leg starts on its intent; with ``intent_scale`` = 1 that is the same pose.
     """
     ctx = built.diagram.CreateDefaultContext()
+    if "loop" in built.systems:
+        d, i = built.systems["loop"].start()
+        built.systems["loop"].set_posture(ctx, d[:2], d[2:4], *((i[:2], i[2:4]) if i is not None
+                                                               else ()))
+        return ctx
     gait = built.systems["gait"]
     d = gait.get_output_port().Eval(gait.GetMyContextFromRoot(ctx))
     set_posture(built, ctx, d[:2], d[2:4])

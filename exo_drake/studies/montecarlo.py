@@ -259,27 +259,33 @@ def run_one(task: dict) -> dict:
         from exo_drake.simulation import simulate
         s = _scenario(task["scenario"], task["params"], task["seed"], task.get("config_yaml"))
         fault = Fault(**task["fault"])
+        from exo_drake.experiments.fused_loop import TOO_STIFF
         if task["scenario"] == "upper_limb":
             from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
-            from exo_drake.experiments.fused_loop import TOO_STIFF
-            built = build_upper_limb(s, fault=fault, fast=True)     # same runs, faster
-            result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                              max_wall_s=_wall_budget(s))
-            stiff = result.status == "error" and TOO_STIFF in result.message
-            if stiff:   # the modular diagram's error control takes the steps this draw needs
-                built = build_upper_limb(s, fault=fault)
-                result = simulate(built.diagram, s.duration_s,
-                                  context=initial_context(built, s), max_wall_s=_wall_budget(s))
-            m = metrics(built, result, s)
-            if stiff:
-                m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram: "
-                                 + TOO_STIFF]
+
+            def build(fast):
+                return build_upper_limb(s, fault=fault, fast=fast)
+
+            def measure(built, result):
+                return metrics(built, result, s)
         else:
             from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
-            built = build_lower_limb(s, task["controller"], fault=fault, fast=True)
+
+            def build(fast):
+                return build_lower_limb(s, task["controller"], fault=fault, fast=fast)
+            measure = metrics
+        built = build(True)                   # the same runs, faster
+        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
+                          max_wall_s=_wall_budget(s))
+        stiff = result.status == "error" and TOO_STIFF in result.message
+        if stiff:   # the modular diagram's error control takes the steps this draw needs
+            built = build(False)
             result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                               max_wall_s=_wall_budget(s))
-            m = metrics(built, result)
+        m = measure(built, result)
+        if stiff:
+            m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram: "
+                             + TOO_STIFF]
         if result.status == "interrupted":    # not a result: --resume runs it again
             raise KeyboardInterrupt(result.message)
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})

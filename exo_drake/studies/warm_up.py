@@ -17,8 +17,8 @@ SCENARIOS = ("upper_limb", "lower_limb")
 
 def warm_kernels(scenarios=SCENARIOS, duration_s: float = 2e-3) -> float:
     """Simulates ``duration_s`` of each loop of ``scenarios`` (upper limb: the active human and
-    eq (19), fast and modular; lower limb: every controller), which compiles each kernel or loads
-    it from the cache. Returns the wall time (s)."""
+    eq (19), fast and modular; lower limb: every controller, fast and modular), which compiles
+    each kernel or loads it from the cache. Returns the wall time (s)."""
     start = time.perf_counter()
     unknown = set(scenarios) - set(SCENARIOS)
     if unknown:
@@ -53,6 +53,7 @@ def warm_kernels(scenarios=SCENARIOS, duration_s: float = 2e-3) -> float:
             )
             s = LowerLimbScenario(cycles=1)
             for kind in CONTROLLERS:
-                built = build_lower_limb(s, kind)
-                simulate(built.diagram, duration_s, context=initial_context(built, s))
+                for fast in (True, False):     # one compiled whole loop serves every kind
+                    built = build_lower_limb(s, kind, fast=fast)
+                    simulate(built.diagram, duration_s, context=initial_context(built, s))
     return time.perf_counter() - start
