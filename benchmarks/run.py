@@ -112,17 +112,31 @@ def _compare(name, duration, build, baselines: dict, context_fn, repeats):
     return row
 
 
-def _throughput(runs, duration, workers, scheduler=None):
+def _throughput(runs, duration, workers, scheduler=None) -> dict:
+    """One study of ``runs`` runs of ``duration`` s on ``workers`` processes (or the Dask
+    cluster at ``scheduler`` with ``workers`` workers): its throughput, each run's mean wall time
+    inside its worker and the study's fixed cost (the parent's kernel warm-up, the workers'
+    start and first kernel loads: the wall time the runs do not account for), so that a longer
+    study can be projected as fixed cost + runs x mean run time / workers."""
     spec = MonteCarloSpec(parameters={"duration_s": Deterministic(duration)})
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        db = run_study(spec, "upper_limb", runs, tmp, workers=workers, scheduler=scheduler,
-                       progress=False)
+        db = run_study(spec, "upper_limb", runs, tmp, workers=1 if scheduler else workers,
+                       scheduler=scheduler, progress=False)
         wall = time.perf_counter() - start
-        ok = sum(r["status"] == "ok" for r in read_rows(db))
+        rows = read_rows(db)
+    ok = sum(r["status"] == "ok" for r in rows)
     if ok != runs:
         raise RuntimeError(f"throughput study: {runs - ok} of {runs} runs failed")
-    return runs / wall * 60.0
+    per_run = float(np.mean([r["wall_time_s"] for r in rows]))
+    return {"runs_per_min": runs / wall * 60.0, "wall_s": wall, "mean_run_wall_s": per_run,
+            "fixed_s": max(0.0, wall - runs * per_run / workers)}
+
+
+def _projected_minutes(t: dict, workers: int, runs: int, scale: float) -> float:
+    """A study of ``runs`` runs, each ``scale`` times as long as the measured ones: the fixed
+    cost once plus the runs spread over the workers (``_throughput``)."""
+    return (t["fixed_s"] + runs * scale * t["mean_run_wall_s"] / workers) / 60.0
 
 
 def _fuzzy_speed(repeats: int = 20) -> dict:
@@ -221,26 +235,38 @@ def main(argv=None):
                                          if isinstance(v, float)))
     print(f"Monte Carlo throughput: {args.mc_runs} runs of the {mc_duration:g} s upper-limb loop")
     mc = {"runs": args.mc_runs, "simulated_s_per_run": mc_duration}
+    scale = 20.0 / mc_duration
+    settings = {}
     for workers in (1, 2):
-        mc[f"processes_{workers}_runs_per_min"] = _throughput(args.mc_runs, mc_duration, workers)
-        print(f"  {workers} local process(es): {mc[f'processes_{workers}_runs_per_min']:.1f} "
-              f"runs/min")
+        settings[f"processes_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers),
+                                            workers)
     try:
         from dask.distributed import LocalCluster
         for workers in (1, 2):
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cluster:
-                rate = _throughput(args.mc_runs, mc_duration, 1, cluster.scheduler_address)
-            mc[f"dask_{workers}_runs_per_min"] = rate
-            print(f"  Dask LocalCluster, {workers} worker(s): {rate:.1f} runs/min")
+                settings[f"dask_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers,
+                                                           cluster.scheduler_address), workers)
     except ImportError:
         mc["dask"] = "dask.distributed not installed"
+    for name, (t, workers) in settings.items():
+        mc[f"{name}_runs_per_min"] = t["runs_per_min"]
+        mc[f"{name}_mean_run_wall_s"] = t["mean_run_wall_s"]
+        mc[f"{name}_fixed_s"] = t["fixed_s"]
+        mc[f"{name}_projected_minutes_for_1000_runs_of_20s"] = _projected_minutes(
+            t, workers, 1000, scale)
+        print(f"  {name.replace('_', ' ')}: {t['runs_per_min']:.1f} runs/min, "
+              f"{t['mean_run_wall_s']:.2f} s per run in its worker, fixed cost "
+              f"{t['fixed_s']:.1f} s; 1000 runs of 20 s: "
+              f"{mc[f'{name}_projected_minutes_for_1000_runs_of_20s']:.1f} min")
     mc["speedup_2_over_1_processes"] = (mc["processes_2_runs_per_min"]
                                         / mc["processes_1_runs_per_min"])
     if "dask_1_runs_per_min" in mc:
         mc["speedup_2_over_1_dask"] = mc["dask_2_runs_per_min"] / mc["dask_1_runs_per_min"]
     best = max(v for k, v in mc.items() if k.endswith("_runs_per_min"))
-    mc["projected_minutes_for_1000_runs_of_20s"] = 1000 / best * (20.0 / mc_duration)
+    mc["naive_projected_minutes_for_1000_runs_of_20s"] = 1000 / best * scale
+    mc["projected_minutes_for_1000_runs_of_20s_on_2_local_processes"] = mc[
+        "processes_2_projected_minutes_for_1000_runs_of_20s"]
     results["monte_carlo_upper_limb"] = mc
     out = args.out
     write_json(out / "benchmarks.json", results)

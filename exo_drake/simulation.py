@@ -76,6 +76,35 @@ class RunResult:
         return self.final_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
+class SlicedLogger:
+    """Rows ``lo:hi`` of another logger's vector, read like a logger of its own (``FindLog``):
+    one Drake logger of a system's whole output serves many named logs, one publish instead of
+    one per name."""
+
+    def __init__(self, logger, lo: int, hi: int):
+        self._logger, self._rows = logger, slice(lo, hi)
+
+    def FindLog(self, context):  # noqa: N802 (Drake's name)
+        return _RowsLog(self._logger.FindLog(context), self._rows)
+
+
+class _RowsLog:
+    """``SlicedLogger``'s log: the rows of the full log (``sample_times``, ``data``,
+    ``num_samples``)."""
+
+    def __init__(self, log, rows: slice):
+        self._log, self._rows = log, rows
+
+    def sample_times(self) -> np.ndarray:
+        return self._log.sample_times()
+
+    def data(self) -> np.ndarray:
+        return self._log.data()[self._rows]
+
+    def num_samples(self) -> int:
+        return self._log.num_samples()
+
+
 class _CommonLog:
     """A logger's samples up to a given time (the interface of Drake's ``VectorLog`` the
     experiments read: ``sample_times``, ``data``, ``num_samples``)."""

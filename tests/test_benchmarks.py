@@ -23,5 +23,7 @@ def test_benchmark_quick_run(tmp_path):
                 "lower_limb_torque_feedback", "lower_limb_rbf_fvi_active_human"):
         assert data[key]["max_fast_modular_difference_rad"] < 1e-9
         assert data[key]["fast_realtime_factor"] > 0
-    assert data["monte_carlo_upper_limb"]["processes_2_runs_per_min"] > 0
+    mc = data["monte_carlo_upper_limb"]
+    assert mc["processes_2_runs_per_min"] > 0 and mc["processes_2_fixed_s"] >= 0
+    assert mc["projected_minutes_for_1000_runs_of_20s_on_2_local_processes"] > 0
     assert (tmp_path / "benchmarks.md").read_text().startswith("Machine:")

@@ -49,6 +49,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
 
 from exo_drake.control.adaptive import controller_bases, weight_norms
 from exo_drake.control.fused import applied_at_rest, fused_constants, fused_update_kernel
@@ -72,7 +73,7 @@ from exo_drake.robot.plants import (
     two_link_coefficients,
 )
 from exo_drake.scalar import clip
-from exo_drake.simulation import DEFAULT_ACCURACY
+from exo_drake.simulation import DEFAULT_ACCURACY, SlicedLogger
 
 
 TOO_STIFF = "the loop is too stiff for the fast path"
@@ -356,12 +357,20 @@ class BlockLoop(LeafSystem):
             prerequisites_of_calc={self.discrete_state_ticket(self._X)})
         ticket = {everything.cache_entry().ticket()}
         lo = 0
+        self._slices = {}
         for name, size in zip(names, sizes):
+            self._slices[name] = (lo, lo + size)
             if name not in skip:
                 self.DeclareVectorOutputPort(
                     name, size, lambda c, o, lo=lo, hi=lo + size: o.SetFromVector(
                         everything.Eval(c)[lo:hi]), prerequisites_of_calc=ticket)
             lo += size
+
+    def add_loggers(self, builder, period_s: float, names: dict) -> dict:
+        """One Drake logger of the ``outputs`` port, read as one log per entry of ``names``
+        (log name -> output name; ``SlicedLogger``)."""
+        logger = LogVectorOutput(self.GetOutputPort("outputs"), builder, period_s)
+        return {log: SlicedLogger(logger, *self._slices[output]) for log, output in names.items()}
 
     def _set_rest(self, context, y):
         ctx = self.GetMyMutableContextFromRoot(context)

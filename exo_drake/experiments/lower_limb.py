@@ -372,7 +372,7 @@ def _build_fused_leg_loop(s: LowerLimbScenario, kind: str, desired_posture,
              "exo_torque", "gains", "safe_torque"]
     if active:
         names += ["human_state", "human_torque", "intent"]
-    loggers = {k: LogVectorOutput(loop.GetOutputPort(k), builder, log_period_s) for k in names}
+    loggers = loop.add_loggers(builder, log_period_s, {name: name for name in names})
     diagram = builder.Build()
     diagram.set_name(f"lower_limb_{kind}")
     systems = {"plant": loop, "loop": loop, "controller": loop, "safety": loop,

@@ -456,12 +456,12 @@ def _build_fused_eq19_loop(builder, s: UpperLimbScenario, fault: Fault, desired_
         observer_matrices(s.observer)[:3], ([-a, -a], [w, w], [0.0, np.pi / 2]),
         lambda t: desired_table(s, desired_posture, t), envelope, log_period_s, s.duration_s,
         s.controller.period_s))
-    port = loop.GetOutputPort
-    logs = {"state": port("state"), "desired": desired_state.get_output_port()} | {
-        name: port(name) for name in ("velocity_estimate", "torque_command", "applied_torque",
-                                      "z2_estimate", "lambda", "weight_norms")} | {
-        "stiffness": port("eq11_stiffness"), "joint_torque": port("joint_torque")}
-    loggers = {k: LogVectorOutput(p, builder, log_period_s) for k, p in logs.items()}
+    loggers = {"desired": LogVectorOutput(desired_state.get_output_port(), builder,
+                                          log_period_s)}
+    loggers |= loop.add_loggers(builder, log_period_s, {
+        name: name for name in ("state", "velocity_estimate", "torque_command",
+                                "applied_torque", "z2_estimate", "lambda", "weight_norms")} | {
+        "stiffness": "eq11_stiffness", "joint_torque": "joint_torque"})
     diagram = builder.Build()
     diagram.set_name("upper_limb_section_v")
     return Built(diagram, {"plant": loop, "controller": loop, "desired": desired_state,
@@ -522,21 +522,21 @@ def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state
             builder, systems["scene_graph"], s.plant_params(exo_only=True), arm,
             loop.GetOutputPort("positions"))
         _add_visualizer(builder, systems["scene_graph"], meshcat, systems, True, desired_state)
-    port = loop.GetOutputPort
-    logs = {"human_state": human_state, "cuff_torque": cuff} | truth["logs"] | {
-        "excitation": port("excitation"), "human_activation": port("human_activation"),
-        "human_muscle_torque": port("muscle_joint_torque")}
+    logs = {"cuff_torque": cuff} | truth["logs"] | {"desired": desired_state.get_output_port()}
+    from_loop = {"human_state": "human_state", "excitation": "excitation",
+                 "human_activation": "human_activation",
+                 "human_muscle_torque": "muscle_joint_torque"}
     if eq18 is not None:
-        logs["estimated_endpoint_stiffness"] = port("endpoint_stiffness")
-    logs |= {"estimated_activation": port("activation"), "sti": port("sti"),
-             "eq11_stiffness": port("eq11_stiffness"), "state": exo_state,
-             "desired": desired_state.get_output_port()}
-    logs |= {name: port(name) for name in (
+        from_loop["estimated_endpoint_stiffness"] = "endpoint_stiffness"
+    from_loop |= {"estimated_activation": "activation", "sti": "sti",
+                  "eq11_stiffness": "eq11_stiffness", "state": "exo_state"}
+    from_loop |= {name: name for name in (
         "velocity_estimate", "torque_command", "applied_torque", "z2_estimate", "lambda",
         "weight_norms")}
-    logs |= {"stiffness": port("stiffness" if eq18 is not None else "eq11_stiffness"),
-             "joint_torque": port("joint_torque")}
+    from_loop |= {"stiffness": "stiffness" if eq18 is not None else "eq11_stiffness",
+                  "joint_torque": "joint_torque"}
     loggers = {k: LogVectorOutput(p, builder, log_period_s) for k, p in logs.items()}
+    loggers |= loop.add_loggers(builder, log_period_s, from_loop)
     diagram = builder.Build()
     diagram.set_name("upper_limb_section_v")
     return Built(diagram, systems, loggers)
