@@ -274,7 +274,7 @@ class LegControlLaw:
             self.net_k.bounds(), self.net_b.bounds()))
         self.n_rbf = 2 * self.n_net if p.kind == "rbf_fvi" else 0
         self.size = self.n_fixed + 2 * self.n_rbf
-        self._arguments = None
+        self._arguments = self.kernel_arguments
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(self.size)
@@ -323,8 +323,6 @@ class LegControlLaw:
 
     def step(self, x, q, v, desired, tau_int):
         """(tau, x_next): one sample of the controller (``leg_law_kernel``)."""
-        if self._arguments is None:
-            self._arguments = self.kernel_arguments
         return leg_law_kernel(x, q, v, desired, tau_int, *self._arguments)
 
 
