@@ -130,7 +130,13 @@ if numba is not None:
     # numba implementations of exo_drake.scalar's branch helpers: the float meaning of each
     @overload(scalar.select)
     def _select(condition, if_true, if_false):
+        if isinstance(condition, numba.types.Boolean):          # single scalars
+            return lambda condition, if_true, if_false: if_true if condition else if_false
         return lambda condition, if_true, if_false: np.where(condition, if_true, if_false)
+
+    @overload(scalar.result_array)
+    def _result_array(shape, a, b):
+        return lambda shape, a, b: np.empty(shape)
 
     @overload(scalar.greater)
     def _greater(a, b):

@@ -2,11 +2,15 @@
 
 NumPy's ufuncs (``np.exp``, ``np.sqrt``, ``np.tanh``, ...) already dispatch on Drake's scalar types;
 what they lack is a branch that stays a branch in symbolic form. ``where`` is that branch.
+
+Every helper takes arrays or single scalars; on scalars it returns a scalar (a kernel written as a
+loop over elements, such as ``hill_kernel``, stores them into a ``result_array``).
 """
 
 from __future__ import annotations
 
 import functools
+import operator as op
 
 import numpy as np
 from pydrake.symbolic import Formula, if_then_else
@@ -29,6 +33,17 @@ def where(condition, if_true, if_false):
     return out
 
 
+def _scalars(*xs) -> bool:
+    return all(np.ndim(x) == 0 for x in xs)
+
+
+def result_array(shape, a, b):
+    """An uninitialised array of ``shape`` for results computed from ``a`` and ``b``: of floats,
+    or of objects when either holds Drake's AutoDiff or symbolic scalars."""
+    floats = is_float_array(a) and is_float_array(b)
+    return np.empty(shape, dtype=float if floats else object)
+
+
 def is_float_array(x) -> bool:
     """True when ``x`` holds plain floats (the fast path may use vectorised ``np.where``)."""
     return np.asarray(x).dtype != object
@@ -36,12 +51,18 @@ def is_float_array(x) -> bool:
 
 def select(condition, if_true, if_false):
     """``np.where`` for float arrays, ``where`` for Drake's AutoDiff and symbolic scalars."""
+    if _scalars(condition, if_true, if_false):
+        if isinstance(condition, Formula):
+            return if_then_else(condition, if_true, if_false)
+        return if_true if bool(condition) else if_false
     if is_float_array(condition) and is_float_array(if_true) and is_float_array(if_false):
         return np.where(condition, if_true, if_false)
     return where(condition, if_true, if_false)
 
 
-def _compare(ufunc, a, b):
+def _compare(ufunc, operator, a, b):
+    if _scalars(a, b):
+        return operator(a, b)                    # a bool, or a Formula of symbolic scalars
     if is_float_array(a) and is_float_array(b):
         return ufunc(a, b)
     with np.errstate(invalid="ignore"):  # NumPy flags object loops over symbolic Formulas
@@ -50,26 +71,31 @@ def _compare(ufunc, a, b):
 
 def greater(a, b):
     """``a > b`` elementwise, keeping symbolic ``Formula``s (NumPy would coerce them to bool)."""
-    return _compare(np.greater, a, b)
+    return _compare(np.greater, op.gt, a, b)
 
 
 def less(a, b):
     """``a < b`` elementwise, keeping symbolic ``Formula``s."""
-    return _compare(np.less, a, b)
+    return _compare(np.less, op.lt, a, b)
 
 
 def greater_equal(a, b):
     """``a >= b`` elementwise, keeping symbolic ``Formula``s."""
-    return _compare(np.greater_equal, a, b)
+    return _compare(np.greater_equal, op.ge, a, b)
 
 
 def less_equal(a, b):
     """``a <= b`` elementwise, keeping symbolic ``Formula``s."""
-    return _compare(np.less_equal, a, b)
+    return _compare(np.less_equal, op.le, a, b)
 
 
 def clip(x, low, high):
     """``np.clip`` for any Drake scalar type (documented saturations)."""
+    if _scalars(x, low, high):
+        if is_float_array(x):
+            return min(max(x, low), high)
+        x = select(less(x, low), 0.0 * x + low, x)
+        return select(greater(x, high), 0.0 * x + high, x)
     x = np.asarray(x)
     if is_float_array(x):
         return np.clip(x, low, high)
@@ -79,6 +105,8 @@ def clip(x, low, high):
 
 def positive_part(x):
     """max(x, 0) elementwise for any Drake scalar type."""
+    if np.ndim(x) == 0:
+        return max(x, 0.0) if is_float_array(x) else select(greater(x, 0.0), x, 0.0 * x)
     x = np.asarray(x)
     return np.maximum(x, 0.0) if is_float_array(x) else select(greater(x, 0.0), x, 0.0 * x)
 

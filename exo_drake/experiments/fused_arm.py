@@ -130,12 +130,13 @@ class FusedArmConstants:
     ``excitation`` (``excitations_kernel`` after its three signals), ``hill``, ``g``, ``eq18``
     (``transferred_impedance_kernel`` after K and q, or None), ``samples``
     (``ExcitationSemgSamples``), ``floor`` (eq (16)'s initial K), ``human_rest`` (the activation
-    state at rest), ``m`` muscles and ``semg_size``."""
+    state at rest), ``lengths`` (the human arm's links, m), ``m`` muscles and ``semg_size``."""
 
     def __init__(self, exo, arm, cuffs, muscles, shape_factor, dynamics, fs, duration_s, seed,
                  synthetic, mvc, filters, fault, endpoint):
         m = self.m = len(muscles.names)
         self.g, self.hill = joint_torque_matrix(muscles), hill_constants(muscles)
+        self.lengths = np.asarray(arm.length, float)
         self.arm = (strap_gain(cuffs)[:, np.argsort(STATE_ORDER)].copy(),
                     np.asarray(exo.effort_limit, float), np.asarray(arm.effort_limit, float),
                     self.g, *two_link_coefficients(exo), *two_link_coefficients(arm), *self.hill)

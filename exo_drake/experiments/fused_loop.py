@@ -63,8 +63,12 @@ from exo_drake.experiments.fused_arm import (
 from exo_drake.human.arm_chain import impedance_estimate_constants, impedance_estimate_kernel
 from exo_drake.human.motor_control import motor_command_kernel
 from exo_drake.human.muscle import hill_constants, hill_kernel
-from exo_drake.human.muscle_control import excitations_kernel, joint_torque_matrix
-from exo_drake.human.stiffness_transfer import transferred_impedance_kernel
+from exo_drake.human.muscle_control import (
+    excitations_kernel,
+    joint_torque_matrix,
+    true_joint_stiffness_kernel,
+)
+from exo_drake.human.stiffness_transfer import endpoint_truth_kernel, transferred_impedance_kernel
 from exo_drake.kernels import kernel
 from exo_drake.rk3 import rk3_combine, rk3_stage
 from exo_drake.robot.plants import (
@@ -238,7 +242,8 @@ def eq19_outputs_kernel(k, X, layout, desired, envelope, obs_c, human_estimate, 
 OUTPUT_ORDER = ("exo_state", "human_state", "positions", "velocity_estimate", "torque_command",
                 "applied_torque", "weight_norms", "z2_estimate", "lambda", "activation",
                 "joint_torque", "sti", "eq11_stiffness", "eq11_viscosity", "human_activation",
-                "excitation", "muscle_joint_torque", "semg_envelope", "endpoint_stiffness",
+                "excitation", "muscle_joint_torque", "semg_envelope", "cuff_torque",
+                "true_stiffness", "handle_force", "true_endpoint_stiffness", "endpoint_stiffness",
                 "stiffness", "viscosity")
 """``section_v_outputs_kernel``'s entries in order (``output_size``)."""
 
@@ -252,13 +257,15 @@ def output_size(name: str, m: int) -> int:
 
 @kernel
 def section_v_outputs_kernel(k, X, layout, desired, tick_intent, tick_ff, tick_co, fb_gain, peak,
-                             strength, delayed, obs_c, excitation, hill, g, human_estimate,
-                             match, eq18, transferred, w_size):
+                             strength, delayed, obs_c, excitation, hill, g, strap, lengths,
+                             human_estimate, match, eq18, transferred, w_size):
     """Every output of ``FusedSectionVLoop`` (``OUTPUT_ORDER``) from X at control instant k,
     as the modular blocks compute them: the arms' states, the observer's x2_hat, the
     controller's torques and weight norms, the reference model's z2_hat and Lambda
     (``matching_kernel``), eqs (1), (9)-(12) of the envelope, the human's activation,
-    excitations and muscle torque, the envelope, eq (16)'s K and eq (18)."""
+    excitations and muscle torque, the envelope, the truth the modular loop logs (the cuffs'
+    torque ``strap`` x, ``true_joint_stiffness_kernel``, ``endpoint_truth_kernel`` of the
+    human arm's link ``lengths``), eq (16)'s K and eq (18)."""
     ic, ih, isg, ie, ik, ib, iend = (layout[2], layout[3], layout[4], layout[5], layout[6],
                                      layout[7], layout[8])
     m = ik - ie
@@ -279,11 +286,14 @@ def section_v_outputs_kernel(k, X, layout, desired, tick_intent, tick_ff, tick_c
                            delayed)
     u = excitations_kernel(demand, tick_co[k], q_h, *excitation)
     force = hill_kernel(a_h, q_h, *hill)[0]
+    cuff = strap @ y[:8]
+    true_k = true_joint_stiffness_kernel(a_h, q_h, g, *hill)
     weights = ctrl[6:]
     return np.concatenate((
         y[np.array([0, 1, 4, 5])], y[np.array([2, 3, 6, 7])], y[:4], v_hat, ctrl[:4],
         weight_norms(weights[:w_size], weights[w_size:]), quantities[6:10], a, torque, sti, k_l,
-        c_l, a_h, u, g @ force, env, K, eq18_out))
+        c_l, a_h, u, g @ force, env, cuff, true_k,
+        endpoint_truth_kernel(cuff, true_k, q_h, lengths[0], lengths[1]), K, eq18_out))
 
 
 def trajectory_table(trajectory, times, derivatives: int = 0) -> np.ndarray:
@@ -395,7 +405,10 @@ class FusedSectionVLoop(BlockLoop):
     ``velocity_estimate``, ``torque_command``, ``applied_torque``, ``weight_norms``,
     ``z2_estimate``, ``lambda``, the sEMG impedance estimate (``activation``, ``joint_torque``,
     ``sti``, ``eq11_stiffness``, ``eq11_viscosity``), ``human_activation``, ``excitation``,
-    ``muscle_joint_torque``, ``semg_envelope`` and, with eq (18), ``endpoint_stiffness``,
+    ``muscle_joint_torque``, ``semg_envelope``, the truth beside the estimates (``cuff_torque``
+    on the exoskeleton's joints, ``true_stiffness`` of the human's joints, ``handle_force``,
+    ``true_endpoint_stiffness``: ``exo_drake.robot.straps``, ``TrueJointStiffness`` and
+    ``EndpointTruth`` in the modular loop) and, with eq (18), ``endpoint_stiffness``,
     ``stiffness`` and ``viscosity`` (eq (18) at the exoskeleton's angles).
     """
 
@@ -444,7 +457,8 @@ class FusedSectionVLoop(BlockLoop):
         self._declare_outputs(
             section_v_outputs_kernel.for_scalar(float),
             (self._layout, *self._tables[:4], *self._motor, self._obs_c, arm.excitation,
-             arm.hill, arm.g, self._human_estimate, self._match_args, self._eq18,
+             arm.hill, arm.g, arm.arm[0], arm.lengths, self._human_estimate, self._match_args,
+             self._eq18,
              self._transferred, 2 * basis.size), OUTPUT_ORDER,
             [output_size(name, m) for name in OUTPUT_ORDER],
             () if transferred else ("endpoint_stiffness", "stiffness", "viscosity"))

@@ -503,17 +503,12 @@ def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state
                       desired_posture, meshcat, log_period_s: float) -> Built:
     """The active-human loop as one ``FusedSectionVLoop`` (updated once per logging period),
     with the same loggers as the modular diagram."""
-    arm, muscles = human_arm_params(), s.human.muscles
+    arm = human_arm_params()
     loop = builder.AddNamedSystem("section_v_loop", section_v_loop(
         s, fault, desired_posture, log_period_s))
     estimation = loop.estimation
     eq18 = estimation["endpoint_estimator"]
-    exo_state, human_state = loop.GetOutputPort("exo_state"), loop.GetOutputPort("human_state")
-    cuff, _ = add_straps(builder, exo_state, human_state, s.cuffs)
-    truth = _add_truth(builder, muscles, arm, loop.GetOutputPort("human_activation"),
-                       human_state, cuff)
-    systems = {"plant": loop, "controller": loop, "desired": desired_state,
-               "true_joint_stiffness": truth["truth"], "scene_graph": None}
+    systems = {"plant": loop, "controller": loop, "desired": desired_state, "scene_graph": None}
     if estimation["calibration"] is not None:
         systems["calibration"] = estimation["calibration"]
     if meshcat is not None:
@@ -522,8 +517,11 @@ def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state
             builder, systems["scene_graph"], s.plant_params(exo_only=True), arm,
             loop.GetOutputPort("positions"))
         _add_visualizer(builder, systems["scene_graph"], meshcat, systems, True, desired_state)
-    logs = {"cuff_torque": cuff} | truth["logs"] | {"desired": desired_state.get_output_port()}
+    logs = {"desired": desired_state.get_output_port()}
     from_loop = {"human_state": "human_state", "excitation": "excitation",
+                 "cuff_torque": "cuff_torque", "true_stiffness": "true_stiffness",
+                 "handle_force": "handle_force",
+                 "true_endpoint_stiffness": "true_endpoint_stiffness",
                  "human_activation": "human_activation",
                  "human_muscle_torque": "muscle_joint_torque"}
     if eq18 is not None:

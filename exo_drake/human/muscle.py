@@ -51,6 +51,7 @@ from exo_drake.scalar import (
     less_equal,
     positive_part,
     quiet_for_objects,
+    result_array,
     select,
 )
 
@@ -178,18 +179,26 @@ def force_length(l, form: str = "paper"):
 
 
 @kernel
-def force_length_kernel(l, continuous):
-    """Eq (4) on an array ``l``, rows f_l and its slope d f_l / d l; ``continuous`` clips the
+def force_length_point(l, continuous):
+    """Eq (4) at one normalised length ``l``: (f_l, d f_l / d l); ``continuous`` clips the
     quadratic at zero instead of cutting it outside ``FIBER_RANGE``."""
     q0, q1, q2 = FORCE_LENGTH_Q
     quad = q0 + q1 * l + q2 * l * l
     slope = q1 + 2.0 * q2 * l
-    zero = 0.0 * l
     if continuous:
-        return np.stack((positive_part(quad), select(greater(quad, zero), slope, zero)))
+        return positive_part(quad), select(greater(quad, 0.0), slope, 0.0 * l)
     lo, hi = greater_equal(l, FIBER_RANGE[0]), less_equal(l, FIBER_RANGE[1])
-    return np.stack((select(hi, select(lo, quad, zero), zero),
-                     select(hi, select(lo, slope, zero), zero)))
+    zero = 0.0 * l
+    return (select(hi, select(lo, quad, zero), zero), select(hi, select(lo, slope, zero), zero))
+
+
+@kernel
+def force_length_kernel(l, continuous):
+    """Eq (4) on an array ``l`` (``force_length_point``): rows f_l and its slope."""
+    out = result_array((2, l.shape[0]), l, l)
+    for i in range(l.shape[0]):
+        out[0, i], out[1, i] = force_length_point(l[i], continuous)
+    return out
 
 
 @kernel
@@ -197,24 +206,28 @@ def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
     """Eqs (2)-(8) on arrays: rows force F_mt, fibre length l_m, normalised length l, cos psi,
     and dF_mt / d theta (N/rad, along the muscle's own joint angle: the chain rule through
     l_mt = b0 + b1 theta; the truth of the human's joint stiffness). One array: each array a
-    compiled kernel returns costs a boxing of about 1.5 us."""
-    theta = q[joint]
-    l_mt = b0 + b1 * theta                                               # (7)
-    slack = l_mt - l_s
-    along = positive_part(slack)                                         # (6), rigid tendon;
-    l_m = np.sqrt(along * along + h * h + 1e-12)                         # slack: no force
-    cos_psi = along / l_m                                                # (3)+(6); 1 um floor
-    scale = l_opt * (gamma * (1.0 - a) + 1.0)
-    l_norm = l_m / scale                                                 # (5)
-    f_l = force_length_kernel(l_norm, continuous)                        # (4) and its slope
-    f_p = np.exp(10.0 * l_norm - 15.0)
-    d_along = select(greater(slack, 0.0 * slack), b1, 0.0 * b1)
-    d_l_m = along * d_along / l_m
-    d_cos = (d_along - cos_psi * d_l_m) / l_m
-    d_force = f_max * ((f_l[1] * a + 10.0 * f_p) * (d_l_m / scale) * cos_psi
-                       + (f_l[0] * a + f_p) * d_cos)
-    return np.stack((f_max * (f_l[0] * a + f_p) * cos_psi, l_m, l_norm, cos_psi,   # (2)
-                     d_force))
+    compiled kernel returns costs a boxing of about 1.5 us. A loop over the muscles: compiled,
+    each whole-array operation would allocate its result (about 2.7 us a call against 0.3)."""
+    out = result_array((5, a.shape[0]), a, q)
+    for i in range(a.shape[0]):
+        ai, b1i = a[i], b1[i]
+        slack = b0[i] + b1i * q[joint[i]] - l_s[i]                        # (7)
+        along = positive_part(slack)                                     # (6), rigid tendon;
+        l_m = np.sqrt(along * along + h[i] * h[i] + 1e-12)               # slack: no force
+        cos_psi = along / l_m                                            # (3)+(6); 1 um floor
+        scale = l_opt[i] * (gamma * (1.0 - ai) + 1.0)
+        l_norm = l_m / scale                                             # (5)
+        f_l, slope = force_length_point(l_norm, continuous)              # (4) and its slope
+        f_p = np.exp(10.0 * l_norm - 15.0)
+        d_along = select(greater(slack, 0.0), b1i, 0.0 * b1i)
+        d_l_m = along * d_along / l_m
+        d_cos = (d_along - cos_psi * d_l_m) / l_m
+        total = f_l * ai + f_p
+        out[0, i] = f_max[i] * total * cos_psi                           # (2)
+        out[1, i], out[2, i], out[3, i] = l_m, l_norm, cos_psi
+        out[4, i] = f_max[i] * ((slope * ai + 10.0 * f_p) * (d_l_m / scale) * cos_psi
+                                + total * d_cos)
+    return out
 
 
 def hill_constants(params: MuscleSetParams) -> tuple:

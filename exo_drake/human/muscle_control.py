@@ -210,26 +210,36 @@ def ActivationDynamics_(T):
 ActivationDynamics = ActivationDynamics_[None]
 
 
+@kernel
+def true_joint_stiffness_kernel(a, q, g, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
+                                continuous):
+    """K_j = -d tau_h,j / d q_j at the activations a: -G dF/dtheta (``hill_kernel``'s slope
+    row; each muscle spans one joint, so G's row j sums joint j's muscles)."""
+    return -(g @ hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[4])
+
+
 def true_joint_stiffness(activation, joint_angles, muscles: MuscleSetParams) -> np.ndarray:
-    """K_j = -d tau_h,j / d q_j at the given activations: -G dF/dtheta (``hill_kernel``'s
-    slope row; each muscle spans one joint, so G's row j sums joint j's muscles)."""
-    return -joint_torque_matrix(muscles) @ hill_muscle(
-        np.asarray(activation, float), np.asarray(joint_angles, float), muscles)["force_slope"]
+    """``true_joint_stiffness_kernel`` for ``muscles`` (float)."""
+    return true_joint_stiffness_kernel(np.asarray(activation, float),
+                                       np.asarray(joint_angles, float),
+                                       joint_torque_matrix(muscles), *hill_constants(muscles))
 
 
 class TrueJointStiffness(LeafSystem):
     """The human's true joint stiffness, logged beside the sEMG estimate (double only).
 
     Inputs ``activation`` (n_muscles), ``joint_angle`` (n_joints). Output ``stiffness``
-    (n_joints, N m/rad). A measurement, not part of any loop.
+    (n_joints, N m/rad, ``true_joint_stiffness_kernel``). A measurement, not part of any loop.
     """
 
     def __init__(self, muscles: MuscleSetParams | None = None):
         super().__init__()
         self.muscles = muscles if muscles is not None else MuscleSetParams()
+        self._stiffness = true_joint_stiffness_kernel.for_scalar(float)
+        self._constants = (joint_torque_matrix(self.muscles), *hill_constants(self.muscles))
         self._a = self.DeclareVectorInputPort("activation", len(self.muscles.names))
         self._q = self.DeclareVectorInputPort("joint_angle", self.muscles.n_joints)
         self.DeclareVectorOutputPort(
-            "stiffness", self.muscles.n_joints, lambda c, o: o.SetFromVector(
-                true_joint_stiffness(self._a.Eval(c), self._q.Eval(c), self.muscles)),
+            "stiffness", self.muscles.n_joints, lambda c, o: o.SetFromVector(self._stiffness(
+                self._a.Eval(c), self._q.Eval(c), *self._constants)),
             prerequisites_of_calc={self._a.ticket(), self._q.ticket()})

@@ -191,6 +191,21 @@ def endpoint_stiffness_from_joint(joint_stiffness, jacobian) -> np.ndarray:
     return J_inv.T @ np.diag(np.asarray(joint_stiffness, float)) @ J_inv
 
 
+@kernel
+def endpoint_truth_kernel(tau, joint_stiffness, q, l1, l2):
+    """[f_x, f_z, K_xx, K_zz]: the handle force J^-T tau (N) of the joint torque ``tau`` and the
+    diagonal of ``endpoint_stiffness_from_joint`` (N/m) for a planar two-link arm at q, J the x
+    and z rows of ``planar_two_link_jacobian``, inverted in closed form: with J = [[a, b],
+    [c, d]], J^-1 = [[d, -b], [-c, a]] / (a d - b c)."""
+    J = planar_two_link_jacobian(q, l1, l2)
+    a, b, c, d = J[0, 0], J[0, 1], J[2, 0], J[2, 1]
+    det = a * d - b * c
+    k1, k2 = joint_stiffness[0], joint_stiffness[1]
+    return np.array([(d * tau[0] - c * tau[1]) / det, (a * tau[1] - b * tau[0]) / det,
+                     (d * d * k1 + c * c * k2) / (det * det),
+                     (b * b * k1 + a * a * k2) / (det * det)])
+
+
 def joint_stiffness_from_endpoint(endpoint_stiffness, jacobian):
     """Eq (18): K_J = J^T K_P J with K_P = diag(endpoint_stiffness) (eq 17)."""
     J = np.asarray(jacobian)
@@ -328,22 +343,23 @@ class EndpointTruth(LeafSystem):
     the cuffs, N m), ``joint_stiffness`` (2: the human's true joint stiffness, N m/rad) and
     ``joint_angle`` (2, rad). Outputs ``handle_force`` (2: f_x, f_z in N, J^-T tau: what a
     force/torque sensor at the handle would read if the cuffs' load went through it) and
-    ``endpoint_stiffness`` (2: K_xx, K_zz in N/m, the diagonal of J^-T K_q J^-1).
+    ``endpoint_stiffness`` (2: K_xx, K_zz in N/m, the diagonal of J^-T K_q J^-1), both from
+    ``endpoint_truth_kernel``.
     """
 
     def __init__(self, lengths):
         super().__init__()
         check_positive("lengths", lengths)
-        self.lengths = tuple(lengths)
+        self.lengths = tuple(float(v) for v in lengths)
+        self._truth = endpoint_truth_kernel.for_scalar(float)
         self._tau = self.DeclareVectorInputPort("joint_torque", 2)
         self._k = self.DeclareVectorInputPort("joint_stiffness", 2)
         self._q = self.DeclareVectorInputPort("joint_angle", 2)
-        self.DeclareVectorOutputPort("handle_force", 2, lambda c, o: o.SetFromVector(
-            np.linalg.solve(self._jacobian(c).T, self._tau.Eval(c))),
-            prerequisites_of_calc={self._tau.ticket(), self._q.ticket()})
-        self.DeclareVectorOutputPort("endpoint_stiffness", 2, lambda c, o: o.SetFromVector(
-            np.diag(endpoint_stiffness_from_joint(self._k.Eval(c), self._jacobian(c)))),
-            prerequisites_of_calc={self._k.ticket(), self._q.ticket()})
-
-    def _jacobian(self, context):
-        return planar_two_link_jacobian(self._q.Eval(context), *self.lengths)[[0, 2]]
+        truth = self.DeclareVectorOutputPort(
+            "truth", 4, lambda c, o: o.SetFromVector(self._truth(
+                self._tau.Eval(c), self._k.Eval(c), self._q.Eval(c), *self.lengths)),
+            prerequisites_of_calc={self._tau.ticket(), self._k.ticket(), self._q.ticket()})
+        for name, lo in (("handle_force", 0), ("endpoint_stiffness", 2)):
+            self.DeclareVectorOutputPort(
+                name, 2, lambda c, o, lo=lo: o.SetFromVector(truth.Eval(c)[lo:lo + 2]),
+                prerequisites_of_calc={truth.cache_entry().ticket()})
