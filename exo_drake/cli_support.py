@@ -38,7 +38,7 @@ def interrupt_signals():
 
     def handler(signum, frame):
         if not defer_interrupt():          # a running simulation stops at its next step
-            raise KeyboardInterrupt(f"signal {signum}")
+            raise KeyboardInterrupt(f"{signal.Signals(signum).name} outside a simulation step")
 
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -56,8 +56,8 @@ def run_main(main, argv=None) -> int:
     except RunStopped as err:
         print(f"{err.status}: {err}", file=sys.stderr)
         return EXIT_INTERRUPTED if err.status == "interrupted" else 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        print(f"interrupted: {err}" if str(err) else "interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (ValueError, OSError, RuntimeError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
@@ -94,10 +94,15 @@ def partial_results_on_interrupt(write, written):
 
 def figures_or_warning(draw, *args) -> bool:
     """Calls ``draw(*args)``; a failure prints one warning line instead of hiding the run's own
-    status behind a plotting traceback. Returns whether the figures were written."""
+    status behind a plotting traceback. Returns whether the figures were written. A signal
+    while they are drawn (the callers write their metrics first) ends as
+    ``RunStopped("interrupted", ...)`` saying so."""
     try:
         draw(*args)
         return True
+    except KeyboardInterrupt:
+        raise RunStopped("interrupted", "while the figures were drawn: the run finished and its "
+                         "metrics are written; the figures may be incomplete") from None
     except Exception as err:  # noqa: BLE001 - figures are never worth losing the result for
         first = (str(err).strip().splitlines() or [""])[0]
         print(f"warning: figures not written ({type(err).__name__}: {first})", file=sys.stderr)

@@ -134,6 +134,34 @@ if numba is not None:
             return lambda condition, if_true, if_false: if_true if condition else if_false
         return lambda condition, if_true, if_false: np.where(condition, if_true, if_false)
 
+    @overload(scalar.matvec)
+    def _matvec(A, x):
+        if x.ndim != 1:                       # a matrix product: BLAS
+            return lambda A, x: A @ x
+
+        def impl(A, x):
+            out = np.zeros(A.shape[0])
+            for i in range(A.shape[0]):
+                total = 0.0
+                for j in range(A.shape[1]):
+                    total += A[i, j] * x[j]
+                out[i] = total
+            return out
+        return impl
+
+    @overload(scalar.vecmat)
+    def _vecmat(x, A):
+        if x.ndim != 1:
+            return lambda x, A: x @ A
+
+        def impl(x, A):
+            out = np.zeros(A.shape[1])
+            for j in range(A.shape[0]):
+                for i in range(A.shape[1]):
+                    out[i] += x[j] * A[j, i]
+            return out
+        return impl
+
     @overload(scalar.result_array)
     def _result_array(shape, a, b):
         return lambda shape, a, b: np.empty(shape)

@@ -111,6 +111,18 @@ def positive_part(x):
     return np.maximum(x, 0.0) if is_float_array(x) else select(greater(x, 0.0), x, 0.0 * x)
 
 
+def matvec(A, x):
+    """``A @ x`` for a matrix and a vector, any scalar type. Compiled, a plain loop: numba's
+    ``@`` calls BLAS, whose call costs more than the whole product of the small matrices here
+    (about 0.2 us against 0.08 for 2 x 4). With a matrix x it is the matrix product."""
+    return A @ x
+
+
+def vecmat(x, A):
+    """``x @ A`` for a vector and a matrix, any scalar type (compiled as ``matvec``)."""
+    return x @ A
+
+
 def quiet_for_objects(fn):
     """Runs ``fn`` under ``np.errstate(all="ignore")`` when any argument is an object array.
 

@@ -22,3 +22,22 @@ def test_other_endings_pass_through_unwritten(tmp_path):
         with partial_results_on_interrupt(lambda: written.append(1), tmp_path):
             raise RunStopped("diverged", "diverged at t=1")
     assert written == []
+
+
+def test_a_signal_while_figures_are_drawn_says_the_metrics_are_written(capsys):
+    from exo_drake.cli_support import figures_or_warning
+
+    def draw():
+        raise KeyboardInterrupt("SIGINT outside a simulation step")
+
+    assert run_main(lambda argv: figures_or_warning(draw), []) == 130
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("interrupted: while the figures were drawn") and "metrics" in err
+
+
+def test_a_signal_outside_any_run_names_itself(capsys):
+    def main(argv):
+        raise KeyboardInterrupt("SIGTERM outside a simulation step")
+
+    assert run_main(main, []) == 130
+    assert capsys.readouterr().err.strip() == "interrupted: SIGTERM outside a simulation step"

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from exo_drake.control.rbf import GaussianBasis, corner_centres, gaussian
+from exo_drake.control.rbf import GaussianBasis, basis_kernel, corner_centres, gaussian
 
 
 def test_corner_centres():
@@ -34,3 +34,22 @@ def test_basis_autodiff_gradient():
 def test_bad_width():
     with pytest.raises(ValueError, match="width"):
         GaussianBasis(corner_centres(2), 0.0)
+
+
+@pytest.mark.parametrize("dim", [1, 3, 8])
+def test_corner_product_equals_the_expanded_distance(dim):
+    """The tensor-product form for cube corners against the expanded-distance form on the same
+    centres, compiled and plain; other centres take the expanded form."""
+    basis = GaussianBasis(corner_centres(dim, 0.7), width=0.9)
+    centres, c_sq, scale, corner = basis.kernel_arguments
+    assert corner == 0.7
+    rng = np.random.default_rng(dim)
+    for z in rng.uniform(-1.5, 1.5, (20, dim)):
+        expanded = basis_kernel(z, centres, c_sq, scale, 0.0)
+        np.testing.assert_allclose(basis(z), expanded, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(basis_kernel.generic(z, *basis.kernel_arguments), expanded,
+                                   rtol=1e-12, atol=1e-300)
+    shuffled = GaussianBasis(corner_centres(dim, 0.7)[::-1], width=0.9)
+    assert dim == 1 or shuffled.kernel_arguments[3] == 0.0
+    mixed = GaussianBasis(np.vstack([corner_centres(dim, 0.7)[:-1], np.full(dim, 0.1)]), 0.9)
+    assert mixed.kernel_arguments[3] == 0.0

@@ -37,6 +37,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from exo_drake.params import check_choice, check_positive, check_range
 from exo_drake.control.rbf import GaussianBasis, basis_kernel, corner_centres
 from exo_drake.kernels import as_array, kernel
+from exo_drake.scalar import vecmat
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,21 +114,23 @@ def law_constants(p: AdaptiveControllerParams, basis: GaussianBasis,
 
 @kernel
 def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq,
-                       scale, centres_tau, c_sq_tau, scale_tau, K2, f_bar, robust, boundary,
-                       gamma, theta, gamma_tau, theta_tau, period, use_nn, use_dz, learning):
+                       scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
+                       robust, boundary, gamma, theta, gamma_tau, theta_tau, period, use_nn,
+                       use_dz, learning):
     """Eq (45) and the Euler step of (46)-(47) on arrays (constants from ``law_constants``)."""
     z2_hat = x2_hat - qr_dot
     tau = -z1 - K2 * z2_hat + robust_kernel(z2_hat, f_bar, robust, boundary)
     W_next, W_tau_next = W, W_tau
     if use_nn:
-        s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), centres, c_sq, scale)
-        tau = tau + W.T @ s
+        s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), centres, c_sq, scale,
+                         corner)
+        tau = tau + vecmat(s, W)
         if learning:
             W_next = W - period * gamma * (np.outer(s, z2_hat) + theta * W)
     if use_dz:
         s_tau = basis_kernel(np.concatenate((tau_prev, x1, x2_hat)), centres_tau, c_sq_tau,
-                             scale_tau)
-        tau = tau + W_tau.T @ s_tau
+                             scale_tau, corner_tau)
+        tau = tau + vecmat(s_tau, W_tau)
         if learning:
             W_tau_next = W_tau - period * gamma_tau * (np.outer(s_tau, z2_hat)
                                                        + theta_tau * W_tau)

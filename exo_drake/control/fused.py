@@ -53,9 +53,9 @@ def fused_update_kernel(q, v, d, envelope, q_muscle, k_in, c_in, x,
                         shape_factor, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous,
                         ago_t, anta_t, alpha, beta, nu, transferred,
                         m, sign, eta_form, larger, period_ref,
-                        centres, c_sq, scale, centres_tau, c_sq_tau, scale_tau, K2, f_bar,
-                        robust, boundary, gamma_w, theta, gamma_tau, theta_tau, period, use_nn,
-                        use_dz, learning,
+                        centres, c_sq, scale, corner, centres_tau, c_sq_tau, scale_tau,
+                        corner_tau, K2, f_bar, robust, boundary, gamma_w, theta, gamma_tau,
+                        theta_tau, period, use_nn, use_dz, learning,
                         deadzone_on, b_l, b_r, smooth, sharpness):
     """One controller sample (module docstring) of the state x = [tau, D(tau), eta_l, W, W_tau]
     (W, W_tau row-major); returns x after it. ``transferred``: the reference model takes K, C
@@ -74,8 +74,8 @@ def fused_update_kernel(q, v, d, envelope, q_muscle, k_in, c_in, x,
     quantities = matching_kernel(q, v, d, k_l, c_l, torque, eta_l, m, sign, eta_form, larger)
     tau_next, W_next, W_tau_next = control_law_kernel(
         q, v, quantities[:n], quantities[n:2 * n], quantities[2 * n:3 * n], tau, W, W_tau,
-        centres, c_sq, scale, centres_tau, c_sq_tau, scale_tau, K2, f_bar, robust, boundary,
-        gamma_w, theta, gamma_tau, theta_tau, period, use_nn, use_dz, learning)
+        centres, c_sq, scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
+        robust, boundary, gamma_w, theta, gamma_tau, theta_tau, period, use_nn, use_dz, learning)
     eta_next = eta_step_kernel(eta_l, quantities[5 * n:6 * n], quantities[6 * n:7 * n],
                                period_ref)
     applied = tau_next

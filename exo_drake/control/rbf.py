@@ -2,6 +2,9 @@
 
 S_j(Z) = exp(-||Z - c_j||^2 / (2 b^2)), j = 1..N (Li et al. 2017 Section IV; Zhang et al. 2022
 eq (16)). One matrix product evaluates all nodes: ||Z - c_j||^2 = ||Z||^2 - 2 c_j.Z + ||c_j||^2.
+When the centres are the corners of a cube (``corner_centres``, Li et al.'s choice) the basis is a
+tensor product, S_j(Z) = prod_i exp(-(Z_i - c_ji)^2 / (2 b^2)) with c_ji = +-value: 2d
+exponentials instead of 2^d, and 2^(d+1) products (``corner_basis_kernel``).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import numpy as np
 
 from exo_drake.params import check_finite, check_positive
 from exo_drake.kernels import as_array, kernel
-from exo_drake.scalar import positive_part
+from exo_drake.scalar import matvec, positive_part, result_array
 
 
 def corner_centres(dim: int, value: float = 0.5) -> np.ndarray:
@@ -49,6 +52,10 @@ class GaussianBasis:
         self.width = float(width)
         self._c_sq = np.sum(self.centres ** 2, axis=1)
         self._scale = -0.5 / self.width ** 2
+        dim, value = self.centres.shape[1], abs(float(self.centres[0, 0]))
+        corners = (value > 0.0 and self.centres.shape[0] == 2 ** dim
+                   and np.array_equal(self.centres, corner_centres(dim, value)))
+        self._corner = value if corners else 0.0
 
     @property
     def size(self) -> int:
@@ -60,8 +67,9 @@ class GaussianBasis:
 
     @property
     def kernel_arguments(self) -> tuple:
-        """(centres, ||c_j||^2, -1 / (2 b^2)): ``basis_kernel``'s arguments after z."""
-        return self.centres, self._c_sq, self._scale
+        """(centres, ||c_j||^2, -1 / (2 b^2), the cube's half side when the centres are
+        ``corner_centres`` (else 0)): ``basis_kernel``'s arguments after z."""
+        return self.centres, self._c_sq, self._scale, self._corner
 
     def __call__(self, z) -> np.ndarray:
         """S(z) for one input vector z (d,), any Drake scalar type; returns (N,)."""
@@ -69,7 +77,28 @@ class GaussianBasis:
 
 
 @kernel
-def basis_kernel(z, centres, c_sq, scale):
-    """All nodes exp(scale ||z - c_j||^2) with the distance expanded as z.z - 2 c_j.z + c_j.c_j
-    (module docstring; floored at zero against rounding)."""
-    return np.exp(scale * positive_part(z @ z - 2.0 * (centres @ z) + c_sq))
+def corner_basis_kernel(z, value, scale):
+    """exp(scale ||z - c_j||^2) at the 2^d corners c_j of [-value, value]^d in
+    ``corner_centres``' order (the first coordinate varies slowest), as the product over the
+    coordinates of exp(scale (z_i + value)^2) or exp(scale (z_i - value)^2) (module docstring):
+    each pass appends one coordinate as the fastest-varying one."""
+    low, high = np.exp(scale * (z + value) ** 2), np.exp(scale * (z - value) ** 2)
+    out = result_array(2 ** z.shape[0], z, z)
+    out[0] = 1.0 + 0.0 * z[0]
+    size = 1
+    for i in range(z.shape[0]):
+        for j in range(size - 1, -1, -1):       # from the end: out[j] is read before overwritten
+            out[2 * j + 1] = out[j] * high[i]
+            out[2 * j] = out[j] * low[i]
+        size *= 2
+    return out
+
+
+@kernel
+def basis_kernel(z, centres, c_sq, scale, corner):
+    """All nodes exp(scale ||z - c_j||^2): ``corner_basis_kernel`` when ``corner`` (the cube's
+    half side) is positive, else with the distance expanded as z.z - 2 c_j.z + c_j.c_j (module
+    docstring; floored at zero against rounding)."""
+    if corner > 0.0:
+        return corner_basis_kernel(z, corner, scale)
+    return np.exp(scale * positive_part(np.sum(z * z) - 2.0 * matvec(centres, z) + c_sq))

@@ -68,7 +68,7 @@ from exo_drake.robot.plants import (
     upper_limb_exo_params,
 )
 from exo_drake.robot.straps import StrapParams, strap_gain
-from exo_drake.scalar import clip
+from exo_drake.scalar import clip, matvec
 
 STATE_ORDER = np.array([0, 1, 4, 5, 2, 3, 6, 7])
 """Where [q_e, v_e, q_h, v_h] (``strap_gain``'s order) sits in x = [q_e, q_h, v_e, v_h]."""
@@ -82,10 +82,10 @@ def coupled_arm_kernel(x, tau_exo, human, strap, exo_limit, human_limit, g,
     ``tau_exo`` (N m, motors and disturbance) and the human's activation state ``human`` =
     [u_n, a]; ``strap`` is ``strap_gain`` with its columns in x's order."""
     a = human[b0.shape[0]:]
-    tau_cuff = strap @ x
+    tau_cuff = matvec(strap, x)
     force = hill_kernel(a, x[2:4], joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
     tau_e = clip(tau_exo + tau_cuff, -exo_limit, exo_limit)
-    tau_h = clip(g @ force - tau_cuff, -human_limit, human_limit)
+    tau_h = clip(matvec(g, force) - tau_cuff, -human_limit, human_limit)
     acc_e = two_link_acceleration_kernel(x[0:2], x[4:6], tau_e, ea11, ea12, ea22, eb, eg1, eg2)
     acc_h = two_link_acceleration_kernel(x[2:4], x[6:8], tau_h, ha11, ha12, ha22, hb, hg1, hg2)
     return np.concatenate((x[4:8], acc_e, acc_h))

@@ -76,7 +76,7 @@ from exo_drake.robot.plants import (
     two_link_acceleration_kernel,
     two_link_coefficients,
 )
-from exo_drake.scalar import clip
+from exo_drake.scalar import clip, matvec
 from exo_drake.simulation import DEFAULT_ACCURACY, SlicedLogger
 
 
@@ -99,7 +99,7 @@ def loop_derivative(t, y, applied, human, amplitude, frequency, phase, obs_a, ob
         dx = np.concatenate((y[2:4], two_link_acceleration_kernel(
             y[:2], y[2:4], clip(tau, -limit, limit), arm[4], arm[5], arm[6], arm[7], arm[8],
             arm[9])))
-    return np.concatenate((dx, obs_a @ y[n:] + obs_b @ y[:2]))
+    return np.concatenate((dx, matvec(obs_a, y[n:]) + matvec(obs_b, y[:2])))
 
 
 @kernel
@@ -118,7 +118,7 @@ def rk3_step(t, h, y, applied, human, amplitude, frequency, phase, obs_a, obs_b,
 def human_feedback(k, y, table_intent, fb_gain):
     """The motor control's feedback before its delay at row k of the intent table, with the
     limb state [q_h, v_h] in y (``feedback_matrix``)."""
-    return fb_gain @ np.concatenate((table_intent[k], y[2:4], y[6:8]))
+    return matvec(fb_gain, np.concatenate((table_intent[k], y[2:4], y[6:8])))
 
 
 @kernel
@@ -159,7 +159,7 @@ def section_v_block_kernel(t, ticks, X, layout, period, sample_period, desired, 
             impedance = transferred_impedance_kernel(X[ik:ib], y[:2], *eq18)
         else:
             impedance = np.zeros(4)
-        ctrl = fused_update_kernel(y[:2], obs_c @ y[8:12], desired[k], X[ie:ik], y[:2],
+        ctrl = fused_update_kernel(y[:2], matvec(obs_c, y[8:12]), desired[k], X[ie:ik], y[:2],
                                    impedance[:2], impedance[2:], X[ic:ih], *ctrl_c)
         human = human_activation_kernel(demand, tick_co[k], y[2:4], X[ih:isg], *human_c)
         feedback = human_feedback(k, y, tick_intent, fb_gain)
@@ -209,8 +209,8 @@ def eq19_block_kernel(t, ticks, X, layout, period, desired, envelope, placeholde
         k = k0 + i
         tk = t if i == 0 else k * period
         y = X[:ic].copy()
-        ctrl = fused_update_kernel(y[:2], obs_c @ y[4:8], desired[k], envelope[k], y[:2], zero,
-                                   zero, X[ic:iend], *ctrl_c)
+        ctrl = fused_update_kernel(y[:2], matvec(obs_c, y[4:8]), desired[k], envelope[k], y[:2],
+                                   zero, zero, X[ic:iend], *ctrl_c)
         X[ic:iend] = ctrl
         y, error = rk3_step(tk, (k + 1) * period - tk, y, ctrl[2:4], placeholder, amplitude,
                             frequency, phase, obs_a, obs_b, arm)

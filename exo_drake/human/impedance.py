@@ -25,6 +25,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from exo_drake.human.muscle import MuscleSetParams
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_size
+from exo_drake.scalar import vecmat
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,8 +75,8 @@ def impedance_constants(ago, anta, params: JointImpedanceParams) -> tuple:
 @kernel
 def joint_impedance_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu):
     """Eqs (9)-(12) on arrays (``ago_t``, ``anta_t``: the transposed pair matrices)."""
-    s_ago = np.abs(muscle_torque @ ago_t)
-    s_anta = np.abs(muscle_torque @ anta_t)
+    s_ago = np.abs(vecmat(muscle_torque, ago_t))
+    s_anta = np.abs(vecmat(muscle_torque, anta_t))
     sti = s_ago + s_anta
     stiffness = alpha * sti + beta
     return s_ago - s_anta, sti, stiffness, nu * np.sqrt(stiffness)

@@ -42,7 +42,7 @@ from exo_drake.human.muscle import (
 )
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_positive
-from exo_drake.scalar import clip, greater, quiet_for_objects, select
+from exo_drake.scalar import clip, greater, matvec, quiet_for_objects, select
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,12 +105,12 @@ def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f
     f0 = hill_kernel(zero, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
     f1 = hill_kernel(zero + 1.0, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
     cap = np.abs(g.sum(axis=0)) * (f1 - f0)
-    d = demand - g @ f0                                           # demand net of passive
+    d = demand - matvec(g, f0)                                         # demand net of passive
     base = cocontraction * clip(cap[partner] / cap, 0.0, 1.0)     # c min(cap) / cap_i
     a = clip(base + toward_kernel(d, side, joint, cap), 0.0, 1.0)
     for _ in range(corrections):
         force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
-        a = clip(a + toward_kernel(demand - g @ force, side, joint, cap), 0.0, 1.0)
+        a = clip(a + toward_kernel(demand - matvec(g, force), side, joint, cap), 0.0, 1.0)
     return np.log(1.0 + a * (np.exp(shape_factor) - 1.0)) / shape_factor    # inverse of (1)
 
 
@@ -215,7 +215,8 @@ def true_joint_stiffness_kernel(a, q, g, joint, b0, b1, l_s, l_opt, h, f_max, ga
                                 continuous):
     """K_j = -d tau_h,j / d q_j at the activations a: -G dF/dtheta (``hill_kernel``'s slope
     row; each muscle spans one joint, so G's row j sums joint j's muscles)."""
-    return -(g @ hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[4])
+    return -matvec(g, hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
+                                  continuous)[4])
 
 
 def true_joint_stiffness(activation, joint_angles, muscles: MuscleSetParams) -> np.ndarray:

@@ -25,7 +25,7 @@ from scipy import signal
 from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
-from exo_drake.scalar import clip
+from exo_drake.scalar import clip, matvec
 
 MUSCLES = ("BILH", "TRIM", "PMJC", "DELS")
 """Paper 1's four muscles: biceps long head, triceps medial head, pectoralis major clavicular
@@ -431,9 +431,9 @@ def semg_processing_step_kernel(raw, x_pre, x_env, A1, B1, C1, A2, B2, C2, D2):
     """One sample of ``SemgProcessing`` (matrices from ``semg_processing_matrices``; its
     rectifier between the stages): returns [x_pre, x_env, envelope] after the sample, the
     envelope being what the chain outputs until the next one."""
-    x_pre_next = A1 @ x_pre + B1 @ raw
-    x_env_next = A2 @ x_env + B2 @ np.abs(C1 @ x_pre)
-    envelope = C2 @ x_env_next + D2 @ np.abs(C1 @ x_pre_next)
+    x_pre_next = matvec(A1, x_pre) + matvec(B1, raw)
+    x_env_next = matvec(A2, x_env) + matvec(B2, np.abs(matvec(C1, x_pre)))
+    envelope = matvec(C2, x_env_next) + matvec(D2, np.abs(matvec(C1, x_pre_next)))
     return np.concatenate((x_pre_next, x_env_next, envelope))
 
 

@@ -26,7 +26,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.kernels import kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_shape
-from exo_drake.scalar import greater, select
+from exo_drake.scalar import greater, select, vecmat
 
 AXES = ("x", "y", "z")
 PROTOCOL_FORCES_N = (4.0, 8.0, 12.0, 16.0)
@@ -238,7 +238,7 @@ def endpoint_stiffness_step(k, u, u_previous, gain, floor):
     """One sample of eq (16)-(17) (any scalar type): K <- max(K_floor, K + (u - u_previous) G),
     G from ``endpoint_stiffness_gain``; u the channels' envelope now, u_previous at the last
     sample."""
-    k = k + (u - u_previous) @ gain
+    k = k + vecmat(u - u_previous, gain)
     return select(greater(k, floor), k, 0.0 * k + floor)
 
 

@@ -107,8 +107,19 @@ def deadzone_slope_range(params: DeadzoneParams, joint: int, search=(-20.0, 20.0
     return float(t[lo]), float(t[hi])
 
 
+_ASSUMPTION3: dict = {}
+
+
 def check_assumption3(params: DeadzoneParams) -> list[str]:
-    """Messages for every joint whose operating range leaves the range where Assumption 3 holds."""
+    """Messages for every joint whose operating range leaves the range where Assumption 3 holds
+    (once per distinct ``params`` in a process: each build of a loop checks it)."""
+    key = repr(params)
+    if key not in _ASSUMPTION3:
+        _ASSUMPTION3[key] = _assumption3_problems(params)
+    return list(_ASSUMPTION3[key])
+
+
+def _assumption3_problems(params: DeadzoneParams) -> list[str]:
     problems = []
     for j in range(len(params.b_left)):
         lo, hi = deadzone_slope_range(params, j)
