@@ -261,6 +261,11 @@ def main(argv=None):
               f"{mc[f'{name}_projected_minutes_for_1000_runs_of_20s']:.1f} min")
     mc["speedup_2_over_1_processes"] = (mc["processes_2_runs_per_min"]
                                         / mc["processes_1_runs_per_min"])
+    for kind in ("processes", "dask"):     # what a 1000-run study gains from the second worker
+        if f"{kind}_1_runs_per_min" in mc:
+            mc[f"speedup_2_over_1_{kind}_projected_1000_runs"] = (
+                mc[f"{kind}_1_projected_minutes_for_1000_runs_of_20s"]
+                / mc[f"{kind}_2_projected_minutes_for_1000_runs_of_20s"])
     if "dask_1_runs_per_min" in mc:
         mc["speedup_2_over_1_dask"] = mc["dask_2_runs_per_min"] / mc["dask_1_runs_per_min"]
     best = max(v for k, v in mc.items() if k.endswith("_runs_per_min"))

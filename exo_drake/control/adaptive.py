@@ -37,7 +37,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from exo_drake.params import check_choice, check_positive, check_range
 from exo_drake.control.rbf import GaussianBasis, basis_kernel, corner_centres
 from exo_drake.kernels import as_array, kernel
-from exo_drake.scalar import vecmat
+from exo_drake.scalar import result_array, vecmat
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,6 +113,17 @@ def law_constants(p: AdaptiveControllerParams, basis: GaussianBasis,
 
 
 @kernel
+def weight_step_kernel(W, s, z2_hat, period, gamma, theta):
+    """The Euler step of eq (46) or (47), W - T Gamma (S z2_hat^T + theta W) (nodes x n), as a
+    loop: compiled, the broadcast whole-array form cost about 4 us for the two layers."""
+    out = result_array(W.shape, W, s)
+    for j in range(W.shape[0]):
+        for i in range(W.shape[1]):
+            out[j, i] = W[j, i] - period * gamma[i] * (s[j] * z2_hat[i] + theta[i] * W[j, i])
+    return out
+
+
+@kernel
 def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq,
                        scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
                        robust, boundary, gamma, theta, gamma_tau, theta_tau, period, use_nn,
@@ -126,14 +137,13 @@ def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, cent
                          corner)
         tau = tau + vecmat(s, W)
         if learning:
-            W_next = W - period * gamma * (np.outer(s, z2_hat) + theta * W)
+            W_next = weight_step_kernel(W, s, z2_hat, period, gamma, theta)
     if use_dz:
         s_tau = basis_kernel(np.concatenate((tau_prev, x1, x2_hat)), centres_tau, c_sq_tau,
                              scale_tau, corner_tau)
         tau = tau + vecmat(s_tau, W_tau)
         if learning:
-            W_tau_next = W_tau - period * gamma_tau * (np.outer(s_tau, z2_hat)
-                                                       + theta_tau * W_tau)
+            W_tau_next = weight_step_kernel(W_tau, s_tau, z2_hat, period, gamma_tau, theta_tau)
     return tau, W_next, W_tau_next
 
 

@@ -42,7 +42,7 @@ from exo_drake.human.muscle import (
 )
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_positive
-from exo_drake.scalar import clip, greater, matvec, quiet_for_objects, select
+from exo_drake.scalar import clip, greater, matvec, quiet_for_objects, result_array, select
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,26 +91,39 @@ def excitation_constants(muscles: MuscleSetParams) -> tuple:
 
 
 @kernel
-def toward_kernel(error, side, joint, cap):
-    """Activation each muscle adds for a joint-torque error on its side."""
-    e = side * error[joint]
+def toward_point(error, side, cap):
+    """Activation one muscle (``side``: +1 flexor, -1 extensor; ``cap``: its active torque
+    range) adds for a torque error on its joint: its share when the error is on its side."""
+    e = side * error
     return select(greater(e, 0.0), e, 0.0 * e) / cap
 
 
 @kernel
 def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
                        continuous, g, partner, side, shape_factor, corrections):
-    """``excitations`` on arrays (its docstring; constants from ``excitation_constants``)."""
+    """``excitations`` on arrays (its docstring; constants from ``excitation_constants``), a
+    loop over the muscles (compiled, whole-array operations on four entries cost more than the
+    arithmetic)."""
+    m = b0.shape[0]
     zero = 0.0 * b1
     f0 = hill_kernel(zero, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
     f1 = hill_kernel(zero + 1.0, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
-    cap = np.abs(g.sum(axis=0)) * (f1 - f0)
-    d = demand - matvec(g, f0)                                         # demand net of passive
-    base = cocontraction * clip(cap[partner] / cap, 0.0, 1.0)     # c min(cap) / cap_i
-    a = clip(base + toward_kernel(d, side, joint, cap), 0.0, 1.0)
+    d = demand - matvec(g, f0)                                    # demand net of passive
+    cap = result_array(m, f0, f1)
+    for i in range(m):
+        total = 0.0
+        for j in range(g.shape[0]):
+            total += g[j, i]
+        cap[i] = np.abs(total) * (f1[i] - f0[i])
+    a = result_array(m, f0, cocontraction * demand)
+    for i in range(m):                                            # c min(cap) / cap_i + toward
+        base = cocontraction * clip(cap[partner[i]] / cap[i], 0.0, 1.0)
+        a[i] = clip(base + toward_point(d[joint[i]], side[i], cap[i]), 0.0, 1.0)
     for _ in range(corrections):
         force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
-        a = clip(a + toward_kernel(demand - matvec(g, force), side, joint, cap), 0.0, 1.0)
+        error = demand - matvec(g, force)
+        for i in range(m):
+            a[i] = clip(a[i] + toward_point(error[joint[i]], side[i], cap[i]), 0.0, 1.0)
     return np.log(1.0 + a * (np.exp(shape_factor) - 1.0)) / shape_factor    # inverse of (1)
 
 
