@@ -114,10 +114,13 @@ def _compare(name, duration, build, baselines: dict, context_fn, repeats):
 
 def _throughput(runs, duration, workers, scheduler=None) -> dict:
     """One study of ``runs`` runs of ``duration`` s on ``workers`` processes (or the Dask
-    cluster at ``scheduler`` with ``workers`` workers): its throughput, each run's mean wall time
-    inside its worker and the study's fixed cost (the parent's kernel warm-up, the workers'
-    start and first kernel loads: the wall time the runs do not account for), so that a longer
-    study can be projected as fixed cost + runs x mean run time / workers."""
+    cluster at ``scheduler`` with ``workers`` workers): its throughput, the runs' mean and
+    median wall time inside their workers and the study's fixed cost, so that a longer study
+    can be projected as fixed cost + runs x median run time / workers. The median is the steady
+    state: each worker's first run also loads the compiled kernels and runs the calibration
+    session (about 6.5 s against 1.2-1.9 s here), a cost a study pays once per worker, which
+    the fixed cost (the wall time the steady-state runs do not account for: the parent's
+    warm-up, the workers' start, their first runs' extra) therefore holds."""
     spec = MonteCarloSpec(parameters={"duration_s": Deterministic(duration)})
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
@@ -128,15 +131,18 @@ def _throughput(runs, duration, workers, scheduler=None) -> dict:
     ok = sum(r["status"] == "ok" for r in rows)
     if ok != runs:
         raise RuntimeError(f"throughput study: {runs - ok} of {runs} runs failed")
-    per_run = float(np.mean([r["wall_time_s"] for r in rows]))
-    return {"runs_per_min": runs / wall * 60.0, "wall_s": wall, "mean_run_wall_s": per_run,
-            "fixed_s": max(0.0, wall - runs * per_run / workers)}
+    walls = [r["wall_time_s"] for r in rows]
+    steady = float(np.median(walls))
+    return {"runs_per_min": runs / wall * 60.0, "wall_s": wall,
+            "mean_run_wall_s": float(np.mean(walls)), "median_run_wall_s": steady,
+            "fixed_s": max(0.0, wall - runs * steady / workers)}
 
 
 def _projected_minutes(t: dict, workers: int, runs: int, scale: float) -> float:
     """A study of ``runs`` runs, each ``scale`` times as long as the measured ones: the fixed
-    cost once plus the runs spread over the workers (``_throughput``)."""
-    return (t["fixed_s"] + runs * scale * t["mean_run_wall_s"] / workers) / 60.0
+    cost once plus the runs spread over the workers at their steady-state time
+    (``_throughput``)."""
+    return (t["fixed_s"] + runs * scale * t["median_run_wall_s"] / workers) / 60.0
 
 
 def _fuzzy_speed(repeats: int = 20) -> dict:
@@ -241,10 +247,14 @@ def main(argv=None):
         settings[f"processes_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers),
                                             workers)
     try:
+        import dask
         from dask.distributed import LocalCluster
         for workers in (1, 2):
-            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster:
+            # the workers' statistical profiler samples every thread every 10 ms: about 7 % of
+            # a run here; README, Monte Carlo, for the same setting on a real cluster
+            with dask.config.set({"distributed.worker.profile.enabled": False}), LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None) as cluster:
                 settings[f"dask_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers,
                                                            cluster.scheduler_address), workers)
     except ImportError:
@@ -252,11 +262,13 @@ def main(argv=None):
     for name, (t, workers) in settings.items():
         mc[f"{name}_runs_per_min"] = t["runs_per_min"]
         mc[f"{name}_mean_run_wall_s"] = t["mean_run_wall_s"]
+        mc[f"{name}_median_run_wall_s"] = t["median_run_wall_s"]
         mc[f"{name}_fixed_s"] = t["fixed_s"]
         mc[f"{name}_projected_minutes_for_1000_runs_of_20s"] = _projected_minutes(
             t, workers, 1000, scale)
         print(f"  {name.replace('_', ' ')}: {t['runs_per_min']:.1f} runs/min, "
-              f"{t['mean_run_wall_s']:.2f} s per run in its worker, fixed cost "
+              f"{t['median_run_wall_s']:.2f} s per run in its worker (median; mean "
+              f"{t['mean_run_wall_s']:.2f}), fixed cost "
               f"{t['fixed_s']:.1f} s; 1000 runs of 20 s: "
               f"{mc[f'{name}_projected_minutes_for_1000_runs_of_20s']:.1f} min")
     mc["speedup_2_over_1_processes"] = (mc["processes_2_runs_per_min"]
