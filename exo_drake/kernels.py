@@ -163,8 +163,8 @@ if numba is not None:
         return impl
 
     @overload(scalar.result_array)
-    def _result_array(shape, a, b):
-        return lambda shape, a, b: np.empty(shape)
+    def _result_array(shape, *inputs):
+        return lambda shape, *inputs: np.empty(shape)
 
     @overload(scalar.greater)
     def _greater(a, b):

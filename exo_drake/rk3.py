@@ -20,27 +20,40 @@ from __future__ import annotations
 import numpy as np
 
 from exo_drake.kernels import kernel
+from exo_drake.scalar import result_array
 
 
 @kernel
 def rk3_stage(stage, t, h, y, k):
     """(time, state) of stage 0, 1 or 2 of the step of h from (t, y), given the derivatives k
-    (3 x n) of the stages before it."""
+    (3 x n) of the stages before it. Loops, as ``rk3_combine``."""
     if stage == 0:
         return t, y
+    y_s = result_array(y.shape[0], y, k)
     if stage == 1:
-        return t + h / 2, y + (h / 2) * k[0]
-    return t + h, y - h * k[0] + (2 * h) * k[1]
+        for i in range(y.shape[0]):
+            y_s[i] = y[i] + (h / 2) * k[0, i]
+        return t + h / 2, y_s
+    for i in range(y.shape[0]):
+        y_s[i] = y[i] - h * k[0, i] + (2 * h) * k[1, i]
+    return t + h, y_s
 
 
 @kernel
 def rk3_combine(y, h, k):
     """(y_1, its error norm) of the step of h from y with the stage derivatives k: the error
     estimate's infinity norm over every state (Drake's ``CalcStateChangeNorm`` with its default
-    unit weights)."""
+    unit weights; NaN when any entry is). A loop: compiled, each whole-array operation would
+    allocate its result, and these run at every stage of every step."""
     h6 = h / 6.0
-    y1 = y + h6 * k[0] + (4 * h6) * k[1] + h6 * k[2]
-    return y1, np.max(np.abs(y + h * k[1] - y1))
+    y1 = result_array(y.shape[0], y, k)
+    worst = 0.0 * h
+    for i in range(y.shape[0]):
+        y1[i] = y[i] + h6 * k[0, i] + (4 * h6) * k[1, i] + h6 * k[2, i]
+        e = np.abs(y[i] + h * k[1, i] - y1[i])
+        if e != e or e > worst:     # NaN sticks, as in np.max
+            worst = e
+    return y1, worst
 
 
 @kernel

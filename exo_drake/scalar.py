@@ -37,10 +37,10 @@ def _scalars(*xs) -> bool:
     return all(np.ndim(x) == 0 for x in xs)
 
 
-def result_array(shape, a, b):
-    """An uninitialised array of ``shape`` for results computed from ``a`` and ``b``: of floats,
-    or of objects when either holds Drake's AutoDiff or symbolic scalars."""
-    floats = is_float_array(a) and is_float_array(b)
+def result_array(shape, *inputs):
+    """An uninitialised array of ``shape`` for results computed from ``inputs``: of floats, or
+    of objects when any holds Drake's AutoDiff or symbolic scalars."""
+    floats = all(is_float_array(x) for x in inputs)
     return np.empty(shape, dtype=float if floats else object)
 
 

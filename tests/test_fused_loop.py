@@ -120,3 +120,26 @@ def test_a_loop_too_stiff_for_its_fixed_steps_stops_with_a_clear_error(scenario)
     result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
     assert result.status == "error"
     assert "above the accuracy 0.0001" in result.message and "fast=False" in result.message
+
+
+def test_outputs_are_state_set_with_the_state():
+    """The outputs are discrete state computed wherever the state is set: after ``set_rest``
+    the positions output holds both arms' rest angles, after a run the logged final sample
+    equals the outputs of the final state, and a default context evaluates without raising."""
+    built = build_upper_limb(S, fast=True)
+    loop = built.systems["plant"]
+    ctx = initial_context(built, S)
+    sub = loop.GetMyContextFromRoot(ctx)
+    X = sub.get_discrete_state(0).CopyToVector()
+    np.testing.assert_array_equal(loop.GetOutputPort("positions").Eval(sub), X[:4])
+    np.testing.assert_array_equal(loop.GetOutputPort("exo_state").Eval(sub), X[[0, 1, 4, 5]])
+    result = simulate(built.diagram, S.duration_s, context=ctx)
+    assert result.ok
+    final = loop.GetMyContextFromRoot(result.context)
+    X = final.get_discrete_state(0).CopyToVector()
+    np.testing.assert_array_equal(loop.GetOutputPort("positions").Eval(final), X[:4])
+    state_log = built.loggers["state"].FindLog(result.context)
+    assert state_log.sample_times()[-1] == pytest.approx(S.duration_s)
+    np.testing.assert_array_equal(state_log.data()[:, -1], X[[0, 1, 4, 5]])
+    default = loop.GetMyContextFromRoot(built.diagram.CreateDefaultContext())
+    assert loop.GetOutputPort("outputs").Eval(default).shape[0] > 0

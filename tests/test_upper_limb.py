@@ -232,3 +232,34 @@ def test_eq18_stiffness_source_runs_the_calibrated_estimator_in_the_loop():
     assert np.all(np.isfinite(m["rms_handle_force_N"]))
     with pytest.raises(ValueError, match="stiffness_source"):
         eq19_scenario(stiffness_source="eq18")
+
+
+def test_a_studys_runs_share_the_human_plan_it_cannot_vary():
+    """The intent, feed-forward and co-contraction tables are computed once per distinct plan:
+    runs that differ in a drawn Monte Carlo parameter (or the seed) share them, and each of
+    those parameters leaves a freshly computed plan equal to the shared one; a different
+    intent gets its own tables."""
+    from exo_drake.experiments import upper_limb
+    from exo_drake.experiments.upper_limb import section_v_loop
+    from exo_drake.studies.montecarlo import UPPER_LIMB_PARAMETERS, _get, _scenario
+
+    base = _scenario("upper_limb", {"duration_s": 0.05}, 1, None)
+    shared = section_v_loop(base)._tables[:7]
+    for name, field in UPPER_LIMB_PARAMETERS.items():
+        if name == "duration_s":
+            continue
+        value = _get(base, field)
+        s = _scenario("upper_limb", {"duration_s": 0.05, name: 1.1 * value + (
+            0.01 if value >= 0 else -0.01)}, 2, None)
+        assert _get(s, field) != value
+        assert section_v_loop(s)._tables[0] is section_v_loop(base)._tables[0], name
+        upper_limb._PLANS.clear()
+        for got, want in zip(section_v_loop(s)._tables[:7], shared):
+            np.testing.assert_array_equal(got, want, err_msg=name)
+    other = dataclasses.replace(base, desired_amplitude_rad=0.5 * base.desired_amplitude_rad)
+    tables = section_v_loop(other)._tables[:7]
+    assert not np.array_equal(tables[1], shared[1])
+    upper_limb._PLANS.clear()
+    for got, want in zip(section_v_loop(other)._tables[:7], tables):
+        np.testing.assert_array_equal(got, want)
+    assert len(upper_limb._PLANS) <= upper_limb._PLANS_KEPT

@@ -43,7 +43,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.params import check_choice, check_positive_definite, check_range, check_shape
 from exo_drake.kernels import as_array, kernel
-from exo_drake.scalar import positive_part
+from exo_drake.scalar import positive_part, result_array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,7 +85,7 @@ def factorise(damping, stiffness, mass, root: str = "larger"):
 
 @kernel
 def factorise_kernel(damping, stiffness, mass, larger):
-    """``factorise`` on arrays; ``larger``: Lambda takes the larger root."""
+    """``factorise`` on arrays or single scalars; ``larger``: Lambda takes the larger root."""
     c_m = damping / mass
     k_m = stiffness / mass
     disc = np.sqrt(positive_part(c_m * c_m - 4.0 * k_m))
@@ -104,22 +104,27 @@ def matching_constants(p: ReferenceModelParams) -> tuple:
 @kernel
 def matching_kernel(q, v, d, k, c, f, eta_l, m, sign, eta_form, larger):
     """Eqs (23)-(29) in one pass: [q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma]
-    (``eta_form`` indexes ``ETA_FORMS``)."""
+    (``eta_form`` indexes ``ETA_FORMS``). A loop over the joints: compiled, each whole-array
+    operation would allocate its result, at every controller sample."""
     n = q.shape[0]
-    qd, qd_dot, qd_ddot = d[:n], d[n:2 * n], d[2 * n:]
-    f_r = sign * f
-    lam, gam = factorise_kernel(c, k, m, larger)
-    if eta_form == 0:
-        eta = f_r + m * qd_ddot + c * qd_dot + k * qd
-    elif eta_form == 1:
-        eta = f_r
-    else:
-        eta = 0.0 * f_r
-    eta_l_dot = eta / m - gam * eta_l                                      # (27)
-    e, e_dot = q - qd, v - qd_dot
-    qr_dot = qd_dot - lam * e - eta_l
-    qr_ddot = qd_ddot - lam * e_dot - eta_l_dot
-    return np.concatenate((qr_dot, qr_ddot, e, v - qr_dot, lam, eta_l_dot, gam))
+    out = result_array(7 * n, q, v, d, k, c, f, eta_l)
+    for i in range(n):
+        qd, qd_dot, qd_ddot = d[i], d[n + i], d[2 * n + i]
+        f_r = sign * f[i]
+        lam, gam = factorise_kernel(c[i], k[i], m[i], larger)
+        if eta_form == 0:
+            eta = f_r + m[i] * qd_ddot + c[i] * qd_dot + k[i] * qd
+        elif eta_form == 1:
+            eta = f_r
+        else:
+            eta = 0.0 * f_r
+        eta_l_dot = eta / m[i] - gam * eta_l[i]                             # (27)
+        e, e_dot = q[i] - qd, v[i] - qd_dot
+        qr_dot = qd_dot - lam * e - eta_l[i]
+        out[i], out[n + i], out[2 * n + i] = qr_dot, qd_ddot - lam * e_dot - eta_l_dot, e
+        out[3 * n + i], out[4 * n + i], out[5 * n + i] = v[i] - qr_dot, lam, eta_l_dot
+        out[6 * n + i] = gam
+    return out
 
 
 @kernel

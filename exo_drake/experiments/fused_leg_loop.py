@@ -352,12 +352,11 @@ class FusedLegLoop(BlockLoop):
         q_h = q if q_human is None else np.asarray(q_human, float)
         v_h = v if v_human is None else np.asarray(v_human, float)
         y = np.concatenate([q, q_h, v, v_h]) if self._mode == 1 else np.concatenate([q, v])
-        self._set_rest(context, y)
+        X = self._state_of(context)
+        X[:y.shape[0]] = y
         if self._estimated:
-            ctx = self.GetMyMutableContextFromRoot(context)
-            X = ctx.get_discrete_state(self._X).CopyToVector()
             X[self._layout[5]:self._layout[5] + 2] = v
-            ctx.SetDiscreteState(self._X, X)
+        self._set_X(context, X)
 
     def start(self) -> tuple:
         """(the desired gait [theta_d, theta_d', theta_d''] at t = 0, the intent's or None)."""

@@ -76,7 +76,7 @@ from exo_drake.robot.plants import (
     two_link_acceleration_kernel,
     two_link_coefficients,
 )
-from exo_drake.scalar import clip, matvec
+from exo_drake.scalar import clip, matvec, result_array
 from exo_drake.simulation import DEFAULT_ACCURACY, SlicedLogger
 
 
@@ -89,8 +89,12 @@ def loop_derivative(t, y, applied, human, amplitude, frequency, phase, obs_a, ob
     """d/dt [x, pi] (module docstring, step 2) with the controller's held torque ``applied``
     and the activation state ``human``; ``arm``: ``coupled_arm_kernel``'s constants. With x of
     4 entries ([q, v] of eq (19)'s arm alone, ``FusedEq19Loop``): that arm's closed form with
-    ``arm``'s exoskeleton limit and coefficients (its other entries are placeholders)."""
-    tau = applied + amplitude * np.sin(frequency * t + phase)
+    ``arm``'s exoskeleton limit and coefficients (its other entries are placeholders). The
+    actuation and the observer's A pi + B q_e as loops (each whole-array operation would
+    allocate its result, at every RK3 stage)."""
+    tau = result_array(applied.shape[0], y, applied)
+    for i in range(applied.shape[0]):
+        tau[i] = applied[i] + amplitude[i] * np.sin(frequency[i] * t + phase[i])
     n = y.shape[0] - 4
     if n == 8:
         dx = coupled_arm_kernel(y[:8], tau, human, *arm)
@@ -99,7 +103,17 @@ def loop_derivative(t, y, applied, human, amplitude, frequency, phase, obs_a, ob
         dx = np.concatenate((y[2:4], two_link_acceleration_kernel(
             y[:2], y[2:4], clip(tau, -limit, limit), arm[4], arm[5], arm[6], arm[7], arm[8],
             arm[9])))
-    return np.concatenate((dx, matvec(obs_a, y[n:]) + matvec(obs_b, y[:2])))
+    out = result_array(y.shape[0], y, dx)
+    for i in range(n):
+        out[i] = dx[i]
+    for i in range(obs_a.shape[0]):
+        pi_dot, b_q = 0.0 * y[0], 0.0 * y[0]
+        for j in range(obs_a.shape[1]):
+            pi_dot += obs_a[i, j] * y[n + j]
+        for j in range(obs_b.shape[1]):
+            b_q += obs_b[i, j] * y[j]
+        out[n + i] = pi_dot + b_q
+    return out
 
 
 @kernel
@@ -305,6 +319,29 @@ def trajectory_table(trajectory, times, derivatives: int = 0) -> np.ndarray:
     return np.ascontiguousarray(np.vstack(rows).T)
 
 
+def control_instants(duration_s: float, period: float, ticks: int) -> np.ndarray:
+    """The control instants a ``BlockLoop`` of ``ticks`` periods per block tabulates over
+    ``duration_s``: one block past the end."""
+    return np.arange(int(math.ceil(duration_s / period)) + ticks + 1) * period
+
+
+def semg_instants(duration_s: float, block_s: float, fs: float) -> np.ndarray:
+    """The sEMG sample instants ``FusedSectionVLoop`` tabulates: two blocks past the end."""
+    return np.arange(int(math.ceil(duration_s * fs)) + 2 * int(math.ceil(block_s * fs))
+                     + 2) * (1.0 / fs)
+
+
+def section_v_human_tables(desired, intent, ff, cocontraction, ticks_t, samples_t) -> tuple:
+    """``FusedSectionVLoop``'s tables of the human's plan: the desired state (``desired(t)``),
+    the intent with two derivatives, the feed-forward and the co-contraction command at the
+    control instants ``ticks_t`` and then (but the desired state) at the sEMG samples
+    ``samples_t``."""
+    table = trajectory_table
+    return (np.ascontiguousarray(desired(ticks_t)), table(intent, ticks_t, 2), table(ff, ticks_t),
+            table(cocontraction, ticks_t)[:, 0], table(intent, samples_t, 2),
+            table(ff, samples_t), table(cocontraction, samples_t)[:, 0])
+
+
 def _controller_rest(n_ctrl: int, deadzone) -> np.ndarray:
     """``fused_update_kernel``'s state at rest: zero torques, the deadzone's output of zero."""
     rest = np.zeros(n_ctrl)
@@ -315,8 +352,16 @@ def _controller_rest(n_ctrl: int, deadzone) -> np.ndarray:
 class BlockLoop(LeafSystem):
     """What the fused loops share: one discrete state X advanced by ``self._step(t, ticks, X,
     *self._args)`` once per block of ``ticks`` control periods (the kernel returns X and its
-    largest RK3 error estimate), tables indexed by the control instant, outputs sliced from one
-    kernel's vector."""
+    largest RK3 error estimate), tables indexed by the control instant, and every output sliced
+    from one kernel's vector Y = calc(k, X) (``_declare_outputs``).
+
+    Y is discrete state too, computed wherever X is set: by each update for the instant its X
+    holds, and by ``_set_X`` (``set_rest``, ``set_posture``; in a default context, Y of the
+    default X, or NaN where the kernel cannot evaluate it). So the loggers and every output
+    port read state, with no Python callback at the log instants (the callback, the kernel's
+    dispatch and the copy into the output cost about twice the kernel's own work at every
+    10 ms log of the Section V loop). Y equals calc(k(t), X) at the block starts, where the
+    loggers read it; inside a block both are up to a block ahead (the class docstrings)."""
 
     def __init__(self, block_s: float, period: float, duration_s: float, accuracy: float):
         super().__init__()
@@ -326,11 +371,12 @@ class BlockLoop(LeafSystem):
                              f"period {period!r} s")
         self._block, self._ticks, self._period = float(block_s), int(round(ticks)), float(period)
         self._accuracy = float(accuracy)
-        self._ticks_t = np.arange(int(math.ceil(duration_s / period)) + self._ticks + 1) * period
+        self._ticks_t = control_instants(duration_s, period, self._ticks)
         self._span = self._ticks_t[-self._ticks - 1]
 
     def _declare_state(self, rest):
-        self._X = self.DeclareDiscreteState(rest)
+        self._rest = np.asarray(rest, float)
+        self._X = self.DeclareDiscreteState(self._rest)
         self.DeclarePeriodicDiscreteUpdateEvent(self._block, 0.0, self._update)
 
     def _update(self, context, discrete_state):
@@ -341,7 +387,9 @@ class BlockLoop(LeafSystem):
         X = self._step(t, self._ticks, context.get_discrete_state(self._X).CopyToVector(),
                        *self._args)
         self._check(t, X[-1])
-        discrete_state.set_value(self._X, X[:-1])
+        X = X[:-1]
+        discrete_state.set_value(self._X, X)
+        discrete_state.set_value(self._Y, self._outputs_of(t + self._block, X))
 
     def _check(self, t, worst):
         """Raises unless the block's largest RK3 error estimate ``worst`` is within the
@@ -354,18 +402,23 @@ class BlockLoop(LeafSystem):
                 f"takes smaller steps than the fast path's: {TOO_STIFF} here; build it with "
                 f"fast=False (the scripts' --modular)")
 
-    def _k(self, context):
-        return min(int(round(context.get_time() / self._period)), self._ticks_t.shape[0] - 1)
+    def _outputs_of(self, t, X):
+        """Y of the state X at time t: the outputs kernel at the control instant of t (held at
+        the tables' end)."""
+        k = min(int(round(t / self._period)), self._ticks_t.shape[0] - 1)
+        return self._calc(k, X, *self._calc_constants)
 
     def _declare_outputs(self, calc, constants, names, sizes, skip=()):
-        """An ``outputs`` port of ``calc(k, X, *constants)`` and one port per entry of
-        ``names`` (of ``sizes``) but ``skip``."""
-        everything = self.DeclareVectorOutputPort(
-            "outputs", sum(sizes),
-            lambda c, o: o.SetFromVector(calc(self._k(c), c.get_discrete_state(
-                self._X).value(), *constants)),
-            prerequisites_of_calc={self.discrete_state_ticket(self._X)})
-        ticket = {everything.cache_entry().ticket()}
+        """Y = ``calc(k, X, *constants)`` as discrete state, an ``outputs`` port of it and one
+        port per entry of ``names`` (of ``sizes``) but ``skip``."""
+        self._calc, self._calc_constants = calc, constants
+        try:
+            rest = self._outputs_of(0.0, self._rest)
+        except ArithmeticError:     # e.g. the arms straight, where eq (16)'s inverse is singular
+            rest = np.full(sum(sizes), np.nan)
+        self._Y = self.DeclareDiscreteState(rest)
+        self.DeclareStateOutputPort("outputs", self._Y)
+        ticket = {self.discrete_state_ticket(self._Y)}
         lo = 0
         self._slices = {}
         for name, size in zip(names, sizes):
@@ -373,7 +426,8 @@ class BlockLoop(LeafSystem):
             if name not in skip:
                 self.DeclareVectorOutputPort(
                     name, size, lambda c, o, lo=lo, hi=lo + size: o.SetFromVector(
-                        everything.Eval(c)[lo:hi]), prerequisites_of_calc=ticket)
+                        c.get_discrete_state(self._Y).value()[lo:hi]),
+                    prerequisites_of_calc=ticket)
             lo += size
 
     def add_loggers(self, builder, period_s: float, names: dict) -> dict:
@@ -382,11 +436,21 @@ class BlockLoop(LeafSystem):
         logger = LogVectorOutput(self.GetOutputPort("outputs"), builder, period_s)
         return {log: SlicedLogger(logger, *self._slices[output]) for log, output in names.items()}
 
-    def _set_rest(self, context, y):
+    def _state_of(self, context) -> np.ndarray:
+        """A copy of X in ``context`` (this system's or the root's)."""
+        return self.GetMyContextFromRoot(context).get_discrete_state(self._X).CopyToVector()
+
+    def _set_X(self, context, X):
+        """X in the root ``context`` and the outputs Y of it at the context's time."""
         ctx = self.GetMyMutableContextFromRoot(context)
-        X = ctx.get_discrete_state(self._X).CopyToVector()
-        X[:y.shape[0]] = y
+        X = np.asarray(X, float)
         ctx.SetDiscreteState(self._X, X)
+        ctx.SetDiscreteState(self._Y, self._outputs_of(ctx.get_time(), X))
+
+    def _set_rest(self, context, y):
+        X = self._state_of(context)
+        X[:y.shape[0]] = y
+        self._set_X(context, X)
 
 
 class FusedSectionVLoop(BlockLoop):
@@ -399,7 +463,10 @@ class FusedSectionVLoop(BlockLoop):
     (A, B, C) of the high-gain observer; ``disturbance``: (amplitude, frequency, phase) of
     Drake's ``Sine``; ``desired``: a function t -> [q_d, q_d', q_d''] (vectorised over t, (n, 6));
     ``cocontraction``: the co-contraction command trajectory; ``block_s``: the update period
-    (a whole number of control periods); ``duration_s``: the tables' span.
+    (a whole number of control periods); ``duration_s``: the tables' span; ``human_tables``:
+    ``section_v_human_tables`` of these trajectories at ``control_instants`` and
+    ``semg_instants``, when the caller already has them (a study's runs share one plan:
+    ``exo_drake.experiments.upper_limb.section_v_loop``), else computed here.
 
     Outputs: ``exo_state``, ``human_state`` ([q, v], 4 each), ``positions`` ([q_e, q_h]),
     ``velocity_estimate``, ``torque_command``, ``applied_torque``, ``weight_norms``,
@@ -414,7 +481,7 @@ class FusedSectionVLoop(BlockLoop):
 
     def __init__(self, arm: FusedArmConstants, controller: tuple, motor: tuple, observer: tuple,
                  disturbance: tuple, desired, cocontraction, block_s: float, duration_s: float,
-                 accuracy: float = DEFAULT_ACCURACY):
+                 accuracy: float = DEFAULT_ACCURACY, human_tables: tuple | None = None):
         muscles, activation, impedance, reference, ctrl, deadzone, transferred = controller
         ff, intent, fb_gain, peak, strength, delay, period = motor
         super().__init__(block_s, period, duration_s, accuracy)
@@ -429,16 +496,11 @@ class FusedSectionVLoop(BlockLoop):
         self._match_args = matching_constants(reference)
         self._human_estimate = impedance_estimate_constants(activation, muscles, impedance)
         self._transferred = bool(transferred)
-        # tables of the trajectories at the control instants and the sEMG samples
-        ticks_t = self._ticks_t
-        samples_t = np.arange(int(math.ceil(duration_s * arm.samples.fs)) + 2 * int(
-            math.ceil(block_s * arm.samples.fs)) + 2) * (1.0 / arm.samples.fs)
-
-        table = trajectory_table
-        self._tables = (np.ascontiguousarray(desired(ticks_t)), table(intent, ticks_t, 2),
-                        table(ff, ticks_t), table(cocontraction, ticks_t)[:, 0],
-                        table(intent, samples_t, 2), table(ff, samples_t),
-                        table(cocontraction, samples_t)[:, 0], *arm.samples.tables())
+        if human_tables is None:
+            human_tables = section_v_human_tables(
+                desired, intent, ff, cocontraction, self._ticks_t,
+                semg_instants(duration_s, block_s, arm.samples.fs))
+        self._tables = (*human_tables, *arm.samples.tables())
         A, B, C = (np.asarray(a, float) for a in observer)
         self._obs_c = C
         amplitude, frequency, phase = (np.asarray(a, float) for a in disturbance)

@@ -34,7 +34,13 @@ from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralC
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
 from exo_drake.control.fused import FusedUpperLimbController, check_fusable
 from exo_drake.experiments.fused_arm import FusedArmConstants, FusedCoupledArm
-from exo_drake.experiments.fused_loop import FusedEq19Loop, FusedSectionVLoop
+from exo_drake.experiments.fused_loop import (
+    FusedEq19Loop,
+    FusedSectionVLoop,
+    control_instants,
+    section_v_human_tables,
+    semg_instants,
+)
 from exo_drake.human.arm_chain import (
     HumanArmParams,
     add_impedance_estimate,
@@ -484,19 +490,55 @@ def section_v_loop(s: UpperLimbScenario, fault: Fault = Fault(), desired_posture
     deadzone = s.deadzone if s.use_deadzone else None
     if deadzone is not None:
         enforce_assumption3(deadzone, stacklevel=5)
-    intent = desired_trajectory(s)
+    block_s = s.controller.period_s if block_s is None else block_s
+    intent, ff, cocontraction, tables = _human_plan(s, desired_posture, block_s)
     a, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
     loop = FusedSectionVLoop(
         constants, (muscles, s.human.activation, estimation["impedance"], s.reference,
                     s.controller, deadzone, eq18 is not None),
-        (feedforward_trajectory(arm, intent, s.motor.period_s), intent,
-         feedback_matrix(arm, s.motor), np.asarray(s.motor.peak_torque_Nm, float),
+        (ff, intent, feedback_matrix(arm, s.motor), np.asarray(s.motor.peak_torque_Nm, float),
          s.motor.strength, s.motor.delay_steps, s.controller.period_s),
         observer_matrices(s.observer)[:3], ([-a, -a], [w, w], [0.0, np.pi / 2]),
-        lambda t: desired_table(s, desired_posture, t), cocontraction_command(s),
-        s.controller.period_s if block_s is None else block_s, s.duration_s)
+        lambda t: desired_table(s, desired_posture, t), cocontraction, block_s, s.duration_s,
+        human_tables=tables)
     loop.estimation = estimation
     return loop
+
+
+_PLANS: dict = {}
+_PLANS_KEPT = 4
+
+
+def _human_plan_key(s: UpperLimbScenario, desired_posture, block_s: float) -> str:
+    """Every input of ``_human_plan``: the fields ``desired_trajectory``, ``desired_table``,
+    ``feedforward_trajectory`` (of ``human_arm_params()``, fixed), ``cocontraction_command`` and
+    the tables' instants read. No Monte Carlo parameter is among them but ``duration_s``."""
+    return repr((s.duration_s, s.desired_offset_rad, s.desired_amplitude_rad,
+                 s.desired_frequency_rad_s, None if desired_posture is None
+                 else np.asarray(desired_posture, float).tolist(), s.motor.period_s,
+                 s.human.tight_s, s.human.relaxed_level, s.human.tight_level, s.human.fs,
+                 s.controller.period_s, block_s))
+
+
+def _human_plan(s: UpperLimbScenario, desired_posture, block_s: float) -> tuple:
+    """(intent, feed-forward, co-contraction command, ``section_v_human_tables``) of the
+    active-human loop, computed once per distinct plan in a process and kept for the last
+    ``_PLANS_KEPT`` plans (``_human_plan_key``): a Monte Carlo study's runs share it, and it
+    was about 0.1 s of a 1.1 s run (inverse dynamics and tables over 20 000 instants)."""
+    key = _human_plan_key(s, desired_posture, block_s)
+    if key not in _PLANS:
+        intent = desired_trajectory(s)
+        ff = feedforward_trajectory(human_arm_params(), intent, s.motor.period_s)
+        cocontraction = cocontraction_command(s)
+        tables = section_v_human_tables(
+            lambda t: desired_table(s, desired_posture, t), intent, ff, cocontraction,
+            control_instants(s.duration_s, s.controller.period_s,
+                             int(round(block_s / s.controller.period_s))),
+            semg_instants(s.duration_s, block_s, s.human.fs))
+        while len(_PLANS) >= _PLANS_KEPT:
+            _PLANS.pop(next(iter(_PLANS)))
+        _PLANS[key] = (intent, ff, cocontraction, tables)
+    return _PLANS[key]
 
 
 def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,

@@ -28,7 +28,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_size
-from exo_drake.scalar import greater_equal, less_equal, select
+from exo_drake.scalar import greater_equal, less_equal, result_array, select
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,16 +66,21 @@ def deadzone_constants(params: DeadzoneParams) -> tuple:
 @kernel
 def deadzone_kernel(tau, b_l, b_r, smooth, k):
     """Eq (20) on an array: g_r(tau) (tau - b_r) right of b_r, g_l(tau) (tau - b_l) left of b_l,
-    zero between; ``smooth`` replaces the corners by softplus ramps of sharpness ``k``."""
-    g_r = 1.0 - 0.3 * np.sin(tau)
-    g_l = 0.8 - 0.2 * np.cos(tau)
-    if smooth:
-        ramp_r = np.log(1.0 + np.exp(k * (tau - b_r))) / k
-        ramp_l = np.log(1.0 + np.exp(k * (b_l - tau))) / k
-        return g_r * ramp_r - g_l * ramp_l
-    zero = 0.0 * tau
-    return select(greater_equal(tau, b_r), g_r * (tau - b_r),
-                  select(less_equal(tau, b_l), g_l * (tau - b_l), zero))
+    zero between; ``smooth`` replaces the corners by softplus ramps of sharpness ``k``. A loop
+    over the joints (compiled, each whole-array operation on the 2 joints would allocate)."""
+    out = result_array(tau.shape[0], tau, b_r)
+    for i in range(tau.shape[0]):
+        t = tau[i]
+        g_r = 1.0 - 0.3 * np.sin(t)
+        g_l = 0.8 - 0.2 * np.cos(t)
+        if smooth:
+            ramp_r = np.log(1.0 + np.exp(k * (t - b_r[i]))) / k
+            ramp_l = np.log(1.0 + np.exp(k * (b_l[i] - t))) / k
+            out[i] = g_r * ramp_r - g_l * ramp_l
+        else:
+            out[i] = select(greater_equal(t, b_r[i]), g_r * (t - b_r[i]),
+                            select(less_equal(t, b_l[i]), g_l * (t - b_l[i]), 0.0 * t))
+    return out
 
 
 def deadzone_slope(tau, params: DeadzoneParams) -> np.ndarray:
