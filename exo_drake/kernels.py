@@ -149,6 +149,15 @@ if numba is not None:
             return out
         return impl
 
+    @overload(scalar.row_dot)
+    def _row_dot(A, i, x):
+        def impl(A, i, x):
+            total = 0.0
+            for j in range(A.shape[1]):
+                total += A[i, j] * x[j]
+            return total
+        return impl
+
     @overload(scalar.vecmat)
     def _vecmat(x, A):
         if x.ndim != 1:

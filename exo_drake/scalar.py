@@ -118,6 +118,13 @@ def matvec(A, x):
     return A @ x
 
 
+def row_dot(A, i, x):
+    """Row i of A times x, sum_j A[i, j] x[j], any scalar type: a loop writes a small
+    matrix-vector product into its own result with it (compiled, summed in j's order, as
+    ``matvec``)."""
+    return A[i] @ x
+
+
 def vecmat(x, A):
     """``x @ A`` for a vector and a matrix, any scalar type (compiled as ``matvec``)."""
     return x @ A

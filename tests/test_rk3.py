@@ -96,3 +96,24 @@ def test_the_step_size_rules_at_hand_computed_points():
     assert rk3_attempt(1e-3, 0.9995e-3, top) == (1e-3, False)  # stretched onto it
     assert rk3_attempt(1e-3, 0.5e-3, top) == (0.5e-3, False)
     assert rk3_attempt(0.1, 0.05, top) == (top, False)
+
+
+def test_combination_is_drakes_formula_and_keeps_nan():
+    """``rk3_combine`` against the module docstring's formula on random stages, and an error
+    norm that is NaN when any stage is (so ``rk3_adjust`` rejects the step, as with np.max)."""
+    rng = np.random.default_rng(2)
+    y, k, h = rng.normal(size=5), rng.normal(size=(3, 5)), 1e-3
+    y1, error = rk3_combine(y, h, k)
+    want = y + h / 6 * k[0] + (4 * h / 6) * k[1] + h / 6 * k[2]
+    np.testing.assert_allclose(y1, want, rtol=1e-15, atol=1e-15)
+    assert error == pytest.approx(np.max(np.abs(y + h * k[1] - want)), rel=1e-12)
+    _, y_a = rk3_stage(1, 0.0, h, y, k)
+    _, y_b = rk3_stage(2, 0.0, h, y, k)
+    np.testing.assert_allclose(y_a, y + h / 2 * k[0], rtol=1e-15)
+    np.testing.assert_allclose(y_b, y - h * k[0] + 2 * h * k[1], rtol=1e-15)
+    for column in (0, 4):
+        bad = k.copy()
+        bad[1, column] = np.nan
+        _, error = rk3_combine(y, h, bad)
+        assert np.isnan(error)
+        assert not rk3_adjust(error, h, DEFAULT_ACCURACY, DEFAULT_MAX_STEP_S)[0]

@@ -128,9 +128,15 @@ def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, cent
                        scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
                        robust, boundary, gamma, theta, gamma_tau, theta_tau, period, use_nn,
                        use_dz, learning):
-    """Eq (45) and the Euler step of (46)-(47) on arrays (constants from ``law_constants``)."""
-    z2_hat = x2_hat - qr_dot
-    tau = -z1 - K2 * z2_hat + robust_kernel(z2_hat, f_bar, robust, boundary)
+    """Eq (45) and the Euler step of (46)-(47) on arrays (constants from ``law_constants``); the
+    torque joint by joint (compiled, whole-array operations would allocate their results)."""
+    n = x1.shape[0]
+    z2_hat = result_array(n, x2_hat, qr_dot)
+    tau = result_array(n, x2_hat, qr_dot, z1)
+    for i in range(n):
+        z2_hat[i] = x2_hat[i] - qr_dot[i]
+        tau[i] = -z1[i] - K2[i] * z2_hat[i] + robust_kernel(z2_hat[i], f_bar[i], robust,
+                                                             boundary)
     W_next, W_tau_next = W, W_tau
     if use_nn:
         s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), centres, c_sq, scale,

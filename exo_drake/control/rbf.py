@@ -82,8 +82,10 @@ def corner_basis_kernel(z, value, scale):
     ``corner_centres``' order (the first coordinate varies slowest), as the product over the
     coordinates of exp(scale (z_i + value)^2) or exp(scale (z_i - value)^2) (module docstring):
     each pass appends one coordinate as the fastest-varying one."""
-    low, high = np.exp(scale * (z + value) ** 2), np.exp(scale * (z - value) ** 2)
-    out = result_array(2 ** z.shape[0], z, z)
+    low, high = result_array(z.shape[0], z), result_array(z.shape[0], z)
+    for i in range(z.shape[0]):
+        low[i], high[i] = np.exp(scale * (z[i] + value) ** 2), np.exp(scale * (z[i] - value) ** 2)
+    out = result_array(2 ** z.shape[0], z)
     out[0] = 1.0 + 0.0 * z[0]
     size = 1
     for i in range(z.shape[0]):

@@ -68,7 +68,7 @@ from exo_drake.robot.plants import (
     upper_limb_exo_params,
 )
 from exo_drake.robot.straps import StrapParams, strap_gain
-from exo_drake.scalar import clip, matvec
+from exo_drake.scalar import clip, result_array, row_dot
 
 STATE_ORDER = np.array([0, 1, 4, 5, 2, 3, 6, 7])
 """Where [q_e, v_e, q_h, v_h] (``strap_gain``'s order) sits in x = [q_e, q_h, v_e, v_h]."""
@@ -80,15 +80,23 @@ def coupled_arm_kernel(x, tau_exo, human, strap, exo_limit, human_limit, g,
                        joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
     """dx/dt of x = [q_e, q_h, v_e, v_h] (module docstring) for the exoskeleton's actuation
     ``tau_exo`` (N m, motors and disturbance) and the human's activation state ``human`` =
-    [u_n, a]; ``strap`` is ``strap_gain`` with its columns in x's order."""
+    [u_n, a]; ``strap`` is ``strap_gain`` with its columns in x's order. The actuations joint by
+    joint (compiled, each whole-array operation would allocate, at every RK3 stage)."""
     a = human[b0.shape[0]:]
-    tau_cuff = matvec(strap, x)
     force = hill_kernel(a, x[2:4], joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
-    tau_e = clip(tau_exo + tau_cuff, -exo_limit, exo_limit)
-    tau_h = clip(matvec(g, force) - tau_cuff, -human_limit, human_limit)
+    tau_e = result_array(2, x, tau_exo, human)
+    tau_h = result_array(2, x, tau_exo, human)
+    for i in range(2):
+        cuff = row_dot(strap, i, x)
+        tau_e[i] = clip(tau_exo[i] + cuff, -exo_limit[i], exo_limit[i])
+        tau_h[i] = clip(row_dot(g, i, force) - cuff, -human_limit[i], human_limit[i])
     acc_e = two_link_acceleration_kernel(x[0:2], x[4:6], tau_e, ea11, ea12, ea22, eb, eg1, eg2)
     acc_h = two_link_acceleration_kernel(x[2:4], x[6:8], tau_h, ha11, ha12, ha22, hb, hg1, hg2)
-    return np.concatenate((x[4:8], acc_e, acc_h))
+    out = result_array(8, x, acc_e, acc_h)
+    for i in range(4):
+        out[i] = x[4 + i]
+    out[4], out[5], out[6], out[7] = acc_e[0], acc_e[1], acc_h[0], acc_h[1]
+    return out
 
 
 @kernel

@@ -76,7 +76,7 @@ from exo_drake.robot.plants import (
     two_link_acceleration_kernel,
     two_link_coefficients,
 )
-from exo_drake.scalar import clip, matvec, result_array
+from exo_drake.scalar import clip, matvec, result_array, row_dot
 from exo_drake.simulation import DEFAULT_ACCURACY, SlicedLogger
 
 
@@ -107,12 +107,7 @@ def loop_derivative(t, y, applied, human, amplitude, frequency, phase, obs_a, ob
     for i in range(n):
         out[i] = dx[i]
     for i in range(obs_a.shape[0]):
-        pi_dot, b_q = 0.0 * y[0], 0.0 * y[0]
-        for j in range(obs_a.shape[1]):
-            pi_dot += obs_a[i, j] * y[n + j]
-        for j in range(obs_b.shape[1]):
-            b_q += obs_b[i, j] * y[j]
-        out[n + i] = pi_dot + b_q
+        out[n + i] = row_dot(obs_a, i, y[n:]) + row_dot(obs_b, i, y[:2])
     return out
 
 
@@ -131,8 +126,18 @@ def rk3_step(t, h, y, applied, human, amplitude, frequency, phase, obs_a, obs_b,
 @kernel
 def human_feedback(k, y, table_intent, fb_gain):
     """The motor control's feedback before its delay at row k of the intent table, with the
-    limb state [q_h, v_h] in y (``feedback_matrix``)."""
-    return matvec(fb_gain, np.concatenate((table_intent[k], y[2:4], y[6:8])))
+    limb state [q_h, v_h] in y (``feedback_matrix``): fb_gain [intent, q_h, v_h], summed in
+    that order without building the vector."""
+    intent = table_intent[k]
+    out = result_array(fb_gain.shape[0], y, fb_gain)
+    for i in range(fb_gain.shape[0]):
+        total = 0.0 * y[0]
+        for j in range(intent.shape[0]):
+            total += fb_gain[i, j] * intent[j]
+        for j in range(4):
+            total += fb_gain[i, intent.shape[0] + j] * y[2 + j + 2 * (j // 2)]
+        out[i] = total
+    return out
 
 
 @kernel
@@ -161,6 +166,7 @@ def section_v_block_kernel(t, ticks, X, layout, period, sample_period, desired, 
     worst = 0.0
     k0 = int(round(t / period))
     last = carrier.shape[0] - 1
+    no_impedance = np.zeros(4)
     for i in range(ticks):
         k = k0 + i
         tk = t if i == 0 else k * period
@@ -172,7 +178,7 @@ def section_v_block_kernel(t, ticks, X, layout, period, sample_period, desired, 
         if transferred:
             impedance = transferred_impedance_kernel(X[ik:ib], y[:2], *eq18)
         else:
-            impedance = np.zeros(4)
+            impedance = no_impedance
         ctrl = fused_update_kernel(y[:2], matvec(obs_c, y[8:12]), desired[k], X[ie:ik], y[:2],
                                    impedance[:2], impedance[2:], X[ic:ih], *ctrl_c)
         human = human_activation_kernel(demand, tick_co[k], y[2:4], X[ih:isg], *human_c)

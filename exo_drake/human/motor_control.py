@@ -56,7 +56,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from exo_drake.kernels import kernel
 from exo_drake.params import check_positive, check_range, check_size
-from exo_drake.scalar import clip
+from exo_drake.scalar import clip, result_array
 from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics, mass_matrix
 
 
@@ -111,8 +111,11 @@ def feedback_matrix(limb: TwoLinkParams, p: HumanParams) -> np.ndarray:
 
 @kernel
 def motor_command_kernel(feedforward, feedback, peak, strength):
-    """tau_h = strength * sat_peak(ID_h + delayed feedback) (module docstring)."""
-    return strength * clip(feedforward + feedback, -peak, peak)
+    """tau_h = strength * sat_peak(ID_h + delayed feedback) (module docstring), per joint."""
+    out = result_array(feedforward.shape[0], feedforward, feedback)
+    for i in range(feedforward.shape[0]):
+        out[i] = strength * clip(feedforward[i] + feedback[i], -peak[i], peak[i])
+    return out
 
 
 def feedforward_trajectory(limb: TwoLinkParams, intent: PiecewisePolynomial,

@@ -186,9 +186,13 @@ def activation_rates(params: ActivationDynamicsParams) -> tuple[float, float]:
 
 @kernel
 def activation_step_kernel(u, a, rise, fall):
-    """One exact step of the activation dynamics (module docstring): rise when u > a."""
-    rate = select(greater(u, a), rise + 0.0 * a, fall + 0.0 * a)
-    return a + rate * (u - a)
+    """One exact step of the activation dynamics (module docstring): rise when u > a. A loop
+    over the muscles (compiled, whole-array operations would allocate)."""
+    out = result_array(a.shape[0], u, a)
+    for i in range(a.shape[0]):
+        rate = select(greater(u[i], a[i]), rise + 0.0 * a[i], fall + 0.0 * a[i])
+        out[i] = a[i] + rate * (u[i] - a[i])
+    return out
 
 
 @TemplateSystem.define("ActivationDynamics_")

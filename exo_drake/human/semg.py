@@ -25,7 +25,7 @@ from scipy import signal
 from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
-from exo_drake.scalar import clip, matvec
+from exo_drake.scalar import clip, result_array, row_dot
 
 MUSCLES = ("BILH", "TRIM", "PMJC", "DELS")
 """Paper 1's four muscles: biceps long head, triceps medial head, pectoralis major clavicular
@@ -324,8 +324,12 @@ class ExcitationSemgSamples:
 @kernel
 def raw_semg_kernel(u, carrier, additive, limit):
     """One raw sample (mV): the excitations u saturated to [0, 1] times the carrier, plus the
-    additive hum and noise, clipped to +-limit (a saturating electrode; inf otherwise)."""
-    return clip(clip(u, 0.0, 1.0) * carrier + additive, -limit, limit)
+    additive hum and noise, clipped to +-limit (a saturating electrode; inf otherwise); one
+    channel at a time."""
+    out = result_array(u.shape[0], u, carrier)
+    for i in range(u.shape[0]):
+        out[i] = clip(clip(u[i], 0.0, 1.0) * carrier[i] + additive[i], -limit[i], limit[i])
+    return out
 
 
 def semg_playback_trajectory(raw, fs: float) -> PiecewisePolynomial:
@@ -430,11 +434,23 @@ def semg_processing_matrices(fs: float, n_channels: int = 4, mvc=None,
 def semg_processing_step_kernel(raw, x_pre, x_env, A1, B1, C1, A2, B2, C2, D2):
     """One sample of ``SemgProcessing`` (matrices from ``semg_processing_matrices``; its
     rectifier between the stages): returns [x_pre, x_env, envelope] after the sample, the
-    envelope being what the chain outputs until the next one."""
-    x_pre_next = matvec(A1, x_pre) + matvec(B1, raw)
-    x_env_next = matvec(A2, x_env) + matvec(B2, np.abs(matvec(C1, x_pre)))
-    envelope = matvec(C2, x_env_next) + matvec(D2, np.abs(matvec(C1, x_pre_next)))
-    return np.concatenate((x_pre_next, x_env_next, envelope))
+    envelope being what the chain outputs until the next one. Row by row into one array (each
+    whole-array operation would allocate its result, at 1024 Hz)."""
+    n_pre, n_env = A1.shape[0], A2.shape[0]
+    out = result_array(n_pre + n_env + C2.shape[0], raw, x_pre, x_env)
+    rectified = result_array(C1.shape[0], raw, x_pre, x_env)
+    for i in range(C1.shape[0]):
+        rectified[i] = np.abs(row_dot(C1, i, x_pre))
+    for i in range(n_pre):
+        out[i] = row_dot(A1, i, x_pre) + row_dot(B1, i, raw)
+    for i in range(n_env):
+        out[n_pre + i] = row_dot(A2, i, x_env) + row_dot(B2, i, rectified)
+    for i in range(C1.shape[0]):
+        rectified[i] = np.abs(row_dot(C1, i, out[:n_pre]))
+    for i in range(C2.shape[0]):
+        out[n_pre + n_env + i] = (row_dot(C2, i, out[n_pre:n_pre + n_env])
+                                  + row_dot(D2, i, rectified))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
