@@ -44,6 +44,15 @@ from exo_drake.experiments.upper_limb import initial_context as upper_initial_co
 from exo_drake.control.variable_impedance import CONTROLLERS
 
 AGREEMENT_RAD = 1e-6
+DASK_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,             # a stack sample every 10 ms
+    "distributed.admin.tick.interval": "1s",                 # the event loops' 20 ms tick
+    "distributed.admin.system-monitor.interval": "5s",       # the dashboard's 0.5 s samples
+    "distributed.worker.memory.monitor-interval": "1s",      # the memory limits' 0.1 s check
+}
+"""The Dask cluster's settings for CPU-bound runs: an idle 2-worker ``LocalCluster`` used 12 %
+of a core with Dask's defaults and 2 % with these, on a machine whose 2 cores the 2 workers
+fill (README, Monte Carlo, for the same on a real cluster)."""
 FAST_AGREEMENT_RAD = 1e-9
 
 
@@ -250,9 +259,7 @@ def main(argv=None):
         import dask
         from dask.distributed import LocalCluster
         for workers in (1, 2):
-            # the workers' statistical profiler samples every thread every 10 ms: about 7 % of
-            # a run here; README, Monte Carlo, for the same setting on a real cluster
-            with dask.config.set({"distributed.worker.profile.enabled": False}), LocalCluster(
+            with dask.config.set(DASK_WORKER_CONFIG), LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None) as cluster:
                 settings[f"dask_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers,
