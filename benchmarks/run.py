@@ -193,6 +193,9 @@ def main(argv=None):
     parser.add_argument("--mc-runs", type=int, default=20,
                         help="runs per Monte Carlo throughput setting (20 or more for a stable "
                              "projection)")
+    parser.add_argument("--dask-rounds", type=int, default=3,
+                        help="rounds of the Dask 1- and 2-worker studies (the ratio is each "
+                             "round's, then their median)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny durations: checks that the benchmark runs, not speed")
     args = parser.parse_args(argv)
@@ -258,12 +261,15 @@ def main(argv=None):
     try:
         import dask
         from dask.distributed import LocalCluster
-        for workers in (1, 2):
-            with dask.config.set(DASK_WORKER_CONFIG), LocalCluster(
-                    n_workers=workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None) as cluster:
-                settings[f"dask_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers,
-                                                           cluster.scheduler_address), workers)
+        # 1 and 2 workers alternately, round after round: this VM's speed drifts by tens of
+        # percent from one minute to the next, and the ratio of each round's pair is the figure
+        for r in range(1 if args.quick else args.dask_rounds):
+            for workers in (1, 2):
+                with dask.config.set(DASK_WORKER_CONFIG), LocalCluster(
+                        n_workers=workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None) as cluster:
+                    settings[f"dask_{workers}_round_{r + 1}"] = (_throughput(
+                        args.mc_runs, mc_duration, workers, cluster.scheduler_address), workers)
     except ImportError:
         mc["dask"] = "dask.distributed not installed"
     for name, (t, workers) in settings.items():
@@ -278,15 +284,24 @@ def main(argv=None):
               f"{t['mean_run_wall_s']:.2f}), fixed cost "
               f"{t['fixed_s']:.1f} s; 1000 runs of 20 s: "
               f"{mc[f'{name}_projected_minutes_for_1000_runs_of_20s']:.1f} min")
-    mc["speedup_2_over_1_processes"] = (mc["processes_2_runs_per_min"]
-                                        / mc["processes_1_runs_per_min"])
-    for kind in ("processes", "dask"):     # what a 1000-run study gains from the second worker
-        if f"{kind}_1_runs_per_min" in mc:
-            mc[f"speedup_2_over_1_{kind}_projected_1000_runs"] = (
-                mc[f"{kind}_1_projected_minutes_for_1000_runs_of_20s"]
-                / mc[f"{kind}_2_projected_minutes_for_1000_runs_of_20s"])
-    if "dask_1_runs_per_min" in mc:
-        mc["speedup_2_over_1_dask"] = mc["dask_2_runs_per_min"] / mc["dask_1_runs_per_min"]
+    # what the second worker gains, over the 20-run study and projected to 1000 runs (Dask:
+    # each round's pair, then their median)
+    pairs = {"processes": ("processes_1", "processes_2")} | {
+        f"dask_{name[7:]}": (name, f"dask_2_{name[7:]}") for name in settings
+        if name.startswith("dask_1_")}
+    for kind, (one, two) in pairs.items():
+        mc[f"speedup_2_over_1_{kind}"] = mc[f"{two}_runs_per_min"] / mc[f"{one}_runs_per_min"]
+        mc[f"speedup_2_over_1_{kind}_projected_1000_runs"] = (
+            mc[f"{one}_projected_minutes_for_1000_runs_of_20s"]
+            / mc[f"{two}_projected_minutes_for_1000_runs_of_20s"])
+    rounds = [kind for kind in pairs if kind.startswith("dask_")]
+    if rounds:
+        for suffix in ("", "_projected_1000_runs"):
+            mc[f"speedup_2_over_1_dask{suffix}"] = float(np.median(
+                [mc[f"speedup_2_over_1_{kind}{suffix}"] for kind in rounds]))
+        print("  Dask, 2 workers over 1, projected to 1000 runs: " + ", ".join(
+            f"{mc[f'speedup_2_over_1_{kind}_projected_1000_runs']:.2f}" for kind in rounds)
+            + f" (median {mc['speedup_2_over_1_dask_projected_1000_runs']:.2f})")
     best = max(v for k, v in mc.items() if k.endswith("_runs_per_min"))
     mc["naive_projected_minutes_for_1000_runs_of_20s"] = 1000 / best * scale
     mc["projected_minutes_for_1000_runs_of_20s_on_2_local_processes"] = mc[

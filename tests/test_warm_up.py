@@ -1,14 +1,17 @@
 import pytest
 
-from exo_drake.control.fuzzy import mamdani_kernel
+from exo_drake.control.variable_impedance import leg_law_kernel
 from exo_drake.kernels import numba
 from exo_drake.studies.warm_up import warm_kernels
 
 
 def test_warm_up_compiles_the_kernels_a_loop_uses():
+    """The controller step the modular leg loops call is compiled (or loaded from the disk
+    cache) afterwards. Not a kernel only other kernels call, such as the Mamdani inference: with
+    a warm cache its callers load with it linked in, and its own dispatcher never compiles."""
     assert warm_kernels(("lower_limb",)) > 0.0
     if numba is not None:
-        assert mamdani_kernel.compiled.signatures
+        assert leg_law_kernel.compiled.signatures
 
 
 def test_unknown_scenario_is_named():
