@@ -193,9 +193,9 @@ def main(argv=None):
     parser.add_argument("--mc-runs", type=int, default=20,
                         help="runs per Monte Carlo throughput setting (20 or more for a stable "
                              "projection)")
-    parser.add_argument("--dask-rounds", type=int, default=3,
-                        help="rounds of the Dask 1- and 2-worker studies (the ratio is each "
-                             "round's, then their median)")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="rounds of the Monte Carlo studies on 1 and 2 workers (local "
+                             "processes and Dask): figures and ratios are medians over them")
     parser.add_argument("--quick", action="store_true",
                         help="tiny durations: checks that the benchmark runs, not speed")
     args = parser.parse_args(argv)
@@ -255,23 +255,28 @@ def main(argv=None):
     mc = {"runs": args.mc_runs, "simulated_s_per_run": mc_duration}
     scale = 20.0 / mc_duration
     settings = {}
-    for workers in (1, 2):
-        settings[f"processes_{workers}"] = (_throughput(args.mc_runs, mc_duration, workers),
-                                            workers)
     try:
         import dask
         from dask.distributed import LocalCluster
-        # 1 and 2 workers alternately, round after round: this VM's speed drifts by tens of
-        # percent from one minute to the next, and the ratio of each round's pair is the figure
-        for r in range(1 if args.quick else args.dask_rounds):
+        kinds = ("processes", "dask")
+    except ImportError:
+        mc["dask"] = "dask.distributed not installed"
+        kinds = ("processes",)
+    # 1 and 2 workers alternately, round after round: this VM's speed drifts by tens of percent
+    # from one minute to the next, so each figure is the median over the rounds and each ratio
+    # the median of the rounds' pairs
+    for r in range(1 if args.quick else args.rounds):
+        for kind in kinds:
             for workers in (1, 2):
+                name = f"{kind}_{workers}_round_{r + 1}"
+                if kind == "processes":
+                    settings[name] = (_throughput(args.mc_runs, mc_duration, workers), workers)
+                    continue
                 with dask.config.set(DASK_WORKER_CONFIG), LocalCluster(
                         n_workers=workers, threads_per_worker=1, processes=True,
                         dashboard_address=None) as cluster:
-                    settings[f"dask_{workers}_round_{r + 1}"] = (_throughput(
-                        args.mc_runs, mc_duration, workers, cluster.scheduler_address), workers)
-    except ImportError:
-        mc["dask"] = "dask.distributed not installed"
+                    settings[name] = (_throughput(args.mc_runs, mc_duration, workers,
+                                                  cluster.scheduler_address), workers)
     for name, (t, workers) in settings.items():
         mc[f"{name}_runs_per_min"] = t["runs_per_min"]
         mc[f"{name}_mean_run_wall_s"] = t["mean_run_wall_s"]
@@ -284,28 +289,31 @@ def main(argv=None):
               f"{t['mean_run_wall_s']:.2f}), fixed cost "
               f"{t['fixed_s']:.1f} s; 1000 runs of 20 s: "
               f"{mc[f'{name}_projected_minutes_for_1000_runs_of_20s']:.1f} min")
-    # what the second worker gains, over the 20-run study and projected to 1000 runs (Dask:
-    # each round's pair, then their median)
-    pairs = {"processes": ("processes_1", "processes_2")} | {
-        f"dask_{name[7:]}": (name, f"dask_2_{name[7:]}") for name in settings
-        if name.startswith("dask_1_")}
-    for kind, (one, two) in pairs.items():
-        mc[f"speedup_2_over_1_{kind}"] = mc[f"{two}_runs_per_min"] / mc[f"{one}_runs_per_min"]
-        mc[f"speedup_2_over_1_{kind}_projected_1000_runs"] = (
-            mc[f"{one}_projected_minutes_for_1000_runs_of_20s"]
-            / mc[f"{two}_projected_minutes_for_1000_runs_of_20s"])
-    rounds = [kind for kind in pairs if kind.startswith("dask_")]
-    if rounds:
+    # what the second worker gains, over the 20-run study and projected to 1000 runs: each
+    # round's pair, then the median over the rounds
+    rounds = sorted({name.split("_round_")[1] for name in settings}, key=int)
+    projected = "projected_minutes_for_1000_runs_of_20s"
+    for kind in kinds:
+        for r in rounds:
+            one, two = f"{kind}_1_round_{r}", f"{kind}_2_round_{r}"
+            mc[f"speedup_2_over_1_{kind}_round_{r}"] = (mc[f"{two}_runs_per_min"]
+                                                        / mc[f"{one}_runs_per_min"])
+            mc[f"speedup_2_over_1_{kind}_round_{r}_projected_1000_runs"] = (
+                mc[f"{one}_{projected}"] / mc[f"{two}_{projected}"])
         for suffix in ("", "_projected_1000_runs"):
-            mc[f"speedup_2_over_1_dask{suffix}"] = float(np.median(
-                [mc[f"speedup_2_over_1_{kind}{suffix}"] for kind in rounds]))
-        print("  Dask, 2 workers over 1, projected to 1000 runs: " + ", ".join(
-            f"{mc[f'speedup_2_over_1_{kind}_projected_1000_runs']:.2f}" for kind in rounds)
-            + f" (median {mc['speedup_2_over_1_dask_projected_1000_runs']:.2f})")
+            mc[f"speedup_2_over_1_{kind}{suffix}"] = float(np.median(
+                [mc[f"speedup_2_over_1_{kind}_round_{r}{suffix}"] for r in rounds]))
+        for workers in (1, 2):
+            mc[f"{kind}_{workers}_{projected}"] = float(np.median(
+                [mc[f"{kind}_{workers}_round_{r}_{projected}"] for r in rounds]))
+        print(f"  {kind}, 2 workers over 1, projected to 1000 runs: " + ", ".join(
+            f"{mc[f'speedup_2_over_1_{kind}_round_{r}_projected_1000_runs']:.2f}"
+            for r in rounds) + f" (median {mc[f'speedup_2_over_1_{kind}_projected_1000_runs']:.2f})"
+            f"; 1000 runs on 2: {mc[f'{kind}_2_{projected}']:.1f} min (median)")
     best = max(v for k, v in mc.items() if k.endswith("_runs_per_min"))
     mc["naive_projected_minutes_for_1000_runs_of_20s"] = 1000 / best * scale
     mc["projected_minutes_for_1000_runs_of_20s_on_2_local_processes"] = mc[
-        "processes_2_projected_minutes_for_1000_runs_of_20s"]
+        f"processes_2_{projected}"]
     results["monte_carlo_upper_limb"] = mc
     out = args.out
     write_json(out / "benchmarks.json", results)

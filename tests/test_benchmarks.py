@@ -24,6 +24,7 @@ def test_benchmark_quick_run(tmp_path):
         assert data[key]["max_fast_modular_difference_rad"] < 1e-9
         assert data[key]["fast_realtime_factor"] > 0
     mc = data["monte_carlo_upper_limb"]
-    assert mc["processes_2_runs_per_min"] > 0 and mc["processes_2_fixed_s"] >= 0
+    assert mc["processes_2_round_1_runs_per_min"] > 0 and mc["processes_2_round_1_fixed_s"] >= 0
+    assert mc["speedup_2_over_1_processes_projected_1000_runs"] > 0
     assert mc["projected_minutes_for_1000_runs_of_20s_on_2_local_processes"] > 0
     assert (tmp_path / "benchmarks.md").read_text().startswith("Machine:")
