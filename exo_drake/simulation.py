@@ -188,8 +188,7 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     simulator = Simulator(diagram, context) if context is not None else Simulator(diagram)
     config = SimulatorConfig(integration_scheme=integrator,
                              max_step_size=max_step_s or DEFAULT_MAX_STEP_S,
-                             accuracy=accuracy or DEFAULT_ACCURACY, use_error_control=True,
-                             publish_every_time_step=False)
+                             accuracy=accuracy or DEFAULT_ACCURACY, use_error_control=True)
     ApplySimulatorConfig(config, simulator)
     reason = {}
     next_report = [0.0]

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# The second Python: the newest 3.12+ interpreter on the machine (pyenv's, or python3.12/3.13 on
+# PATH; EXO_DRAKE_SECOND_PYTHON overrides), which gets the newer Drake wheel. The package is
+# installed from its wheel (not editable) into a fresh venv and used from an empty folder:
+# the README's API example, Drake's RK3 mirrored by exo_drake.rk3, one short run of each shipped
+# loop and a 2-run Monte Carlo study.
+set -euo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+find_python() {
+  local c
+  for c in "${EXO_DRAKE_SECOND_PYTHON:-}" \
+           $(ls -d "$(pyenv root 2>/dev/null || echo /root/.pyenv)"/versions/3.1[23]*/bin/python3 \
+              2>/dev/null | sort -rV) \
+           "$(command -v python3.13 || true)" "$(command -v python3.12 || true)"; do
+    if [ -n "$c" ] && "$c" -c 'import sys; sys.exit(sys.version_info[:2] < (3, 12))' 2>/dev/null
+    then echo "$c"; return 0; fi
+  done
+  return 1
+}
+py=$(find_python) || { echo "second Python: no Python >= 3.12 found (set EXO_DRAKE_SECOND_PYTHON)"; exit 1; }
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+"$py" -m venv "$work/venv"
+"$work/venv/bin/python" -m pip install --quiet --upgrade pip
+"$work/venv/bin/python" -m pip install --quiet "$repo[test]"
+bin="$work/venv/bin"
+echo "second Python: $("$bin/python" -c 'import sys, importlib.metadata as m; print(sys.version.split()[0], "drake", m.version("drake"))')"
+mkdir "$work/empty"
+cd "$work/empty"
+export NUMBA_CACHE_DIR="$work/numba"
+sed -n '/^## The API in ten lines/,/^```$/p' "$repo/README.md" | sed '1,/^```python$/d;/^```$/d' \
+  > "$work/api_example.py"
+"$bin/python" "$work/api_example.py"
+"$bin/python" -m pytest -q -p no:cacheprovider --rootdir="$repo" "$repo/tests/test_rk3.py"
+"$bin/python" "$repo/diagrams/upper_limb.py" --out "$work/upper" --duration 0.3 --no-html
+"$bin/python" "$repo/diagrams/lower_limb.py" --out "$work/lower" --cycles 1 --no-html
+printf 'duration_s: 0.3\n' > "$work/short.yaml"
+"$bin/python" "$repo/analysis/monte_carlo.py" --scenario upper_limb --runs 2 --workers 2 \
+  --out "$work/study" --scenario-config "$work/short.yaml" --no-progress
+echo "second Python: ok"
