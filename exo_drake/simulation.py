@@ -170,6 +170,32 @@ def initial_step_target(max_step_s: float = DEFAULT_MAX_STEP_S,
     return float(simulator.get_integrator().get_initial_step_size_target())
 
 
+def _finite_number(name: str, value, *, zero: bool = False, allow_none: bool = False) -> None:
+    """A ``ValueError`` unless ``value`` is a finite number > 0 (>= 0 with ``zero``)."""
+    if value is None and allow_none:
+        return
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, bool)
+    if not (number and math.isfinite(value) and (value >= 0 if zero else value > 0)):
+        kind = "a finite number >= 0" if zero else "a positive, finite number"
+        raise ValueError(f"{name}={value!r} must be {kind}" + (" or None" if allow_none else ""))
+
+
+def check_simulate_arguments(*, duration_s, state_bound, max_step_s, accuracy, check_every,
+                             max_wall_s) -> None:
+    """``simulate``'s arguments, each a ``ValueError`` naming it when it is out of range (a NaN
+    duration or bound would otherwise reach a Drake assertion, which exits the process, or
+    silently switch the divergence check off)."""
+    _finite_number("duration_s", duration_s, zero=True)
+    _finite_number("state_bound", state_bound)
+    _finite_number("max_step_s", max_step_s, allow_none=True)
+    _finite_number("accuracy", accuracy, allow_none=True)
+    _finite_number("max_wall_s", max_wall_s, zero=True, allow_none=True)
+    if isinstance(check_every, bool) or not isinstance(check_every, (int, np.integer)) \
+            or check_every < 1:
+        raise ValueError(f"check_every={check_every!r} must be a whole number of steps, >= 1")
+
+
 def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1e6,
              max_step_s: float | None = None, accuracy: float | None = None,
              integrator: str = "runge_kutta3", progress: bool = False,
@@ -182,8 +208,14 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     steps; an exception from a system ends it with status ``"error"``, and SIGINT (or SIGTERM
     under ``cli_support.interrupt_signals``) with status ``"interrupted"``. In every case the
     loggers keep what was simulated until then.
+
+    Bad arguments raise ``ValueError`` naming the argument, its value and what is allowed.
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
+
+    check_simulate_arguments(duration_s=duration_s, state_bound=state_bound,
+                             max_step_s=max_step_s, accuracy=accuracy, check_every=check_every,
+                             max_wall_s=max_wall_s)
 
     simulator = Simulator(diagram, context) if context is not None else Simulator(diagram)
     config = SimulatorConfig(integration_scheme=integrator,
@@ -288,6 +320,29 @@ def strict_json_value(data, where: str = "", warnings: list | None = None):
     return data
 
 
+def write_whole(path: str | Path, data: bytes | str) -> Path:
+    """Writes ``data`` to ``path`` whole or not at all: into a temporary file beside it, flushed
+    to disk, then renamed over ``path`` (atomic on POSIX). A full disk or a kill mid-write
+    leaves the earlier file, if any, and never a truncated or empty one; the error is raised."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode() if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
 def write_json(path: str | Path, data) -> Path:
     """Writes ``data`` as indented, strict JSON (NumPy arrays and scalars become lists and
     numbers; NaN and infinities become null and are listed under ``warnings``)."""
@@ -295,10 +350,7 @@ def write_json(path: str | Path, data) -> Path:
     clean = strict_json_value(data, warnings=warnings)
     if warnings and isinstance(clean, dict):
         clean["warnings"] = list(clean.get("warnings") or []) + warnings
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n")
-    return path
+    return write_whole(path, json.dumps(clean, indent=2, allow_nan=False) + "\n")
 
 
 def write_diagram_svg(diagram, path: str | Path, max_depth: int = 1) -> Path:
@@ -310,13 +362,9 @@ def write_diagram_svg(diagram, path: str | Path, max_depth: int = 1) -> Path:
     import subprocess
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     dot = diagram.GetGraphvizString(max_depth=max_depth)
     if shutil.which("dot") is None:
-        fallback = path.with_suffix(".dot")
-        fallback.write_text(dot)
-        return fallback
+        return write_whole(path.with_suffix(".dot"), dot)
     svg = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True, check=True,
                          timeout=120).stdout
-    path.write_bytes(svg)
-    return path
+    return write_whole(path, svg)

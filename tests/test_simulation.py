@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LinearSystem
 
@@ -61,3 +62,43 @@ def test_a_signal_during_a_simulation_stops_it_at_the_next_step():
         result = simulate(diagram, 1e6, max_step_s=1e-4)
     assert result.status == "interrupted" and 0.0 < result.final_time_s < 1e6
     assert "interrupted at simulated t=" in result.message
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"duration_s": float("nan")}, "duration_s"),
+    ({"duration_s": -1.0}, "duration_s"),
+    ({"duration_s": float("inf")}, "duration_s"),
+    ({"state_bound": float("nan")}, "state_bound"),
+    ({"state_bound": 0.0}, "state_bound"),
+    ({"check_every": 0}, "check_every"),
+    ({"check_every": 2.5}, "check_every"),
+    ({"max_wall_s": -1.0}, "max_wall_s"),
+    ({"max_step_s": float("nan")}, "max_step_s"),
+    ({"accuracy": 0.0}, "accuracy"),
+])
+def test_bad_arguments_are_value_errors_naming_the_argument(kwargs, name):
+    """Not a Drake assertion (which exits the process) and not a silently disabled check."""
+    diagram, ctx = unstable_system()
+    args = {"duration_s": 1.0, **kwargs}
+    duration = args.pop("duration_s")
+    with pytest.raises(ValueError, match=f"^{name}="):
+        simulate(diagram, duration, context=ctx, **args)
+
+
+def test_a_file_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    """A failing write (a full disk, faked) leaves the earlier file as it was and no partial
+    file beside it."""
+    import os
+
+    from exo_drake.simulation import write_whole
+
+    target = write_json(tmp_path / "metrics.json", {"status": "ok"})
+    before = target.read_bytes()
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(os, "fsync", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        write_whole(target, b"x" * 1000)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.json"]
