@@ -43,7 +43,8 @@ def main(argv=None):
     fig.tight_layout()
     fig.savefig(args.out / "endpoint_stiffness.png", dpi=130)
     plt.close(fig)
-    print(f"{result['n_trials']} trials ({result['saturated_trials']} with a saturated muscle); "
+    print(f"{result['protocol']['trials']} trials ({result['saturated_trials']} with a saturated "
+          f"muscle, left out of the fit); "
           f"R^2 {', '.join(f'{r:.3f}' for r in result['r_squared'])}; condition number "
           f"{result['condition_number']:.3g}; wrote {args.out}")
     if not result["good"]:

@@ -247,3 +247,12 @@ def test_tuning_scores_the_grid_on_the_nominal_case_not_the_evaluation_case():
     result = tune(s, kinds=("impedance",), progress=lambda *_: None)["impedance"]
     assert set(result["scores"]) == set(GRIDS["impedance"][1])
     assert result["scores"][result["value"]] == min(result["scores"].values())
+
+
+def test_a_tuning_whose_run_stalls_reports_no_gains():
+    """A stalled run scores the wall-time budget, not the gains: the tuning stops with an error
+    (exit 2 in the script) instead of printing "tuned" gains from runs that never finished."""
+    from exo_drake.experiments.lower_limb_tuning import TuningStalled, tune
+    s = dataclasses.replace(LowerLimbScenario(), max_wall_s=1e-6)
+    with pytest.raises(TuningStalled, match="stalled.*no gains are tuned.*--max-wall-s"):
+        tune(s, kinds=("impedance",), progress=lambda *_: None)

@@ -13,7 +13,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_simulated_protocol_fits_and_tracks_the_true_endpoint_stiffness():
     r = run_calibration()
-    assert r["n_trials"] == 48 and r["good"]
+    assert r["protocol"]["trials"] == 48 and r["good"]
+    # trials with a saturated muscle are counted and left out of the fit
+    assert r["fitted_trials"] == r["n_trials"] == 48 - r["saturated_trials"]
+    assert bool(r["saturated_trials"]) == bool(r["warnings"])
     assert np.all(np.asarray(r["r_squared"]) > 0.9)
     # eq (15) follows the simulated human's true endpoint stiffness across the trials
     assert np.all(np.asarray(r["endpoint_stiffness"]["correlation"]) > 0.7)
@@ -21,6 +24,13 @@ def test_simulated_protocol_fits_and_tracks_the_true_endpoint_stiffness():
     k = r["endpoint_stiffness"]["per_trial"]
     err = np.abs(np.asarray(k["measured_N"]) - np.asarray(k["target_N"])).max(axis=1)
     assert np.median(err) < 1.0
+
+
+def test_a_protocol_beyond_the_subjects_strength_is_an_error_not_a_good_fit():
+    """Forces of 1e6 N saturate every trial: no fit, an error naming the forces (it reported
+    good with R^2 1.000)."""
+    with pytest.raises(ValueError, match=r"forces_N=.*48 of 48 trials saturate"):
+        run_calibration(CalibrationScenario(forces_N=[1e6]*4))
 
 
 def test_a_degenerate_protocol_is_flagged():

@@ -5,9 +5,11 @@ g (its Kp, Ki, Kd are g x Table II's), and the impedance family's inner-loop ban
 sets Kp0, Kd0 from the controller's model). Every controller gets it from the same optimisation:
 a grid search minimising the larger of the two joints' RMS exoskeleton-human errors on a nominal
 case that is not the evaluation case: a healthy subject (strength 1), the Slow gait, no model
-error, no friction, no disturbance, one cycle. A run that a safety rule stops, or that does not
-finish, scores infinity; when no value on the grid finishes, the default (Table II's, or the
-documented rule's) is kept and the scores say so.
+error, no friction, no disturbance, one cycle. A run that a safety rule stops, or that diverges
+or fails, scores infinity; when no value on the grid finishes, the default (Table II's, or the
+documented rule's) is kept and the scores say so. A run that stalls (past its wall-time budget)
+says nothing about the gains, only about the budget: the tuning stops there with an error
+(``TuningStalled``) and reports no gains.
 """
 
 from __future__ import annotations
@@ -39,15 +41,24 @@ def nominal_case(s: LowerLimbScenario) -> LowerLimbScenario:
         disturbance_amplitude_Nm=0.0)
 
 
+class TuningStalled(RuntimeError):
+    """A tuning run ran past its wall-time budget: no score, so no tuned gain."""
+
+
 def score(s: LowerLimbScenario, kind: str) -> float:
-    """The largest joint's RMS error (deg) of one nominal run; inf when it did not finish (a
-    stall past ``s.max_wall_s`` included) or a safety rule stopped it."""
+    """The largest joint's RMS error (deg) of one nominal run; inf when it diverged, failed or a
+    safety rule stopped it. A stalled run raises ``TuningStalled``, an interrupted one
+    ``KeyboardInterrupt``."""
     built = build_lower_limb(s, kind, fast=True)     # the modular loop's run, faster
     result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
                       max_wall_s=s.max_wall_s)
     m = metrics(built, result)
     if m["status"] == "interrupted":
         raise KeyboardInterrupt(m["message"])
+    if m["status"] == "stalled":
+        raise TuningStalled(f"the {kind} tuning run stalled ({m['message']}): a stalled run "
+                            f"scores nothing, so no gains are tuned; raise --max-wall-s "
+                            f"(now {s.max_wall_s:g} s)")
     if m["status"] != "ok" or m["safety_stops"]:
         return float("inf")
     return float(np.max(m["rms_error_deg"]))

@@ -21,8 +21,12 @@ Readings:
   would run on a recording (``semg_envelope``, normalised by the synthetic MVC); the amplitude is
   the envelope's mean over the trial's second half.
 - The simulated shoulder has only two muscles (PMJC, DELS); at the larger forces one of them
-  saturates and the handle force falls short of the target. The fit uses the *measured* forces,
-  as the paper's would, and the number of saturated trials is reported.
+  saturates and the handle force falls short of the target. Such a trial measures the muscle's
+  ceiling, not the sEMG-force relation eq (13) models, so it is left out of the fit (which uses
+  the *measured* forces of the others, as the paper's would) and counted
+  (``saturated_trials``, ``fitted_trials``, and a line in ``warnings``); when too few trials are
+  left to determine eq (13)'s coefficients the calibration is an error naming the protocol's
+  forces. Eq (15) is then compared with the truth on every trial.
 - Eq (11) identified from the same trials: the true joint stiffness K_q against the STI of eq (10)
   computed, as the robot would, from the sEMG amplitudes (eq 1, the Hill muscles at the posture).
 - True endpoint stiffness: K_x = J^-T K_q J^-1 with K_q = diag(-d tau_m / d q) of the muscles at
@@ -113,14 +117,14 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
     rng = np.random.default_rng(s.seed)
     n_samples = int(round(s.trial_s * fs))
     amplitudes, measured, true_k, cocontractions = [], [], [], []
-    saturated = 0
+    saturated = []
     joint_k, sti = [], []
     pairs = pair_matrices(muscles)
     for k, f in enumerate(s.targets()):
         c = rng.uniform(*s.cocontraction)
         u = np.clip(excitations(g + J.T @ f, c, q, muscles, shape), 0.0, 1.0)
         a = activation(u, shape)
-        saturated += bool(np.any(u >= 0.999))
+        saturated.append(bool(np.any(u >= 0.999)))
         tau = muscle_joint_torque(a, q, muscles)
         measured.append(J_inv.T @ (tau - g) + s.force_noise_N * rng.standard_normal(2))
         raw = synthetic_semg(np.tile(u, (n_samples, 1)), fs, s.seed * 1000 + k + 2,
@@ -137,7 +141,13 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
         cocontractions.append(c)
     A = np.array(amplitudes)
     forces, true_k = np.array(measured), np.array(true_k)
-    report = calibrate(A[:, ago], A[:, anta], forces, axes=PLANE_AXES)
+    fitted = ~np.array(saturated)
+    if fitted.sum() < 2 * len(ago) + 1:
+        raise ValueError(f"forces_N={list(s.forces_N)}: {sum(saturated)} of {len(saturated)} "
+                         f"trials saturate a muscle, leaving {int(fitted.sum())} to fit eq (13)'s "
+                         f"{2 * len(ago) + 1} coefficients per axis; the protocol's forces exceed "
+                         f"this subject's strength")
+    report = calibrate(A[fitted][:, ago], A[fitted][:, anta], forces[fitted], axes=PLANE_AXES)
     raw_index = report.model.stiffness(A[:, ago], A[:, anta])
     r_f = (true_k - raw_index).mean(axis=0)
     est = raw_index + r_f
@@ -160,9 +170,13 @@ def run_calibration(s: CalibrationScenario = CalibrationScenario()) -> dict:
         "rms_residual_N": report.rms_residual_N,
         "condition_number": report.condition_number,
         "n_trials": report.n_trials,
-        "saturated_trials": saturated,
+        "saturated_trials": int(sum(saturated)),
+        "fitted_trials": int(fitted.sum()),
         "good": report.good,
         "problems": list(report.problems),
+        "warnings": ([f"{sum(saturated)} of {len(saturated)} trials saturate a muscle and are "
+                      f"left out of eq (13)'s fit: it describes the sEMG-force relation below "
+                      f"full activation"] if any(saturated) else []),
         "endpoint_stiffness": {
             "true_mean_N_per_m": true_k.mean(axis=0),
             "eq15_offset_r_f_N_per_m": r_f,
