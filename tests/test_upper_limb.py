@@ -225,6 +225,9 @@ def test_eq18_stiffness_source_runs_the_calibrated_estimator_in_the_loop():
     result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
     m = metrics(built, result, s)
     assert m["status"] == "ok" and m["bounded"]
+    # a 2 s run has no "last 5 s": null with a warning, and the window named
+    assert m["rms_error_last5s_rad"] is None and m["rms_error_last5s_window_s"] == [-3.0, 2.0]
+    assert any("shorter than the 5 s window" in w for w in m["warnings"])
     assert np.all(np.asarray(m["stiffness_mean_relaxed_Nm_per_rad"]) > 0)
     # truth beside the estimate at the endpoint, and the handle force sensor
     assert len(m["endpoint_stiffness_correlation"]) == 2

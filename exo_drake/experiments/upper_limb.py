@@ -863,6 +863,10 @@ def _endpoint_estimate(logs, settled) -> dict:
     }
 
 
+LAST_WINDOW_S = 5.0
+"""The window of ``rms_error_last5s_rad``: the run's last 5 s (s), the paper's steady state."""
+
+
 def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     """The experiment's figures of merit from a finished run; of a stopped one, only what its
     data support (``simulation.only_what_was_computed``)."""
@@ -873,7 +877,8 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     e = (logs["state"].data()[:2] - logs["desired"].data()[:2]).T
     tau = logs["torque_command"].data().T
     k = logs["stiffness"].data().T
-    last = t >= t[-1] - 5.0
+    last = t >= t[-1] - LAST_WINDOW_S
+    whole_window = t[-1] - t[0] >= LAST_WINDOW_S - 1e-9
     tight = (t >= s.human.tight_s[0]) & (t <= s.human.tight_s[1])
     settled = t > 1.0
     finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(tau)))
@@ -881,10 +886,15 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     warnings = [] if np.any(tight) else [
         f"human.tight_s={tuple(s.human.tight_s)} lies outside the run (0 to "
         f"{t[-1]:.2f} s): no tight-phase metrics"]
+    if not whole_window:
+        warnings.append(f"the run is {t[-1] - t[0]:.2f} s long, shorter than the "
+                        f"{LAST_WINDOW_S:g} s window of rms_error_last5s_rad: null")
     return only_what_was_computed(human | {"warnings": warnings} | _bookkeeping(result) | {
         "rms_error_rad": np.sqrt(np.mean(e ** 2, axis=0)),
         "max_error_rad": np.max(np.abs(e), axis=0),
-        "rms_error_last5s_rad": np.sqrt(np.mean(e[last] ** 2, axis=0)),
+        "rms_error_last5s_rad": (np.sqrt(np.mean(e[last] ** 2, axis=0)) if whole_window
+                                 else None),
+        "rms_error_last5s_window_s": [float(t[-1] - LAST_WINDOW_S), float(t[-1])],
         "max_abs_torque_Nm": np.max(np.abs(tau), axis=0),
         "bounded": bool(result.ok and finite and np.max(np.abs(e)) < 1.5),
         "stiffness_mean_tight_Nm_per_rad": _mean(k[tight]),
