@@ -66,6 +66,30 @@ def check_positive(name: str, value):
     return check_range(name, value, 0.0, low_open=True)
 
 
+def machine_memory_bytes() -> float:
+    """This machine's physical memory (bytes; infinite where the OS does not say)."""
+    import os
+
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def check_fits_in_memory(name: str, value: float, bytes_per_unit: float, unit: str,
+                         fraction: float = 0.5) -> None:
+    """Raises unless ``value`` (a duration, a count) times ``bytes_per_unit`` fits in
+    ``fraction`` of this machine's memory: checked before anything is allocated, so a duration
+    of 1e7 s is one line naming it, not an attempt to allocate hundreds of GiB."""
+    limit = fraction * machine_memory_bytes()
+    need = float(value) * bytes_per_unit
+    if need > limit:
+        raise ValueError(f"{name}={value:g} would need about {need / 2**30:.3g} GiB "
+                         f"({bytes_per_unit / 2**20:.2g} MiB per {unit}); this machine allows at "
+                         f"most {limit / bytes_per_unit:.4g} ({fraction:.0%} of its "
+                         f"{machine_memory_bytes() / 2**30:.3g} GiB)")
+
+
 def check_size(name: str, value, size: int):
     """Raises unless ``value`` has exactly ``size`` entries."""
     if np.size(value) != size:

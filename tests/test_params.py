@@ -35,3 +35,19 @@ def test_positive_definite_check():
         check_positive_definite("M_r", [[1.0, 0.0], [0.0, -2.0]])
     with pytest.raises(ValueError, match="symmetric"):
         check_positive_definite("M_r", [[1.0, 0.5], [0.0, 2.0]])
+
+
+def test_a_duration_the_machine_cannot_hold_is_refused_before_anything_is_allocated():
+    import pytest
+
+    from exo_drake.experiments.lower_limb import LowerLimbScenario
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+    from exo_drake.params import machine_memory_bytes
+
+    for make, name in [(lambda: UpperLimbScenario(duration_s=1e7), "duration_s=1e\\+07"),
+                       (lambda: UpperLimbScenario(duration_s=1e308), "duration_s=1e\\+308"),
+                       (lambda: LowerLimbScenario(cycles=10**9), "cycles=1e\\+09")]:
+        with pytest.raises(ValueError, match=f"^{name} would need about .* GiB"):
+            make()
+    assert machine_memory_bytes() > 2**30
+    UpperLimbScenario(duration_s=200.0)          # well inside: no error

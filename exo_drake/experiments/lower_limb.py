@@ -51,7 +51,14 @@ from exo_drake.experiments.fused_leg_loop import FusedLegLoop
 from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
 from exo_drake.human.gait import SPEEDS, gait_source, gait_trajectory
 from exo_drake.human.motor_control import HumanParams, add_human_motor_control
-from exo_drake.params import check_choice, check_integer, check_positive, check_range, check_size
+from exo_drake.params import (
+    check_choice,
+    check_fits_in_memory,
+    check_integer,
+    check_positive,
+    check_range,
+    check_size,
+)
 from exo_drake.robot.interaction_sensor import InteractionSensorParams, InteractionTorqueEstimator
 from exo_drake.robot.plants import (
     add_coupled_plant,
@@ -69,6 +76,12 @@ HUMAN_MODELS = ("active", "kinematic", "none")
 SAFE_INTERACTION_TORQUE_NM = 30.0
 """The strap torque a stop must not push the human past (argued: about the peak hip torque of
 normal swing, well under the 200 N m the device may apply, Section 5.2)."""
+
+
+BYTES_PER_SIMULATED_S = 1e6
+"""Memory a simulated second of this loop takes, its build and logs together (bytes; about
+0.5 MB measured for the build, doubled for the logs and headroom): ``cycles`` is checked against
+the machine's memory with it before anything is allocated."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +112,8 @@ class LowerLimbScenario:
         check_integer("cycles", self.cycles, 1)
         check_positive("max_wall_s", self.max_wall_s)
         check_positive("cycle_s", self.cycle_s)
+        check_fits_in_memory("cycles", self.cycles, BYTES_PER_SIMULATED_S * self.cycle_s,
+                             "cycle")
         check_choice("speed", self.speed, set(SPEEDS))
         check_choice("human_model", self.human_model, set(HUMAN_MODELS))
         for f in ("model_mass_scale", "model_inertia_scale", "plant_mass_scale",

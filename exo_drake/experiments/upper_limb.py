@@ -82,7 +82,14 @@ from exo_drake.human.muscle_control import (
     TrueJointStiffness,
     joint_torque_matrix,
 )
-from exo_drake.params import check_choice, check_finite, check_positive, check_range, check_size
+from exo_drake.params import (
+    check_choice,
+    check_finite,
+    check_fits_in_memory,
+    check_positive,
+    check_range,
+    check_size,
+)
 from exo_drake.robot.plants import (
     TwoLinkParams,
     add_coupled_geometry,
@@ -102,6 +109,12 @@ from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what
 RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
 """N m/rad, shoulder and elbow: about the relaxed level the sEMG chain gives (the muscle-chain
 demo measures 7.2 and 10.4); the constant human used for linearisation (``human_source``)."""
+
+
+BYTES_PER_SIMULATED_S = 2e6
+"""Memory a simulated second of this loop takes, its build and logs together (bytes; about 1 MB
+measured for the build, doubled for the logs and headroom): ``duration_s`` is checked against
+the machine's memory with it before anything is allocated."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,6 +160,7 @@ class UpperLimbScenario:
 
     def __post_init__(self):
         check_positive("duration_s", self.duration_s)
+        check_fits_in_memory("duration_s", self.duration_s, BYTES_PER_SIMULATED_S, "s")
         check_positive("max_wall_s", self.max_wall_s)
         if self.controller.n != 2:
             raise ValueError(f"controller.K2={self.controller.K2!r} (and its other per-joint "
