@@ -254,8 +254,13 @@ def check_yaml_shapes(cls, tree, source: str = "<string>", where: str = "") -> N
     for key, value in tree.items():
         hint = hints.get(key)
         name = f"{where}{key}"
-        if hint is None or value is None:
+        if hint is None:
             continue                       # unknown keys: the typed loader names them
+        if value is None:
+            if type(None) in typing.get_args(hint):
+                continue                   # an optional field: null means None
+            raise ValueError(f"{source}: {name} is null: give a value, or leave the key out "
+                             f"to keep the default")
         if dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):
                 raise ValueError(f"{source}: {name}={value!r} must be a mapping of "
@@ -286,9 +291,12 @@ def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = Non
     src = filename if filename is not None else "<string>"
     if filename is not None:
         try:
-            text = Path(filename).read_text()
+            text = Path(filename).read_text(encoding="utf-8")
         except OSError as err:
             raise OSError(f"{filename}: cannot read the YAML file ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{filename}: not UTF-8 text (byte {err.object[err.start]:#04x} at "
+                             f"offset {err.start}); save the YAML file as UTF-8") from None
     else:
         text = data
     tree = check_duplicate_keys(text, str(src))

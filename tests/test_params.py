@@ -51,3 +51,19 @@ def test_a_duration_the_machine_cannot_hold_is_refused_before_anything_is_alloca
             make()
     assert machine_memory_bytes() > 2**30
     UpperLimbScenario(duration_s=200.0)          # well inside: no error
+
+
+def test_null_and_non_utf8_configs_name_the_field_or_the_file(tmp_path):
+    import pytest
+
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+    from exo_drake.params import load_yaml
+
+    for text, message in [("controller: null\n", "controller is null"),
+                          ("controller: {K2: null}\n", "controller.K2 is null")]:
+        with pytest.raises(ValueError, match=message):
+            load_yaml(UpperLimbScenario, data=text)
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes("duration_s: 1.0  # Müller\n".encode("latin-1"))
+    with pytest.raises(ValueError, match=f"{path}: not UTF-8 text"):
+        load_yaml(UpperLimbScenario, filename=path)
