@@ -13,16 +13,16 @@ $(STAMP): pyproject.toml
 
 .PHONY: demo test bench clean
 demo: $(STAMP)
-	$(BIN)/python diagrams/muscle_chain.py --out results/muscle_chain
-	$(BIN)/python diagrams/stiffness_calibration.py --out results/stiffness_calibration
-	$(BIN)/python diagrams/upper_limb.py --out results/upper_limb
-	$(BIN)/python diagrams/lower_limb.py --out results/lower_limb
+	$(BIN)/exo-drake muscle-chain --out results/muscle_chain
+	$(BIN)/exo-drake stiffness-calibration --out results/stiffness_calibration
+	$(BIN)/exo-drake upper-limb --out results/upper_limb
+	$(BIN)/exo-drake lower-limb --out results/lower_limb
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/run.py --out results/benchmarks
+	$(BIN)/exo-drake bench --out results/benchmarks
 
 clean:
 	rm -rf $(VENV) results

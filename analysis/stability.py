@@ -1,146 +1,15 @@
-"""Local stability of the papers' closed loops, stability maps and Theorem 1's conditions.
+"""Stability maps and Theorem 1, as a script: the same analysis as ``exo-drake stability``.
 
     python analysis/stability.py --out DIR [--config FILE]
 
-Writes DIR/stability.json (Theorem 1 with margins, spectral radii and eigenvalues at the default
-operating points, each sweep as a grid with a stable flag per point) and DIR/stability_*.png.
+Its logic is ``exo_drake.cli.stability`` (``--help`` lists what it writes); the linearisation
+and sweeps themselves are ``exo_drake.studies.stability``.
 """
 
-from __future__ import annotations
-
-import argparse
-import dataclasses
 import sys
-import time
-import warnings
-from pathlib import Path
 
-import numpy as np
-from matplotlib.colors import TwoSlopeNorm
-
-from exo_drake.control.adaptive import check_theorem1
-from exo_drake.cli_support import prepare_out, run_main
-from exo_drake.figures import plt
-from exo_drake.robot.observers import HighGainObserverParams
-from exo_drake.params import load_yaml
-from exo_drake.robot.plants import mass_matrix
-from exo_drake.control.reference_model import factorise
-from exo_drake.simulation import write_json
-from exo_drake.studies.stability import lower_limb_point, sweep, upper_limb_point
-from exo_drake.experiments.upper_limb import RELAXED_HUMAN_STIFFNESS, UpperLimbScenario
-
-
-@dataclasses.dataclass(frozen=True)
-class StabilityStudy:
-    """Grids of the sweeps (log-spaced) and the operating points."""
-
-    epsilon_range: tuple[float, float] = (0.002, 0.2)
-    k2_range: tuple[float, float] = (0.3, 30.0)
-    rotor_scale_values: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0])
-    points: int = 8
-    held_posture: list[float] = dataclasses.field(default_factory=lambda: [0.3, 0.4])
-    settle_s: float = 6.0
-
-
-def theorem1(s: UpperLimbScenario, stiffness) -> dict:
-    k = np.asarray(stiffness, float)
-    lam, _ = factorise(np.asarray(s.human.impedance.nu) * np.sqrt(k), k,
-                       s.reference.mass_diagonal, s.reference.lambda_root)
-    p = s.plant_params()
-    lo, hi = zip(*p.joint_limits)
-    grid = np.linspace(lo, hi, 25)
-    max_inertia = max(np.max(np.linalg.eigvalsh(mass_matrix(p, q))) for q in grid)
-    c = s.controller
-    r = check_theorem1(lam, c.K2, c.theta, c.theta_tau, c.gamma, c.gamma_tau, max_inertia)
-    return {"satisfied": r.satisfied, "conditions": r.conditions, "kappa": r.kappa,
-            "Lambda": lam.tolist(), "lambda_max_M": float(max_inertia)}
-
-
-def plot_map(path, result, xlabel, ylabel, marker, title):
-    rho = np.array(result["spectral_radius"])
-    x, y = np.array(result["x"]), np.array(result["y"])
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    margin = rho - 1.0
-    norm = TwoSlopeNorm(vmin=min(margin.min(), -1e-9), vcenter=0.0,
-                        vmax=max(margin.max(), 1e-9))
-    mesh = ax.pcolormesh(x, y, margin, shading="nearest", cmap="RdYlGn_r", norm=norm)
-    ax.contour(x, y, rho, levels=[1.0], colors="k", linewidths=1.5)
-    ax.plot(*marker, "k*", markersize=14, label="paper's values")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    cb = fig.colorbar(mesh, ax=ax)
-    cb.set_label("spectral radius - 1 (green: stable, red: unstable)")
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-
-
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
-    parser.add_argument("--config", type=Path, help="YAML with StabilityStudy fields")
-    args = parser.parse_args(argv)
-    study = load_yaml(StabilityStudy, filename=args.config) if args.config else StabilityStudy()
-    warnings.filterwarnings("ignore", message=".*Assumption 3")
-    s = UpperLimbScenario()
-    out = prepare_out(args.out)
-    start = time.perf_counter()
-    result = {"theorem1": theorem1(s, RELAXED_HUMAN_STIFFNESS)}
-    print("linearising the default operating points")
-    points = {
-        "upper_limb_rest_frozen_weights": upper_limb_point(s, weights="frozen"),
-        "upper_limb_rest_weights_as_state": upper_limb_point(s, weights="state"),
-        "upper_limb_held_posture_frozen_weights": upper_limb_point(
-            s, posture=study.held_posture, weights="frozen", settle_s=study.settle_s),
-        "lower_limb_torque_feedback_rest": lower_limb_point("torque_feedback"),
-        "lower_limb_impedance_rest": lower_limb_point("impedance"),
-    }
-    result["operating_points"] = {k: v.as_dict() for k, v in points.items()}
-    result["operating_points"]["lower_limb_fvi_and_rbf_fvi"] = {
-        "note": "not linearised: the fuzzy min/max inference runs in double only"}
-    for k, v in points.items():
-        print(f"  {k}: spectral radius {v.spectral_radius:.8f} "
-              f"({'stable' if v.stable else 'UNSTABLE'}), {v.n_states} states"
-              + (f" ({v.accumulators} accumulators left out)" if v.accumulators else ""))
-    eps = np.geomspace(*study.epsilon_range, study.points)
-    k2 = np.geomspace(*study.k2_range, study.points)
-
-    def k2_eps(x, y):
-        c = dataclasses.replace(s.controller, K2=[x, x])
-        return upper_limb_point(dataclasses.replace(s, controller=c, observer=
-                                                    HighGainObserverParams(epsilon=y)))
-
-    def inertia_eps(x, y):
-        return upper_limb_point(dataclasses.replace(s, rotor_inertia_scale=x, observer=
-                                                    HighGainObserverParams(epsilon=y)))
-    print(f"sweeping K2 x epsilon ({study.points}^2 points)")
-    result["sweep_K2_epsilon"] = sweep(k2_eps, k2, eps)
-    print(f"sweeping motor inertia x epsilon ({len(study.rotor_scale_values)} x {study.points})")
-    rotor = np.asarray(study.rotor_scale_values, float)
-    result["sweep_rotor_inertia_epsilon"] = sweep(inertia_eps, rotor, eps)
-    result["sweep_rotor_inertia_epsilon"]["x_meaning"] = (
-        "scale of the reflected motor inertia (1 = 0.181 kg m^2 per joint)")
-    result["wall_time_s"] = time.perf_counter() - start
-    write_json(out / "stability.json", result)
-    plot_map(out / "stability_K2_epsilon.png", result["sweep_K2_epsilon"], "K2 (both joints)",
-             "observer epsilon", (np.mean(s.controller.K2), s.observer.epsilon),
-             "Section V loop at rest, frozen weights: spectral radius (1 kHz)")
-    r = dict(result["sweep_rotor_inertia_epsilon"])
-    r["x"] = [max(v, 0.01) for v in r["x"]]
-    plot_map(out / "stability_inertia_epsilon.png", r,
-             "reflected motor inertia scale (0 plotted at 0.01)", "observer epsilon",
-             (1.0, s.observer.epsilon), "Motor inertia against observer gain")
-    t1 = result["theorem1"]
-    print(f"Theorem 1 {'holds' if t1['satisfied'] else 'does not hold'} for the paper's gains: "
-          + ", ".join(f"{k} margin {v['margin']:.3g}" for k, v in t1["conditions"].items()))
-    print(f"wrote {out}")
-    return 0
-
+from exo_drake.cli.stability import main
+from exo_drake.cli_support import run_main
 
 if __name__ == "__main__":
     sys.exit(run_main(main))

@@ -1,5 +1,5 @@
-"""Shared command-line behaviour of the scripts: one-line errors, exit codes, interruption and a
-wall-time budget.
+"""Shared command-line behaviour of the commands (``exo_drake.cli``) and scripts: one-line
+errors, exit codes, interruption and a wall-time budget.
 
 Exit codes: 0 done; 2 bad input, or a simulation that did not finish (``diverged``, ``stalled``,
 ``error``); 130 interrupted (SIGINT or SIGTERM), after the partial results are written.
@@ -109,24 +109,8 @@ def figures_or_warning(draw, *args) -> bool:
         return False
 
 
-def experiment_parser(doc: str, example_config: str, html: bool = True,
-                      simulates: bool = True):
-    """An argument parser with the options every experiment script shares (``--no-html`` only
-    where the script records, ``--max-wall-s`` where it simulates)."""
-    import argparse
-    from pathlib import Path
-
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
-    parser.add_argument("--config", type=Path, help=f"YAML scenario (see {example_config})")
-    if simulates:
-        add_wall_budget_option(parser)
-    if html:
-        parser.add_argument("--no-html", action="store_true", help="skip the meshcat recording")
-    return parser
-
-
 def add_wall_budget_option(parser) -> None:
+    """Adds ``--max-wall-s`` (read back by ``wall_budget``) to an argument parser."""
     parser.add_argument("--max-wall-s", type=float, metavar="S",
                         help="wall-time budget of each simulation; past it the run stops with "
                              "status 'stalled' (default: the scenario's max_wall_s)")
@@ -140,13 +124,6 @@ def wall_budget(args, default: float) -> float:
     if not 0.0 < value < float("inf"):
         raise ValueError(f"--max-wall-s={value} must be a positive, finite number of seconds")
     return value
-
-
-def load_scenario(cls, path):
-    """The scenario dataclass from a YAML file, or its defaults when ``path`` is None."""
-    from exo_drake.params import load_yaml
-
-    return load_yaml(cls, filename=path) if path else cls()
 
 
 def prepare_out(path):

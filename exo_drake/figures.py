@@ -1,15 +1,18 @@
-"""Figures: stacked time-series panels with shared time axis, written as PNG (headless Agg)."""
+"""Figures: stacked time-series panels with shared time axis, written as PNG.
+
+Every figure is a ``matplotlib.figure.Figure`` drawn by its own ``FigureCanvasAgg``: nothing here
+calls ``matplotlib.use`` or imports pyplot, so importing the package leaves matplotlib's global
+backend (and a user's interactive session) as it was.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 
 @dataclass
@@ -31,10 +34,8 @@ class Panel:
 def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
                 xlabel: str = "time (s)") -> Path:
     """Writes the panels stacked vertically to ``path`` (PNG, 130 dpi) and returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.3 * len(panels) + 0.6), sharex=True,
-                             squeeze=False)
+    fig = new_figure((9, 2.3 * len(panels) + 0.6))
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)
     for ax, panel in zip(axes[:, 0], panels):
         for k, (label, y) in enumerate(panel.series):
             style = panel.styles[k] if k < len(panel.styles) else {}
@@ -56,7 +57,20 @@ def plot_panels(path: str | Path, t, panels: list[Panel], suptitle: str = "",
     axes[-1, 0].set_xlabel(xlabel)
     if suptitle:
         fig.suptitle(suptitle, fontsize=11)
+    return save_figure(fig, path, dpi=130)
+
+
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A figure of ``figsize`` inches with its own Agg canvas (no pyplot, no global state)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
+    """Lays ``fig`` out tightly and writes it to ``path`` (PNG); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    fig.savefig(path, dpi=dpi)
     return path

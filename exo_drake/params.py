@@ -276,3 +276,27 @@ def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = Non
     except RuntimeError as err:
         raise ValueError(f"{src}: {err}") from None
     return _from_mirror(cls, mirror)
+
+
+def _plain(value):
+    """A dataclass field's value as YAML writes it: tuples as lists, NumPy as Python numbers."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def dump_yaml(params) -> str:
+    """Every field of the parameter dataclass ``params``, nested ones included, as the YAML text
+    that ``load_yaml(type(params), data=...)`` reads back to an equal object (floats are written
+    with ``repr``'s round-trip precision)."""
+    import yaml
+
+    return yaml.safe_dump(_plain(params), sort_keys=False, default_flow_style=None, width=100)

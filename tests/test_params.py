@@ -35,3 +35,26 @@ def test_positive_definite_check():
         check_positive_definite("M_r", [[1.0, 0.0], [0.0, -2.0]])
     with pytest.raises(ValueError, match="symmetric"):
         check_positive_definite("M_r", [[1.0, 0.5], [0.0, 2.0]])
+
+
+def test_dump_yaml_round_trips_every_shipped_scenario():
+    """``dump_yaml`` writes every field; ``load_yaml`` reads it back to an equal scenario, the
+    shipped variants included (what a run's scenario.yaml relies on)."""
+    from exo_drake.experiments.lower_limb import LowerLimbScenario
+    from exo_drake.experiments.stiffness_calibration import CalibrationScenario
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+    from exo_drake.models import packaged_configs
+    from exo_drake.params import dump_yaml
+
+    loaded = 0
+    for path in packaged_configs().values():
+        for cls in (UpperLimbScenario, LowerLimbScenario, CalibrationScenario):
+            try:
+                s = load_yaml(cls, filename=path)
+            except ValueError:
+                continue
+            text = dump_yaml(s)
+            assert load_yaml(cls, data=text) == s, path.name
+            assert text.count("\n") > 20           # every field, not only the file's own
+            loaded += 1
+    assert loaded >= len(packaged_configs())

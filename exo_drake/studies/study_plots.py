@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from exo_drake.figures import plt
+from exo_drake.figures import new_figure, save_figure
 
 KEY_METRICS = {
     "upper_limb": [("rms_error_last5s_rad", "RMS error, last 5 s (rad)"),
@@ -20,7 +20,8 @@ def plot_metrics_by_fault(rows: list[dict], path: str | Path, scenario: str) -> 
     path = Path(path)
     kinds = sorted({r["fault_kind"] for r in rows})
     metrics = KEY_METRICS[scenario]
-    fig, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.4 * len(metrics)), squeeze=False)
+    fig = new_figure((11, 3.4 * len(metrics)))
+    axes = fig.subplots(len(metrics), 2, squeeze=False)
     for m, (key, label) in enumerate(metrics):
         for j, joint in enumerate(JOINTS[scenario]):
             ax = axes[m, j]
@@ -36,7 +37,4 @@ def plot_metrics_by_fault(rows: list[dict], path: str | Path, scenario: str) -> 
             ax.set_title(f"{joint}: {label}", fontsize=10, loc="left")
             ax.grid(True, axis="y", alpha=0.3)
     fig.suptitle(f"{scenario} Monte Carlo: {len(rows)} runs by injected fault", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

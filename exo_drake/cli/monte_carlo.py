@@ -1,0 +1,80 @@
+"""Monte Carlo robustness of either experiment, on local processes or a Dask cluster.
+
+--config: the study's distributions and faults (default: the shipped
+monte_carlo_<scenario>.yaml, exo_drake.models.STUDIES_DIR); --scenario-config: a scenario YAML,
+or a shipped one by name, the draws are applied on top of. Writes into --out: results.sqlite (one
+row per run, committed as it finishes), runs.csv (one row per run: every drawn parameter, the
+fault, every metric; also runs.parquet where pyarrow is installed), summary.json (with its
+provenance) and box plots metrics_by_fault.png.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from exo_drake.cli.common import command_parser, parse, shipped, write_results
+from exo_drake.cli_support import figures_or_warning
+from exo_drake.experiments.lower_limb import LowerLimbScenario
+from exo_drake.experiments.upper_limb import UpperLimbScenario
+from exo_drake.models import STUDIES_DIR, resolve_config
+from exo_drake.studies.montecarlo import SCENARIOS, load_spec, read_rows, run_study, summarise
+from exo_drake.studies.study_export import export_runs
+from exo_drake.studies.study_plots import plot_metrics_by_fault
+
+
+def build_parser(prog=None):
+    """The options of ``exo-drake monte-carlo`` (and ``analysis/monte_carlo.py``)."""
+    parser = command_parser(__doc__, prog, simulates=False)
+    parser.add_argument("--scenario", required=True, choices=SCENARIOS)
+    parser.add_argument("--runs", required=True, type=int)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1, help="local worker processes")
+    where.add_argument("--scheduler", help="address of a running Dask scheduler")
+    parser.add_argument("--resume", action="store_true", help="finish a killed study")
+    parser.add_argument("--config", type=Path, help="YAML study spec (distributions, faults)")
+    names = ", ".join(shipped(UpperLimbScenario) + shipped(LowerLimbScenario))
+    parser.add_argument("--scenario-config", help=f"scenario YAML file, or a shipped one by "
+                                                  f"name: {names}")
+    parser.add_argument("--seed", type=int, default=0, help="study seed (>= 0)")
+    parser.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                        help="seconds to reach the scheduler, handshake included")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def main(argv=None, prog=None):
+    """Runs (or resumes) the study; returns 0 (or raises what ``cli_support.run_main``
+    reports)."""
+    args, record = parse(build_parser(prog), argv)
+    if args.runs < 1:
+        raise ValueError(f"--runs={args.runs} must be at least 1")
+    if args.workers < 1:
+        raise ValueError(f"--workers={args.workers} must be at least 1")
+    if args.seed < 0:
+        raise ValueError(f"--seed={args.seed} must be 0 or more")
+    config = args.config or STUDIES_DIR / f"monte_carlo_{args.scenario}.yaml"
+    spec = load_spec(config, args.scenario)
+    scenario_yaml = None
+    if args.scenario_config:
+        try:
+            scenario_yaml = resolve_config(args.scenario_config).read_text()
+        except ValueError as err:       # neither a file nor a shipped name
+            raise ValueError(str(err).replace("--config=", "--scenario-config=", 1)) from None
+        except OSError as err:
+            raise OSError(f"--scenario-config={args.scenario_config!r}: "
+                          f"{err.strerror}") from None
+    db = run_study(spec, args.scenario, args.runs, args.out, workers=args.workers,
+                   scheduler=args.scheduler, resume=args.resume, seed=args.seed,
+                   config_yaml=scenario_yaml, progress=not args.no_progress,
+                   connect_timeout_s=args.connect_timeout)
+    record.seeds = {"study": args.seed}
+    rows = read_rows(db)
+    summary = summarise(rows)
+    export_runs(db, args.out)
+    write_results(args.out / "summary.json", summary, record)
+    figures_or_warning(plot_metrics_by_fault, rows, args.out / "metrics_by_fault.png",
+                       args.scenario)
+    o = summary["overall"]
+    print(f"{o['succeeded']}/{o['runs']} runs succeeded (95 % CI "
+          f"{o['success_rate_ci95'][0]:.2f}-{o['success_rate_ci95'][1]:.2f}); wrote {args.out}")
+    return 0

@@ -1,0 +1,37 @@
+"""The even-handed tuning of the lower-limb controllers (exo_drake.experiments.lower_limb_tuning).
+
+Grid-searches each controller's one free gain on the nominal case (healthy subject, Slow gait, no
+model error, friction or disturbance, one cycle) and writes tuning.json into --out with every
+score (and its provenance); the chosen values are the defaults of LegControllerParams
+(inner_bandwidth_hz) and, where no value finishes, Table II's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from exo_drake.cli.common import command_parser, load_config, parse, write_results
+from exo_drake.cli_support import prepare_out, wall_budget
+from exo_drake.experiments.lower_limb import LowerLimbScenario
+from exo_drake.experiments.lower_limb_tuning import tune
+
+
+def build_parser(prog=None):
+    """The options of ``exo-drake tune-lower-limb`` (and ``analysis/tune_lower_limb.py``)."""
+    return command_parser(__doc__, prog, config=LowerLimbScenario)
+
+
+def main(argv=None, prog=None):
+    """Runs the search; returns 0 (or raises what ``cli_support.run_main`` reports)."""
+    args, record = parse(build_parser(prog), argv)
+    prepare_out(args.out)
+    s = load_config(LowerLimbScenario, args.config)
+    s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
+    result = tune(s)
+    write_results(args.out / "tuning.json", {
+        k: {"field": v["field"], "value": v["value"],
+            "scores": {str(g): c for g, c in v["scores"].items()}}
+        for k, v in result.items()}, record)
+    for kind, v in result.items():
+        print(f"{kind}: {v['field']} = {v['value']}")
+    return 0
