@@ -194,6 +194,7 @@ def test_bad_values_name_the_field(make, name):
 
 
 def test_script_writes_the_comparison(tmp_path):
+    from exo_drake.params import load_yaml
     out = tmp_path / "ll"
     subprocess.run([sys.executable, str(ROOT / "diagrams/lower_limb.py"), "--out", str(out),
                     "--cycles", "1", "--no-html"], check=True, capture_output=True, timeout=600)
@@ -210,6 +211,11 @@ def test_script_writes_the_comparison(tmp_path):
     for name in ("tracking_hip.png", "tracking_knee.png", "errors.png", "torques.png",
                  "currents.png", "gains.png", "diagram.svg"):
         assert (out / name).stat().st_size > 0
+    for run in (*CONTROLLERS, "unloaded", "overrange", "estop"):
+        header = (out / f"timeseries_{run}.csv").read_text().splitlines()[0]
+        assert header.startswith("time_s,hip_angle_rad,knee_angle_rad"), run
+        assert "knee_angle_r\t" in (out / f"timeseries_{run}.sto").read_text()
+    assert load_yaml(LowerLimbScenario, filename=out / "scenario.yaml").cycles == 1
     bad = subprocess.run([sys.executable, str(ROOT / "diagrams/lower_limb.py"), "--out",
                           str(out), "--cycles", "0"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--cycles" in bad.stderr

@@ -38,6 +38,7 @@ def test_bad_values(kw, name):
 
 
 def test_script_writes_calibration_json(tmp_path):
+    from exo_drake.params import load_yaml
     subprocess.run([sys.executable, str(ROOT / "diagrams/stiffness_calibration.py"), "--out",
                     str(tmp_path)], check=True, capture_output=True, timeout=120)
     data = json.loads((tmp_path / "calibration.json").read_text())
@@ -45,6 +46,11 @@ def test_script_writes_calibration_json(tmp_path):
                 "endpoint_stiffness"):
         assert key in data
     assert (tmp_path / "endpoint_stiffness.png").stat().st_size > 0
+    assert data["provenance"]["seeds"] == {"seed": 0, "human.seed": 0}
+    trials = (tmp_path / "trials.csv").read_text().splitlines()
+    assert len(trials) == 1 + data["n_trials"] and "true_Kxx_N_per_m" in trials[0]
+    assert load_yaml(CalibrationScenario, filename=tmp_path / "scenario.yaml") == \
+        CalibrationScenario()
 
 
 def test_shipped_yaml_is_the_default():
