@@ -86,3 +86,10 @@ def test_a_wheel_carries_its_data_and_runs_from_an_empty_folder(tmp_path):
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "wheel ok" in run.stdout
+    command = venv / "bin" / "exo-drake"                 # the wheel's console script
+    help_text = subprocess.run([command, "--help"], cwd=empty, env=env, capture_output=True,
+                               text=True, timeout=120, check=True).stdout
+    assert "upper-limb" in help_text and "upper_limb_eq19" in help_text
+    bench = subprocess.run([command, "bench", "--out", "b"], cwd=empty, env=env,
+                           capture_output=True, text=True, timeout=120)
+    assert bench.returncode == 2 and "needs a clone" in bench.stderr

@@ -7,7 +7,10 @@ exit codes and signal handling. Only the chosen subcommand's module is imported,
 folders call the same ``main`` functions.
 
 A new subcommand is a module here with ``main(argv=None, prog=None)`` (its parser from
-``exo_drake.cli.common.command_parser``) and one line in ``COMMANDS``.
+``exo_drake.cli.common.command_parser``) and one line in ``COMMANDS``: an ``import-osim``
+command over ``exo_drake.human.osim_import`` goes there; an option that feeds a recording into a
+run (``--emg`` through ``exo_drake.human.emg_files.read_emg``) goes into that run's
+``build_parser`` (``upper_limb``, ``muscle_chain``).
 """
 
 from __future__ import annotations

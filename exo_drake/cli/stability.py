@@ -1,6 +1,7 @@
 """Local stability of the papers' closed loops, stability maps and Theorem 1's conditions.
 
-Writes into --out: stability.json (Theorem 1 with margins, spectral radii and eigenvalues at the
+Writes into --out: scenario.yaml (every StabilityStudy field: --config reruns it),
+stability.json (Theorem 1 with margins, spectral radii and eigenvalues at the
 default operating points, each sweep as a grid with a stable flag per point, and its provenance)
 and stability_*.png.
 """
@@ -13,7 +14,7 @@ import warnings
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results
+from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
 from exo_drake.control.adaptive import check_theorem1
 from exo_drake.cli_support import prepare_out
 from exo_drake.figures import new_figure, save_figure
@@ -85,6 +86,7 @@ def main(argv=None, prog=None):
     warnings.filterwarnings("ignore", message=".*Assumption 3")
     s = UpperLimbScenario()
     out = prepare_out(args.out)
+    write_scenario(out, study, record)
     result = {"theorem1": theorem1(s, RELAXED_HUMAN_STIFFNESS)}
     print("linearising the default operating points")
     points = {

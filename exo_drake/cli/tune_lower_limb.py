@@ -1,8 +1,9 @@
 """The even-handed tuning of the lower-limb controllers (exo_drake.experiments.lower_limb_tuning).
 
 Grid-searches each controller's one free gain on the nominal case (healthy subject, Slow gait, no
-model error, friction or disturbance, one cycle) and writes tuning.json into --out with every
-score (and its provenance); the chosen values are the defaults of LegControllerParams
+model error, friction or disturbance, one cycle) and writes into --out scenario.yaml (the
+resolved scenario the search starts from) and tuning.json with every score (and its
+provenance); the chosen values are the defaults of LegControllerParams
 (inner_bandwidth_hz) and, where no value finishes, Table II's.
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results
+from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
 from exo_drake.cli_support import prepare_out, wall_budget
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.experiments.lower_limb_tuning import tune
@@ -27,6 +28,7 @@ def main(argv=None, prog=None):
     prepare_out(args.out)
     s = load_config(LowerLimbScenario, args.config)
     s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
+    write_scenario(args.out, s, record)
     result = tune(s)
     write_results(args.out / "tuning.json", {
         k: {"field": v["field"], "value": v["value"],
