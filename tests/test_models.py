@@ -75,9 +75,11 @@ def test_a_wheel_carries_its_data_and_runs_from_an_empty_folder(tmp_path):
     # This interpreter's dependencies, as a plain path: .pth files inside it (the checkout's
     # editable install among them) are not processed.
     Path(site.stdout.strip(), "dependencies.pth").write_text(sysconfig.get_paths()["purelib"])
+    # --ignore-installed: an editable install of the checkout in this interpreter's
+    # dependencies would otherwise count as "already satisfied" and the wheel never installs
     subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
-                    "--no-deps", str(next(wheels.glob("*.whl")))], check=True,
-                   capture_output=True)
+                    "--no-deps", "--ignore-installed", str(next(wheels.glob("*.whl")))],
+                   check=True, capture_output=True)
     empty = tmp_path / "empty"
     empty.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}

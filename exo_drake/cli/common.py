@@ -1,5 +1,6 @@
-"""What the subcommands share: their parser, the ``--config`` reading, and what a run writes
-besides its figures (``scenario.yaml``, the metrics with their provenance, the time series)."""
+"""What the subcommands share: their parser, the ``--config`` reading, and what every run writes
+besides its own figures: ``scenario.yaml`` and its results with their provenance (the time series
+through ``exo_drake.timeseries``)."""
 
 from __future__ import annotations
 
@@ -37,9 +38,9 @@ def config_help(cls) -> str:
 
 def command_parser(doc: str, prog: str | None = None, *, config=None, html: bool = False,
                    simulates: bool = True) -> argparse.ArgumentParser:
-    """A subcommand's parser: its description (the module docstring up to its first blank
-    line), ``--out``, ``--config`` of the dataclass ``config`` (None: no such option),
-    ``--max-wall-s`` where it simulates, ``--no-html`` where it records."""
+    """A subcommand's parser: its description (the module docstring ``doc``), ``--out``,
+    ``--config`` of the dataclass ``config`` (None: no such option), ``--max-wall-s`` where it
+    simulates, ``--no-html`` where it records."""
     parser = argparse.ArgumentParser(prog=prog, description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True, type=Path, help="output folder")
