@@ -32,9 +32,11 @@ sed -n '/^## The API in ten lines/,/^```$/p' "$repo/README.md" | sed '1,/^```pyt
   > "$work/api_example.py"
 "$bin/python" "$work/api_example.py"
 "$bin/python" -m pytest -q -p no:cacheprovider --rootdir="$repo" "$repo/tests/test_rk3.py"
-"$bin/python" "$repo/diagrams/upper_limb.py" --out "$work/upper" --duration 0.3 --no-html
-"$bin/python" "$repo/diagrams/lower_limb.py" --out "$work/lower" --cycles 1 --no-html
+"$bin/exo-drake" upper-limb --out "$work/upper" --duration 0.3 --no-html
+"$bin/exo-drake" upper-limb --out "$work/upper_again" --config "$work/upper/scenario.yaml" --no-html
+"$bin/exo-drake" lower-limb --out "$work/lower" --cycles 1 --no-html
 printf 'duration_s: 0.3\n' > "$work/short.yaml"
-"$bin/python" "$repo/analysis/monte_carlo.py" --scenario upper_limb --runs 2 --workers 2 \
+"$bin/exo-drake" monte-carlo --scenario upper_limb --runs 2 --workers 2 \
   --out "$work/study" --scenario-config "$work/short.yaml" --no-progress
+test -s "$work/study/runs.csv" && test -s "$work/upper/timeseries.sto"
 echo "second Python: ok"
