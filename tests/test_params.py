@@ -67,3 +67,26 @@ def test_null_and_non_utf8_configs_name_the_field_or_the_file(tmp_path):
     path.write_bytes("duration_s: 1.0  # Müller\n".encode("latin-1"))
     with pytest.raises(ValueError, match=f"{path}: not UTF-8 text"):
         load_yaml(UpperLimbScenario, filename=path)
+
+
+def test_dump_yaml_round_trips_every_shipped_scenario():
+    """``dump_yaml`` writes every field; ``load_yaml`` reads it back to an equal scenario, the
+    shipped variants included (what a run's scenario.yaml relies on)."""
+    from exo_drake.experiments.lower_limb import LowerLimbScenario
+    from exo_drake.experiments.stiffness_calibration import CalibrationScenario
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+    from exo_drake.models import packaged_configs
+    from exo_drake.params import dump_yaml
+
+    loaded = 0
+    for path in packaged_configs().values():
+        for cls in (UpperLimbScenario, LowerLimbScenario, CalibrationScenario):
+            try:
+                s = load_yaml(cls, filename=path)
+            except ValueError:
+                continue
+            text = dump_yaml(s)
+            assert load_yaml(cls, data=text) == s, path.name
+            assert text.count("\n") > 20           # every field, not only the file's own
+            loaded += 1
+    assert loaded >= len(packaged_configs())
