@@ -58,7 +58,7 @@ def test_script_writes_calibration_json(tmp_path):
     assert (tmp_path / "endpoint_stiffness.png").stat().st_size > 0
     assert data["provenance"]["seeds"] == {"seed": 0, "human.seed": 0}
     trials = (tmp_path / "trials.csv").read_text().splitlines()
-    assert len(trials) == 1 + data["n_trials"] and "true_Kxx_N_per_m" in trials[0]
+    assert len(trials) == 1 + data["protocol"]["trials"] and "true_Kxx_N_per_m" in trials[0]
     assert load_yaml(CalibrationScenario, filename=tmp_path / "scenario.yaml") == \
         CalibrationScenario()
 
