@@ -29,11 +29,19 @@ nodes' overlap at the origin at exp(-1) for Z_hat.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
 from exo_drake.params import check_choice, check_positive, check_range
 from exo_drake.control.rbf import GaussianBasis, basis_kernel, corner_centres
 from exo_drake.kernels import as_array, kernel
@@ -159,15 +167,29 @@ def controller_bases(p: AdaptiveControllerParams) -> tuple[GaussianBasis, Gaussi
             GaussianBasis(corner_centres(3 * p.n, p.centre_value), p.rbf_width))
 
 
-def split_weights(flat, nodes: int, nodes_tau: int, n: int) -> tuple:
-    """(W (nodes x n), W_tau (nodes_tau x n)) from [W, W_tau] stacked column-major."""
-    return (np.reshape(flat[:nodes * n], (nodes, n), order="F"),
-            np.reshape(flat[nodes * n:], (nodes_tau, n), order="F"))
+@kernel
+def weights_of_state(x, n, nodes, nodes_tau):
+    """(W (nodes x n), W_tau (nodes_tau x n)) from the controller's state [tau (n), W, W_tau]
+    with W and W_tau stacked column-major (views of ``x`` for float arrays)."""
+    W = np.ascontiguousarray(x[n:n + nodes * n]).reshape((n, nodes)).T
+    W_tau = np.ascontiguousarray(x[n + nodes * n:n + (nodes + nodes_tau) * n]).reshape(
+        (n, nodes_tau)).T
+    return W, W_tau
 
 
-def stack_weights(W, W_tau) -> np.ndarray:
-    """The inverse of ``split_weights``."""
-    return np.concatenate([W.reshape(-1, order="F"), W_tau.reshape(-1, order="F")])
+@kernel
+def controller_state_kernel(tau, W, W_tau):
+    """The controller's state [tau, W, W_tau] (W, W_tau column-major): the inverse of
+    ``weights_of_state``, as a loop into one result."""
+    n, nodes, nodes_tau = tau.shape[0], W.shape[0], W_tau.shape[0]
+    out = result_array(n + (nodes + nodes_tau) * n, tau, W, W_tau)
+    for i in range(n):
+        out[i] = tau[i]
+        for j in range(nodes):
+            out[n + i * nodes + j] = W[j, i]
+        for j in range(nodes_tau):
+            out[n + nodes * n + i * nodes_tau + j] = W_tau[j, i]
+    return out
 
 
 @kernel
@@ -185,57 +207,62 @@ def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basi
                               *law_constants(p, basis, basis_tau))
 
 
-@TemplateSystem.define("AdaptiveNeuralController_")
-def AdaptiveNeuralController_(T):
-    class Impl(LeafSystem_[T]):
-        """Li et al. 2017 eqs (45)-(47), discrete at ``period_s``; see the module docstring.
+@kernel
+def controller_update_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, x, law):
+    """The controller block's discrete update: eq (45) and the Euler step of (46)-(47) on its
+    state x = [tau, W, W_tau] (``weights_of_state``); ``law``: ``law_constants``' tuple."""
+    n = x1.shape[0]
+    W, W_tau = weights_of_state(x, n, law[0].shape[0], law[4].shape[0])
+    tau, W_next, W_tau_next = control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, x[:n], W,
+                                                 W_tau, *law)
+    return controller_state_kernel(tau, W_next, W_tau_next)
 
-        Inputs (n each): ``joint_angle`` x1, ``velocity_estimate`` x2_hat, ``qr_dot``,
-        ``qr_ddot``, ``z1``. Output ``torque_command`` tau (n, N m), held between samples.
-        Discrete state: [tau (n), W (N x n, column-major), W_tau (N_tau x n)].
-        Output ``weight_norms``: [||W||_F, ||W_tau||_F].
-        """
 
-        def _construct(self, params: AdaptiveControllerParams = AdaptiveControllerParams(),
-                       converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = p = params
-            n = p.n
-            self.basis, self.basis_tau = controller_bases(p)
-            self._sizes = (n, self.basis.size * n, self.basis_tau.size * n)
-            self._constants = law_constants(p, self.basis, self.basis_tau)
-            self._law = control_law_kernel.for_scalar(T)
-            self._ports = [self.DeclareVectorInputPort(name, n) for name in
-                           ("joint_angle", "velocity_estimate", "qr_dot", "qr_ddot", "z1")]
-            self._state = self.DeclareDiscreteState(sum(self._sizes))
-            self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
-            ticket = {self.discrete_state_ticket(self._state)}
-            self.DeclareVectorOutputPort(
-                "torque_command", n, lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._state).CopyToVector()[:n]),
-                prerequisites_of_calc=ticket)
-            self.DeclareVectorOutputPort("weight_norms", 2, self._calc_norms,
-                                         prerequisites_of_calc=ticket)
+@kernel
+def controller_norms_kernel(x, n, nodes, nodes_tau):
+    """``weight_norms`` of the controller's state x = [tau, W, W_tau]."""
+    W, W_tau = weights_of_state(x, n, nodes, nodes_tau)
+    return weight_norms(W, W_tau)
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
 
-        def unpack(self, x):
-            """(tau, W, W_tau) from the discrete state vector."""
-            n = self._sizes[0]
-            return (x[:n], *split_weights(x[n:], self.basis.size, self.basis_tau.size, n))
+class ControllerViews:
+    """What ``AdaptiveNeuralController`` shows besides its ports: its bases and its state."""
 
-        def _update(self, context, discrete_state):
-            tau_prev, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
-            inputs = [port.Eval(context) for port in self._ports]
-            tau, W, W_tau = self._law(*inputs, tau_prev, W, W_tau, *self._constants)
-            discrete_state.set_value(self._state, np.concatenate([tau, stack_weights(W, W_tau)]))
+    @functools.cached_property
+    def basis(self) -> GaussianBasis:
+        return controller_bases(self.params)[0]
 
-        def _calc_norms(self, context, output):
-            _, W, W_tau = self.unpack(context.get_discrete_state(self._state).CopyToVector())
-            output.SetFromVector(weight_norms(W, W_tau))
+    @functools.cached_property
+    def basis_tau(self) -> GaussianBasis:
+        return controller_bases(self.params)[1]
 
-    return Impl
+    def unpack(self, x):
+        """(tau, W, W_tau) from the discrete state vector."""
+        n = self.params.n
+        return (x[:n], *weights_of_state(as_array(x), n, self.basis.size, self.basis_tau.size))
+
+
+@block_system("AdaptiveNeuralController_", views=ControllerViews)
+def AdaptiveNeuralController_(params: AdaptiveControllerParams = AdaptiveControllerParams()
+                              ) -> Block:
+    """Li et al. 2017 eqs (45)-(47), discrete at ``period_s``; see the module docstring.
+
+    Inputs (n each): ``joint_angle`` x1, ``velocity_estimate`` x2_hat, ``qr_dot``,
+    ``qr_ddot``, ``z1``. Output ``torque_command`` tau (n, N m), held between samples.
+    Discrete state: [tau (n), W (N x n, column-major), W_tau (N_tau x n)], zero at the start.
+    Output ``weight_norms``: [||W||_F, ||W_tau||_F].
+    """
+    n = params.n
+    basis, basis_tau = controller_bases(params)
+    names = ("joint_angle", "velocity_estimate", "qr_dot", "qr_ddot", "z1")
+    size = n + (basis.size + basis_tau.size) * n
+    update = KernelCall(controller_update_kernel, (*names, STATE),
+                        (law_constants(params, basis, basis_tau),))
+    norms = KernelCall(controller_norms_kernel, (STATE,), (n, basis.size, basis_tau.size))
+    return Block(inputs=tuple(InputPort(name, n) for name in names),
+                 state=DiscreteState(np.zeros(size), params.period_s, update),
+                 outputs=(OutputPort("torque_command", n, state_slice=(0, n)),
+                          OutputPort("weight_norms", 2, call=norms)))
 
 
 AdaptiveNeuralController = AdaptiveNeuralController_[None]

@@ -20,12 +20,12 @@ on the right and 3 N m on the left. ``deadzone_slope_range`` finds where it hold
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_size
 from exo_drake.scalar import greater_equal, less_equal, result_array, select
@@ -146,33 +146,16 @@ def enforce_assumption3(params: DeadzoneParams, stacklevel: int = 2):
         warnings.warn(p, stacklevel=stacklevel + 1)
 
 
-@TemplateSystem.define("Deadzone_")
-def Deadzone_(T):
-    class Impl(LeafSystem_[T]):
-        """Actuator deadzone D(tau), Li et al. 2017 eq (20); see ``exo_drake.robot.actuators``.
+@block_system("Deadzone_", check=functools.partial(enforce_assumption3, stacklevel=4))
+def Deadzone_(params: DeadzoneParams = DeadzoneParams()) -> Block:
+    """Actuator deadzone D(tau), Li et al. 2017 eq (20); see ``exo_drake.robot.actuators``.
 
-        Input ``torque_command`` (n, N m); output ``applied_torque`` (n, N m).
-        """
-
-        def _construct(self, params: DeadzoneParams = DeadzoneParams(), converter=None):
-            enforce_assumption3(params, stacklevel=4)
-            Impl._init(self, params, converter)
-
-        def _init(self, params, converter):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = params
-            n = len(params.b_left)
-            self._u = self.DeclareVectorInputPort("torque_command", n)
-            constants, dz = deadzone_constants(params), deadzone_kernel.for_scalar(T)
-            self.DeclareVectorOutputPort(
-                "applied_torque", n, lambda c, o: o.SetFromVector(
-                    dz(self._u.Eval(c), *constants)),
-                prerequisites_of_calc={self._u.ticket()})
-
-        def _construct_copy(self, other, converter=None):
-            Impl._init(self, other.params, converter)
-
-    return Impl
+    Input ``torque_command`` (n, N m); output ``applied_torque`` (n, N m). Stateless.
+    """
+    n = len(params.b_left)
+    return Block(inputs=(InputPort("torque_command", n),),
+                 outputs=(OutputPort("applied_torque", n, call=KernelCall(
+                     deadzone_kernel, ("torque_command",), deadzone_constants(params))),))
 
 
 Deadzone = Deadzone_[None]
