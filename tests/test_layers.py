@@ -4,7 +4,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent / "exo_drake"
-RANK = {"": 0, "human": 1, "robot": 1, "control": 2, "experiments": 3, "studies": 4}
+RANK = {"": 0, "compiler": 0, "human": 1, "robot": 1, "control": 2, "experiments": 3, "studies": 4}
 
 
 def _layer(module: str) -> str:

@@ -1,0 +1,167 @@
+"""The generated step: Python source from a ``Program``, compiled by numba and cached on disk.
+
+The module has three kinds of functions, each ``numba.njit(cache=True)``:
+
+  update(x, u, c)         the next [X, Y] from X and the inputs the update reads (tuple u):
+                          every signal the members' updates read, in topological order, then
+                          each member's own update kernel on its slice of the old X (Drake's
+                          semantics: all updates of an instant read the same state and the
+                          inputs at that instant), then Y = state_outputs(X_next, c)
+  state_outputs(x, c)     the state outputs (``Program.state_outputs``) of X, one vector Y
+  output_<k>(x, u, c)     output k of ``Program.read_outputs`` from X and the inputs it reads
+
+``c`` holds the constants, one tuple per node and per kernel call, passed as arguments (not
+frozen into the code): the source depends only on the diagram's structure, so a diagram with
+other parameters reuses the compiled code. Each contract block is one call of its own kernel;
+each primitive one line of its template (``exo_drake.compiler.primitives``).
+
+The file is written to ``<numba cache>/compiled_diagrams/<hash>.py``, the hash taken over the
+source and the source files of every kernel it calls (the package's own kernels are covered
+too by numba's cache directory, keyed by the package's sources, ``exo_drake.kernels``); the
+kernels and helpers are given to the module as globals before it runs. Without numba
+(``EXO_DRAKE_NO_JIT=1``) the same functions run as plain Python.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from exo_drake import kernels
+from exo_drake.block import STATE
+from exo_drake.compiler.program import Program
+from exo_drake.scalar import matvec
+
+
+class _Emitter:
+    """Lines of code computing signals, each once, in topological order."""
+
+    def __init__(self, program: Program, names: dict, inputs: dict):
+        self.program, self.names, self.inputs = program, names, inputs
+        self.lines, self.done, self.active = [], {}, set()
+
+    def value(self, read) -> str:
+        """The expression of a signal or ``STATE`` (emitting what it needs first)."""
+        if read == STATE:
+            return "x"
+        if read[0] == "in":
+            return self.inputs[read[1]]
+        if read in self.done:
+            return self.done[read]
+        if read in self.active:
+            raise ValueError(f"algebraic loop through "
+                             f"{self.program.nodes[read[1]].system.get_name()}")
+        self.active.add(read)
+        expression = self._expression(read[1], read[2])
+        name = f"s{read[1]}_{read[2]}"
+        self.lines.append(f"    {name} = {expression}")
+        self.done[read] = name
+        return name
+
+    def _expression(self, i: int, k: int) -> str:
+        node = self.program.nodes[i]
+        if node.primitive is not None:
+            template = node.primitive.outputs[k][1]
+            values = {f"u{j}": self.value(s) for j, s in enumerate(node.sources)}
+            values |= {f"c{j}": f"c[{i}][0][{j}]" for j in range(len(node.primitive.constants))}
+            return template.format(**values)
+        out = node.block.outputs[k]
+        if out.call is None:
+            lo, hi = out.state_slice
+            return f"x[{node.state[0] + lo}:{node.state[0] + hi}]"
+        return self.call(i, node.calls.index(out.call))
+
+    def call(self, i: int, q: int) -> str:
+        """The call of kernel call ``q`` of node ``i`` (a contract block)."""
+        node = self.program.nodes[i]
+        call = node.calls[q]
+        args = [f"x[{node.state[0]}:{node.state[1]}]" if r == STATE
+                else self.value(node.read(r)) for r in call.reads]
+        args += [f"c[{i}][{q}][{j}]" for j in range(len(call.constants))]
+        return f"{self.names[id(call.kernel)]}({', '.join(args)})"
+
+
+def kernel_names(program: Program) -> dict:
+    """{id(kernel): the unique name the generated code calls it by}."""
+    names, taken = {}, {"np", "matvec", "jit"}
+    for node in program.nodes:
+        for call in node.calls:
+            if id(call.kernel) not in names:
+                name, n = call.kernel.__name__, 2
+                while name in taken:
+                    name, n = f"{call.kernel.__name__}_{n}", n + 1
+                names[id(call.kernel)] = name
+                taken.add(name)
+    return names
+
+
+def _function(name: str, params: str, emitter: _Emitter, body: list) -> list:
+    return ["", "", "@jit", f"def {name}({params}):", *emitter.lines, *body]
+
+
+def generate(program: Program) -> tuple[str, dict]:
+    """(source of the generated module, {name: kernel} of the kernels it calls)."""
+    names = kernel_names(program)
+    nx = len(program.x0)
+    y = _Emitter(program, names, {})
+    body, start = [f"    y = np.empty({sum(o.size for o in program.state_outputs)})"], 0
+    for out in program.state_outputs:
+        body.append(f"    y[{start}:{start + out.size}] = {y.value(out.signal)}")
+        start += out.size
+    code = [f'"""Generated by exo_drake.compiler from diagram {program.name!r}: do not edit."""']
+    code += _function("state_outputs", "x, c", y, [*body, "    return y"])
+    reads = program.update_inputs()
+    update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
+    body = [f"    out = np.empty({nx + start})"]
+    for i, node in enumerate(program.nodes):
+        if node.state is not None:
+            body.append(f"    out[{node.state[0]}:{node.state[1]}] = "
+                        f"{update.call(i, len(node.calls) - 1)}")
+    body += [f"    out[{nx}:] = state_outputs(out[:{nx}], c)", "    return out"]
+    code += _function("update", "x, u, c", update, body)
+    for k, out in enumerate(program.read_outputs):
+        emitter = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(out.inputs)})
+        value = emitter.value(out.signal)
+        code += _function(f"output_{k}", "x, u, c", emitter, [f"    return {value}"])
+    called = {names[id(call.kernel)]: call.kernel for node in program.nodes
+              for call in node.calls}
+    return "\n".join(code) + "\n", called
+
+
+def _cache_root() -> Path:
+    if kernels.numba is not None:
+        return Path(kernels.numba.config.CACHE_DIR) / "compiled_diagrams"
+    return Path(tempfile.gettempdir()) / "exo_drake_compiled_diagrams"
+
+
+def load(source: str, called: dict):
+    """The generated module of ``source`` (written once to the cache, module docstring), with
+    the kernels ``called`` ({name: kernel}) as its globals."""
+    digest = hashlib.sha1(source.encode())
+    for name in sorted(called):
+        digest.update(name.encode())
+        digest.update(Path(inspect.getsourcefile(called[name].generic)).read_bytes())
+    key = digest.hexdigest()[:16]
+    path = _cache_root() / f"diagram_{key}.py"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(source)
+        os.replace(tmp, path)              # another process may write the same file
+    module_name = f"exo_drake_compiled_{key}"
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    jit = (kernels.numba.njit(cache=True, nogil=True) if kernels.numba is not None
+           else (lambda fn: fn))
+    module.__dict__.update(called, np=np, matvec=matvec, jit=jit)
+    sys.modules[module_name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -1,0 +1,179 @@
+"""What the compiled system computes: its nodes, signals, ports and their dependencies.
+
+A ``Program`` is the fused group of a plan as data the code generator and the Drake system read:
+
+  - ``nodes``: the fused leaves in the diagram's order, each with its block declaration (a
+    contract block) or its ``Primitive``, the constants of each of its kernel calls, and its
+    slice of the compiled state X (the members' discrete states, one after the other);
+  - ``inputs``: one input port per distinct signal the group reads from outside (a leaf output
+    or an input of the top diagram), named ``"<system>.<port>"`` or by the diagram input;
+  - ``outputs``: one output port per fused signal read outside the group (by a kept system or
+    an export), named ``"<system>.<port>"`` after the original. An output that depends only on
+    X is a *state output*: the update computes it from the new X and keeps it as discrete
+    state (Y), so Drake serves it with no Python. Any other output is computed when read,
+    from the inputs it depends on and X.
+
+A signal is ``("out", node, port)`` or ``("in", input index)``; ``depends`` gives the inputs and
+whether X is read, through every stateless node between.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from exo_drake.block import STATE
+from exo_drake.compiler.graph import DiagramInput, FlatDiagram
+from exo_drake.compiler.plan import Plan, contract_block
+from exo_drake.compiler.primitives import describe
+
+
+@dataclasses.dataclass
+class Node:
+    """One fused leaf: ``block`` (contract) or ``primitive``; ``calls`` its kernel calls, in
+    the order of its outputs with a kernel, then its update; ``state`` its (start, stop) in X."""
+
+    system: object
+    block: object = None
+    primitive: object = None
+    calls: tuple = ()
+    state: tuple | None = None
+    sources: tuple = ()
+    """The signal each input port reads."""
+
+    @property
+    def constants(self) -> tuple:
+        """The node's constants as the generated code indexes them: one tuple per call."""
+        if self.primitive is not None:
+            return (self.primitive.constants,)
+        return tuple(call.constants for call in self.calls)
+
+    def output_reads(self, k: int) -> list:
+        """The signals output ``k`` is computed from (``STATE`` for X)."""
+        if self.primitive is not None:
+            return list(self.sources)
+        return [self.read(r) for r in self.block.outputs[k].reads]
+
+    def read(self, name: str):
+        return STATE if name == STATE else self.sources[self.block.input_index(name)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Output:
+    """An output port of the compiled system: ``signal`` it serves, the ``inputs`` (indices)
+    it depends on and whether it reads X; a state output has no inputs."""
+
+    name: str
+    size: int
+    signal: tuple
+    inputs: tuple
+    reads_state: bool
+
+
+@dataclasses.dataclass
+class Program:
+    """The compiled group as data (module docstring)."""
+
+    name: str
+    period_s: float
+    offset_s: float
+    nodes: list
+    inputs: list
+    """(port name, size, source): source a (leaf, output index) or ``DiagramInput``."""
+    outputs: list
+    x0: np.ndarray
+    port_of: dict
+    """{(original leaf, output index): output port name}."""
+
+    @property
+    def constants(self) -> tuple:
+        return tuple(node.constants for node in self.nodes)
+
+    @property
+    def state_outputs(self) -> list:
+        return [o for o in self.outputs if not o.inputs]
+
+    @property
+    def read_outputs(self) -> list:
+        """The outputs computed when read."""
+        return [o for o in self.outputs if o.inputs]
+
+    def update_inputs(self) -> tuple:
+        """The inputs the update reads (indices, sorted)."""
+        found = set()
+        for node in self.nodes:
+            if node.state is not None:
+                for r in node.block.state.update.reads:
+                    found |= self.depends(node.read(r))[0]
+        return tuple(sorted(found))
+
+    def output_size(self, signal) -> int:
+        if signal[0] == "in":
+            return self.inputs[signal[1]][1]
+        node = self.nodes[signal[1]]
+        if node.primitive is not None:
+            return node.primitive.outputs[signal[2]][0]
+        return node.block.outputs[signal[2]].size
+
+    def depends(self, signal) -> tuple:
+        """(frozenset of input indices, reads X) of a signal or ``STATE``."""
+        if signal == STATE:
+            return frozenset(), True
+        if signal[0] == "in":
+            return frozenset((signal[1],)), False
+        inputs, state = frozenset(), False
+        for read in self.nodes[signal[1]].output_reads(signal[2]):
+            more, reads_state = self.depends(read)
+            inputs, state = inputs | more, state or reads_state
+        return inputs, state
+
+
+def _port_name(system, index: int) -> str:
+    return f"{system.get_name()}.{system.get_output_port(index).get_name()}"
+
+
+def build_program(flat: FlatDiagram, plan: Plan) -> Program:
+    """The ``Program`` of ``plan``'s group in ``flat`` (module docstring)."""
+    index = {s: i for i, s in enumerate(plan.fused)}
+    inputs, input_index, nodes, x0, start = [], {}, [], [], 0
+    for system in plan.fused:
+        block = contract_block(system)
+        node = Node(system, block=block, primitive=None if block else describe(system))
+        if block is not None:
+            calls = [o.call for o in block.outputs if o.call is not None]
+            if block.state is not None:
+                calls.append(block.state.update)
+                size = len(block.state.initial)
+                node.state, start = (start, start + size), start + size
+                x0.append(np.asarray(block.state.initial, dtype=float))
+            node.calls = tuple(calls)
+        sources = []
+        for i in range(system.num_input_ports()):
+            src = flat.sources[(system, i)]
+            if not isinstance(src, DiagramInput) and src[0] in index:
+                sources.append(("out", index[src[0]], src[1]))
+                continue
+            key = src if isinstance(src, DiagramInput) else (src[0], src[1])
+            if key not in input_index:
+                input_index[key] = len(inputs)
+                name = src.name if isinstance(src, DiagramInput) else _port_name(*src)
+                inputs.append((name, system.get_input_port(i).size(), src))
+            sources.append(("in", input_index[key]))
+        node.sources = tuple(sources)
+        nodes.append(node)
+    program = Program(flat.name, plan.report.period_s, plan.report.offset_s, nodes, inputs, [],
+                      np.concatenate(x0) if x0 else np.zeros(0), {})
+    for i, system in enumerate(plan.fused):
+        outside = {src[1] for (dst, _), src in flat.sources.items()
+                   if not isinstance(src, DiagramInput) and src[0] is system
+                   and dst not in index}
+        exported = {k for _, k in flat.exported_outputs_of(system)}
+        for k in sorted(outside | exported):
+            signal = ("out", i, k)
+            deps, reads_state = program.depends(signal)
+            name = _port_name(system, k)
+            program.outputs.append(Output(name, program.output_size(signal), signal,
+                                          tuple(sorted(deps)), reads_state))
+            program.port_of[(system, k)] = name
+    return program

@@ -1,0 +1,271 @@
+"""The diagram compiler on a loop a user would wire: library blocks, Drake primitives, a block of
+their own on the contract, the continuous arm. ``python tests/test_compiler.py [seconds]``
+prints the real-time factors of the modular and compiled forms (not a test)."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import (
+    Adder,
+    Demultiplexer,
+    Gain,
+    LogVectorOutput,
+    MatrixGain,
+    Multiplexer,
+    PassThrough,
+    Saturation,
+    Sine,
+    ZeroOrderHold,
+)
+
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
+from exo_drake.compiler import NotCompilable, compile_diagram
+from exo_drake.control.adaptive import AdaptiveNeuralController
+from exo_drake.kernels import kernel
+from exo_drake.robot.actuators import Deadzone
+from exo_drake.robot.observers import HighGainObserver
+from exo_drake.robot.plants import add_plant, upper_limb_params
+from exo_drake.simulation import simulate
+
+
+@dataclasses.dataclass(frozen=True)
+class PDParams:
+    """A user's discrete PD: tau = -kp e - kd e', sampled and held every ``period_s``."""
+
+    kp: tuple = (4.0, 3.0)
+    kd: tuple = (0.4, 0.3)
+    period_s: float = 1e-3
+
+
+@kernel
+def pd_update_kernel(e, e_dot, x, kp, kd):
+    """The next held torque -kp e - kd e' (N m); ``x`` (the held torque) is not read."""
+    return -kp * e - kd * e_dot + 0.0 * x
+
+
+@block_system("DiscretePD_")
+def DiscretePD_(params: PDParams = PDParams()) -> Block:
+    """Inputs ``error``, ``error_rate`` (rad, rad/s); output ``torque`` (N m), held."""
+    n = len(params.kp)
+    update = KernelCall(pd_update_kernel, ("error", "error_rate", STATE),
+                        (np.asarray(params.kp, float), np.asarray(params.kd, float)))
+    return Block(inputs=(InputPort("error", n), InputPort("error_rate", n)),
+                 state=DiscreteState(np.zeros(n), params.period_s, update),
+                 outputs=(OutputPort("torque", n, state_slice=(0, n)),))
+
+
+DiscretePD = DiscretePD_[None]
+
+LAMBDA = 5.0
+"""The user's filtered-error gain (1/s): q_r' = q_d' - LAMBDA (q - q_d)."""
+
+
+def _difference(builder, name, plus, minus, gain=1.0):
+    """``gain`` (plus - minus) as a user wires it: a Gain of -1 and an Adder, then a Gain."""
+    negate = builder.AddNamedSystem(f"{name}_negate", Gain(-1.0, 2))
+    builder.Connect(minus, negate.get_input_port())
+    total = builder.AddNamedSystem(name, Adder(2, 2))
+    builder.Connect(plus, total.get_input_port(0))
+    builder.Connect(negate.get_output_port(), total.get_input_port(1))
+    if gain == 1.0:
+        return total.get_output_port()
+    scaled = builder.AddNamedSystem(f"{name}_scaled", Gain(gain, 2))
+    builder.Connect(total.get_output_port(), scaled.get_input_port())
+    return scaled.get_output_port()
+
+
+def user_loop(with_zoh: bool = False):
+    """The arm tracking a sine with the adaptive controller plus the user's PD, through the
+    deadzone; the observer estimates the velocity. Returns (diagram, logger names)."""
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
+    state = builder.AddNamedSystem("state_split", Demultiplexer([2, 2]))
+    builder.Connect(plant.get_state_output_port(), state.get_input_port())
+    q = state.get_output_port(0)
+    observer = builder.AddNamedSystem("observer", HighGainObserver())
+    builder.Connect(q, observer.get_input_port())
+    v_hat = observer.get_output_port()
+    desired = builder.AddNamedSystem("desired", Sine([0.4, 0.3], [2.0, 3.0], [0.0, 0.5], 2))
+    qd, qd_dot, qd_ddot = (desired.get_output_port(k) for k in range(3))
+    z1 = _difference(builder, "z1", q, qd)
+    e_dot = _difference(builder, "e_dot", v_hat, qd_dot)
+    qr_dot = builder.AddNamedSystem("qr_dot", Adder(2, 2))
+    builder.Connect(qd_dot, qr_dot.get_input_port(0))
+    lam_z1 = builder.AddNamedSystem("lambda_z1", Gain(-LAMBDA, 2))
+    builder.Connect(z1, lam_z1.get_input_port())
+    builder.Connect(lam_z1.get_output_port(), qr_dot.get_input_port(1))
+    qr_ddot = builder.AddNamedSystem("qr_ddot", Adder(2, 2))
+    builder.Connect(qd_ddot, qr_ddot.get_input_port(0))
+    lam_e = builder.AddNamedSystem("lambda_e_dot", Gain(-LAMBDA, 2))
+    builder.Connect(e_dot, lam_e.get_input_port())
+    builder.Connect(lam_e.get_output_port(), qr_ddot.get_input_port(1))
+    ctrl = builder.AddNamedSystem("controller", AdaptiveNeuralController())
+    for name, port in (("joint_angle", q), ("velocity_estimate", v_hat),
+                       ("qr_dot", qr_dot.get_output_port()), ("qr_ddot", qr_ddot.get_output_port()),
+                       ("z1", z1)):
+        builder.Connect(port, ctrl.GetInputPort(name))
+    pd = builder.AddNamedSystem("user_pd", DiscretePD())
+    builder.Connect(z1, pd.GetInputPort("error"))
+    builder.Connect(e_dot, pd.GetInputPort("error_rate"))
+    command = builder.AddNamedSystem("command", Adder(2, 2))
+    builder.Connect(ctrl.GetOutputPort("torque_command"), command.get_input_port(0))
+    torque = pd.GetOutputPort("torque")
+    if with_zoh:   # a discrete Drake primitive the compiler does not fuse
+        zoh = builder.AddNamedSystem("pd_hold", ZeroOrderHold(1e-3, 2))
+        builder.Connect(torque, zoh.get_input_port())
+        torque = zoh.get_output_port()
+    builder.Connect(torque, command.get_input_port(1))
+    deadzone = builder.AddNamedSystem("deadzone", Deadzone())
+    builder.Connect(command.get_output_port(), deadzone.get_input_port())
+    builder.Connect(deadzone.get_output_port(), plant.get_actuation_input_port())
+    loggers = {"q": q, "applied_torque": deadzone.get_output_port(), "z1": z1,
+               "weight_norms": ctrl.GetOutputPort("weight_norms")}
+    for name, port in loggers.items():
+        LogVectorOutput(port, builder, 0.01).set_name(f"log_{name}")
+    diagram = builder.Build()
+    diagram.set_name("user_loop")
+    return diagram, [f"log_{name}" for name in loggers]
+
+
+def _finder(diagram):
+    """The system of ``diagram`` named ``name`` (the loggers are top-level systems)."""
+    return lambda name: next(s for s in diagram.GetSystems() if s.get_name() == name)
+
+
+def _run(diagram, find, names, duration_s):
+    result = simulate(diagram, duration_s)
+    assert result.ok, result.status
+    return result, {n: find(n).FindLog(result.context).data() for n in names}
+
+
+def test_compiled_user_loop_equals_modular():
+    diagram, names = user_loop()
+    compiled = compile_diagram(diagram)
+    dispositions = {e.system.rsplit("::", 1)[-1]: e.disposition for e in compiled.report.entries}
+    for name in ("controller", "user_pd", "deadzone", "command", "z1", "z1_negate", "e_dot",
+                 "lambda_z1", "qr_dot", "qr_ddot", "lambda_e_dot"):
+        assert dispositions[name] == "fused", name
+    for name in ("upper_limb_exo", "state_split", "high_gain_observer_dynamics", "desired",
+                 "log_q"):
+        assert dispositions[name] == "kept", name
+    assert not compiled.report.not_compilable
+    # the plant reads the deadzone's output from state: no Python between samples
+    assert "deadzone.applied_torque" in [o.name for o in compiled.group.program.state_outputs]
+    _, modular = _run(diagram, _finder(diagram), names, 2.0)
+    _, fast = _run(compiled.diagram, compiled.system, names, 2.0)
+    for name in names:
+        assert modular[name].shape == fast[name].shape
+    np.testing.assert_allclose(fast["log_q"], modular["log_q"], rtol=0, atol=1e-9)
+    assert np.ptp(modular["log_q"][0]) > 0.3            # the arm moved
+    for name in names[1:]:
+        np.testing.assert_allclose(fast[name], modular[name], rtol=1e-9, atol=1e-9)
+
+
+def test_not_compilable_is_named_and_strict_refuses():
+    diagram, _ = user_loop(with_zoh=True)
+    compiled = compile_diagram(diagram)
+    (entry,) = compiled.report.not_compilable
+    assert entry.system.endswith("pd_hold") and entry.type == "ZeroOrderHold"
+    assert "not on the block contract" in entry.reason
+    assert compiled.system("pd_hold") is not compiled.group       # kept as a Drake system
+    _, modular = _run(diagram, _finder(diagram), ["log_q"], 0.3)
+    _, fast = _run(compiled.diagram, compiled.system, ["log_q"], 0.3)
+    np.testing.assert_allclose(fast["log_q"], modular["log_q"], rtol=0, atol=1e-9)
+    with pytest.raises(NotCompilable, match="pd_hold.*ZeroOrderHold"):
+        compile_diagram(diagram, strict=True)
+
+
+def test_exported_ports_and_member_state():
+    """A diagram input feeding two fused ports, a fused output exported; the compiled state
+    set through the group recomputes the outputs served from it."""
+    builder = DiagramBuilder()
+    pd = builder.AddNamedSystem("pd", DiscretePD())
+    twice = builder.AddNamedSystem("twice", Gain(2.0, 2))
+    builder.Connect(pd.GetOutputPort("torque"), twice.get_input_port())
+    builder.ExportInput(pd.GetInputPort("error"), "error")
+    builder.ConnectInput("error", pd.GetInputPort("error_rate"))
+    builder.ExportOutput(twice.get_output_port(), "command")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    e, p = np.array([0.1, -0.2]), PDParams()
+    for d in (diagram, compiled.diagram):
+        simulator = Simulator(d)
+        d.GetInputPort("error").FixValue(simulator.get_mutable_context(), e)
+        simulator.AdvanceTo(1.5e-3)                   # two samples, at 0 and 1 ms
+        np.testing.assert_allclose(d.GetOutputPort("command").Eval(simulator.get_context()),
+                                   2 * (-np.asarray(p.kp) * e - np.asarray(p.kd) * e),
+                                   rtol=1e-15)
+    context = compiled.diagram.CreateDefaultContext()
+    compiled.diagram.GetInputPort("error").FixValue(context, e)
+    group = compiled.group
+    group.set_member_state(group.GetMyMutableContextFromRoot(context), "pd", [1.0, 2.0])
+    np.testing.assert_array_equal(compiled.diagram.GetOutputPort("command").Eval(context), [2, 4])
+
+
+def test_every_primitive_as_drake_computes_it():
+    """Each supported primitive, fused behind the PD block, gives Drake's numbers."""
+    builder = DiagramBuilder()
+    pd = builder.AddNamedSystem("pd", DiscretePD())
+    builder.ExportInput(pd.GetInputPort("error"), "error")
+    builder.ConnectInput("error", pd.GetInputPort("error_rate"))
+    torque = pd.GetOutputPort("torque")
+    chain = [("mix", MatrixGain(np.array([[1.0, 2.0], [-3.0, 0.5], [0.25, 1.0]]))),
+             ("clip", Saturation(np.full(3, -0.5), np.full(3, 0.5))),
+             ("pass", PassThrough(3)), ("split", Demultiplexer([1, 2]))]
+    port = torque
+    for name, system in chain:
+        builder.AddNamedSystem(name, system)
+        builder.Connect(port, system.get_input_port(0))
+        port = system.get_output_port(0)
+    stack = builder.AddNamedSystem("stack", Multiplexer([1, 2, 2]))
+    builder.Connect(port, stack.get_input_port(0))
+    builder.Connect(chain[-1][1].get_output_port(1), stack.get_input_port(1))
+    builder.Connect(torque, stack.get_input_port(2))
+    total = builder.AddNamedSystem("total", Adder(2, 2))
+    builder.Connect(torque, total.get_input_port(0))
+    builder.ConnectInput("error", total.get_input_port(1))
+    builder.ExportOutput(stack.get_output_port(0), "stack")
+    builder.ExportOutput(total.get_output_port(0), "total")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert {e.disposition for e in compiled.report.entries} == {"fused"}
+    values = []
+    for d in (diagram, compiled.diagram):
+        simulator = Simulator(d)
+        d.GetInputPort("error").FixValue(simulator.get_mutable_context(), [0.03, -0.07])
+        simulator.AdvanceTo(1.5e-3)
+        values.append([d.GetOutputPort(n).Eval(simulator.get_context()) for n in ("stack",
+                                                                                  "total")])
+    for drake, ours in zip(*values):
+        np.testing.assert_allclose(ours, drake, rtol=1e-15, atol=0)
+    assert np.ptp(values[0][0][:3]) > 0 and np.max(np.abs(values[0][0][:3])) == 0.5  # clipped
+
+
+def _speed(duration_s: float):
+    diagram, _ = user_loop()
+    start = time.perf_counter()
+    compiled = compile_diagram(diagram)
+    print(f"compile: {time.perf_counter() - start:.2f} s (first time includes numba)")
+    for label, d in (("modular", diagram), ("compiled", compiled.diagram)):
+        simulate(d, 0.05)                                     # warm: kernels loaded
+        result = simulate(d, duration_s)
+        print(f"{label:>9}: {result.realtime_factor:.2f} x real time over {duration_s} s")
+
+
+if __name__ == "__main__":
+    _speed(float(sys.argv[1]) if len(sys.argv) > 1 else 5.0)
