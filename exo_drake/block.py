@@ -3,16 +3,18 @@
 A block is a ``Block`` value built from its frozen params dataclass by one *declare* function:
 
   - ``inputs``: ``InputPort(name, size)``, vector-valued;
-  - ``state`` (or None for a stateless block): ``DiscreteState(initial, period_s, offset_s,
-    update)``, where ``update`` is a ``KernelCall`` that returns the whole next state vector;
+  - ``state`` (or None for a stateless block): ``DiscreteState(initial, period_s, update,
+    offset_s)``, where ``update`` is a ``KernelCall`` that returns the whole next state vector,
+    or ``ContinuousState(initial, derivative)``;
   - ``outputs``: ``OutputPort(name, size, call=KernelCall(...))`` computed by a kernel, or
-    ``OutputPort(name, size, state_slice=(start, stop))`` served from the discrete state.
+    ``OutputPort(name, size, slice_of=(source, start, stop))``, entries of the state
+    (``source`` = ``STATE``) or of an output declared before it.
 
 A ``KernelCall(kernel, reads, constants)`` means ``kernel(*[value of r for r in reads],
-*constants)``: each read names an input port of the block or ``STATE`` (the discrete state
-vector, before the update); ``constants`` are the numbers from the params, fixed for the block's
-life. An output whose reads are only ``STATE`` (or a state slice) is a *state output*: a pure
-function of the discrete state, which a compiler may compute when the state changes.
+*constants)``: each read names an input port of the block or ``STATE`` (the state vector,
+before the update); ``constants`` are the numbers from the params, fixed for the block's life.
+An output that reads only ``STATE`` (through its call or its slices) is a *state output*: a
+pure function of the state, which a compiler may compute when a discrete state changes.
 
 ``block_system(name)`` turns a declare function into a Drake ``LeafSystem`` template (through
 ``TemplateSystem.define``, so ``ToAutoDiffXd`` and ``ToSymbolic`` work: each kernel runs compiled
@@ -31,7 +33,7 @@ The system keeps ``params`` and ``block`` (the declaration), which is all
         return Block(inputs=(InputPort("u", n),),
                      state=DiscreteState(np.zeros(n), params.period_s,
                                          update=KernelCall(lag_update, ("u", STATE), (params.a,))),
-                     outputs=(OutputPort("y", n, state_slice=(0, n)),))
+                     outputs=(OutputPort("y", n, slice_of=(STATE, 0, n)),))
 
     FirstOrderLag = FirstOrderLag_[None]
 """
@@ -42,7 +44,7 @@ import dataclasses
 import inspect
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 STATE = "state"
@@ -68,29 +70,21 @@ class InputPort:
 
 @dataclasses.dataclass(frozen=True)
 class OutputPort:
-    """A vector output port: ``call`` computes it, or it is ``state[start:stop]``."""
+    """A vector output port: ``call`` computes it, or it is ``slice_of`` = (source, start,
+    stop), entries [start, stop) of ``STATE`` or of the block's output named ``source``
+    (declared before this one)."""
 
     name: str
     size: int
     call: KernelCall | None = None
-    state_slice: tuple[int, int] | None = None
+    slice_of: tuple | None = None
 
     def __post_init__(self):
-        if (self.call is None) == (self.state_slice is None):
-            raise ValueError(f"output {self.name!r} needs exactly one of call and state_slice")
-        if self.state_slice is not None and self.state_slice[1] - self.state_slice[0] != self.size:
-            raise ValueError(f"output {self.name!r}: state_slice {self.state_slice} does not "
-                             f"hold {self.size} entries")
-
-    @property
-    def reads(self) -> tuple:
-        """What the output is computed from (input port names and ``STATE``)."""
-        return (STATE,) if self.call is None else self.call.reads
-
-    @property
-    def state_output(self) -> bool:
-        """True when the output is a pure function of the discrete state."""
-        return all(r == STATE for r in self.reads)
+        if (self.call is None) == (self.slice_of is None):
+            raise ValueError(f"output {self.name!r} needs exactly one of call and slice_of")
+        if self.slice_of is not None and self.slice_of[2] - self.slice_of[1] != self.size:
+            raise ValueError(f"output {self.name!r}: slice_of {self.slice_of} does not hold "
+                             f"{self.size} entries")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,40 +99,77 @@ class DiscreteState:
 
 
 @dataclasses.dataclass(frozen=True)
+class ContinuousState:
+    """A continuous state vector (no second-order structure) whose time derivative is
+    ``derivative``; ``initial`` is its default value."""
+
+    initial: np.ndarray
+    derivative: KernelCall
+
+
+@dataclasses.dataclass(frozen=True)
 class Block:
     """A block's declaration (module docstring)."""
 
     inputs: tuple
     outputs: tuple
-    state: DiscreteState | None = None
+    state: DiscreteState | ContinuousState | None = None
 
     def __post_init__(self):
         names = [p.name for p in self.inputs]
         calls = [o.call for o in self.outputs if o.call is not None]
         if self.state is not None:
-            calls.append(self.state.update)
+            calls.append(self.state_call)
         for call in calls:
             unknown = [r for r in call.reads if r != STATE and r not in names]
             if unknown or (self.state is None and STATE in call.reads):
                 raise ValueError(f"{call.kernel.__name__} reads {unknown or [STATE]}, which the "
                                  f"block does not have (inputs {names})")
+        for k, out in enumerate(self.outputs):
+            source = out.slice_of[0] if out.slice_of is not None else STATE
+            if source != STATE and source not in [o.name for o in self.outputs[:k]]:
+                raise ValueError(f"output {out.name!r} is a slice of {source!r}, which is not an "
+                                 f"output declared before it")
+
+    @property
+    def state_call(self) -> KernelCall:
+        """The update (discrete state) or the derivative (continuous state)."""
+        if isinstance(self.state, DiscreteState):
+            return self.state.update
+        return self.state.derivative
 
     def input_index(self, name: str) -> int:
         return [p.name for p in self.inputs].index(name)
 
+    def output_index(self, name: str) -> int:
+        return [o.name for o in self.outputs].index(name)
 
-def block_system(name: str, *, views=None, check=None):
+
+class _Derivatives:
+    """Drake's derivative callback, for blocks that may have continuous state."""
+
+    def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802 (Drake's name)
+        if self._derivative is not None:
+            derivatives.get_mutable_vector().SetFromVector(self._derivative(context))
+
+
+def block_system(name: str, *, views=None, check=None, continuous: bool = False):
     """Decorator: the ``TemplateSystem`` (named ``name``) of a declare function
     ``declare(params) -> Block`` whose first parameter has the default params (module
     docstring). ``views``: a mixin class of methods the system adds (reading ``self.params``
     and ``self.block``); ``check(params)``: called when a user constructs the block (not when
-    Drake converts it), e.g. to warn about its parameters."""
+    Drake converts it), e.g. to warn about its parameters; ``continuous``: the block may declare
+    a ``ContinuousState`` (Drake then calls the system's derivative callback at every
+    integration stage, so only such blocks have one)."""
     def decorate(declare):
         default = next(iter(inspect.signature(declare).parameters.values())).default
 
         @TemplateSystem.define(name)
         def template(T):
-            class Impl(*(() if views is None else (views,)), LeafSystem_[T]):
+            bases = (views,) if views is not None else ()
+            bases += (_Derivatives,) if continuous else ()
+
+            class Impl(*bases, LeafSystem_[T]):
                 def _construct(self, params=default, converter=None):
                     if check is not None:
                         check(params)
@@ -150,6 +181,9 @@ def block_system(name: str, *, views=None, check=None):
                 def _init(self, params, converter):
                     LeafSystem_[T].__init__(self, converter)
                     self.params, self.block = params, declare(params)
+                    if isinstance(self.block.state, ContinuousState) and not continuous:
+                        raise ValueError(f"{name} declares continuous state: make it with "
+                                         f"block_system({name!r}, continuous=True)")
                     _declare(self, self.block, T)
 
             Impl.__doc__, Impl.__module__ = declare.__doc__, declare.__module__
@@ -161,35 +195,40 @@ def block_system(name: str, *, views=None, check=None):
 def _declare(system, block: Block, T):
     """Declares ``block``'s ports, state and update on the ``LeafSystem_[T]`` ``system``."""
     ports = {p.name: system.DeclareVectorInputPort(p.name, p.size) for p in block.inputs}
-    state = None
-    if block.state is not None:
-        state = system.DeclareDiscreteState(np.asarray(block.state.initial, dtype=float))
-
-    def value(context, read):
-        if read == STATE:
-            return context.get_discrete_state(state).CopyToVector()
-        return ports[read].Eval(context)
+    discrete = isinstance(block.state, DiscreteState)
+    if discrete:
+        index = system.DeclareDiscreteState(np.asarray(block.state.initial, dtype=float))
+        state_value = lambda c: c.get_discrete_state(index).CopyToVector()  # noqa: E731
+        state_ticket = system.discrete_state_ticket(index)
+    elif block.state is not None:
+        system.DeclareContinuousState(BasicVector_[T](np.asarray(block.state.initial, float)))
+        state_value = lambda c: c.get_continuous_state_vector().CopyToVector()  # noqa: E731
+        state_ticket = system.xc_ticket()
 
     def bind(call: KernelCall):
         fn, reads, constants = call.kernel.for_scalar(T), call.reads, call.constants
-        return lambda context: fn(*[value(context, r) for r in reads], *constants)
+        return lambda c: fn(*[state_value(c) if r == STATE else ports[r].Eval(c)
+                              for r in reads], *constants)
 
-    def tickets(reads):
-        return {system.discrete_state_ticket(state) if r == STATE else ports[r].ticket()
-                for r in reads} or {system.nothing_ticket()}
-
-    if block.state is not None:
+    if discrete:
         step = bind(block.state.update)
         system.DeclarePeriodicDiscreteUpdateEvent(
             block.state.period_s, block.state.offset_s,
-            lambda context, next_state: next_state.set_value(state, step(context)))
+            lambda context, next_state: next_state.set_value(index, step(context)))
+    system._derivative = bind(block.state.derivative) if (
+        block.state is not None and not discrete) else None
+    declared = {}
     for out in block.outputs:
-        if out.call is None:
-            lo, hi = out.state_slice
-            calc = (lambda lo, hi: lambda context, output: output.SetFromVector(
-                context.get_discrete_state(state).CopyToVector()[lo:hi]))(lo, hi)
+        if out.call is not None:
+            value = bind(out.call)
+            tickets = {state_ticket if r == STATE else ports[r].ticket() for r in out.call.reads}
+        elif out.slice_of[0] == STATE:
+            value, tickets = state_value, {state_ticket}
         else:
-            calc = (lambda f: lambda context, output: output.SetFromVector(f(context)))(
-                bind(out.call))
-        system.DeclareVectorOutputPort(out.name, out.size, calc,
-                                       prerequisites_of_calc=tickets(out.reads))
+            source = declared[out.slice_of[0]]
+            value, tickets = source.Eval, {source.cache_entry().ticket()}
+        lo, hi = (0, out.size) if out.slice_of is None else out.slice_of[1:]
+        calc = (lambda f, lo, hi: lambda context, output: output.SetFromVector(
+            f(context)[lo:hi]))(value, lo, hi)
+        declared[out.name] = system.DeclareVectorOutputPort(
+            out.name, out.size, calc, prerequisites_of_calc=tickets or {system.nothing_ticket()})

@@ -44,7 +44,7 @@ def Lag_(params: LagParams = LagParams()) -> Block:
                  state=DiscreteState(np.array([1.0, -2.0]), params.period_s,
                                      KernelCall(lag_update, ("u", STATE), (params.a,)),
                                      offset_s=0.005),
-                 outputs=(OutputPort("y", 2, state_slice=(0, 2)),
+                 outputs=(OutputPort("y", 2, slice_of=(STATE, 0, 2)),
                           OutputPort("lead", 2, call=KernelCall(lead_output, ("u", STATE),
                                                                 (params.b,)))))
 
@@ -82,7 +82,7 @@ def test_declaration_errors_are_named():
     with pytest.raises(ValueError, match="lag_update reads .*'v'"):
         Block(inputs=(InputPort("u", 2),), outputs=(),
               state=DiscreteState(np.zeros(2), 0.01, KernelCall(lag_update, ("v", STATE))))
-    with pytest.raises(ValueError, match="exactly one of call and state_slice"):
+    with pytest.raises(ValueError, match="exactly one of call and slice_of"):
         OutputPort("y", 2)
     with pytest.raises(ValueError, match="does not hold 2"):
-        OutputPort("y", 2, state_slice=(0, 3))
+        OutputPort("y", 2, slice_of=(STATE, 0, 3))

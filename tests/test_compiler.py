@@ -36,6 +36,7 @@ from exo_drake.block import (
 )
 from exo_drake.compiler import NotCompilable, compile_diagram
 from exo_drake.control.adaptive import AdaptiveNeuralController
+from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
 from exo_drake.kernels import kernel
 from exo_drake.robot.actuators import Deadzone
 from exo_drake.robot.observers import HighGainObserver
@@ -66,7 +67,7 @@ def DiscretePD_(params: PDParams = PDParams()) -> Block:
                         (np.asarray(params.kp, float), np.asarray(params.kd, float)))
     return Block(inputs=(InputPort("error", n), InputPort("error_rate", n)),
                  state=DiscreteState(np.zeros(n), params.period_s, update),
-                 outputs=(OutputPort("torque", n, state_slice=(0, n)),))
+                 outputs=(OutputPort("torque", n, slice_of=(STATE, 0, n)),))
 
 
 DiscretePD = DiscretePD_[None]
@@ -254,6 +255,41 @@ def test_every_primitive_as_drake_computes_it():
     for drake, ours in zip(*values):
         np.testing.assert_allclose(ours, drake, rtol=1e-15, atol=0)
     assert np.ptp(values[0][0][:3]) > 0 and np.max(np.abs(values[0][0][:3])) == 0.5  # clipped
+
+
+def test_outputs_sliced_from_one_output():
+    """The reference model's named outputs are slices of one kernel output, which its own
+    update reads too: fused, they give the modular numbers."""
+    builder = DiagramBuilder()
+    ref = builder.AddNamedSystem("reference", ReferenceImpedanceModel(
+        ReferenceModelParams(eta_form="interaction")))          # eta_l moves
+    pd = builder.AddNamedSystem("pd", DiscretePD())
+    builder.Connect(ref.GetOutputPort("z1"), pd.GetInputPort("error"))
+    builder.Connect(ref.GetOutputPort("z2_estimate"), pd.GetInputPort("error_rate"))
+    values = {"joint_angle": [0.2, -0.1], "velocity_estimate": [0.3, 0.5],
+              "desired_state": [0.1, 0.0, 0.4, 0.2, -0.1, 0.05], "stiffness": [8.0, 12.0],
+              "viscosity": [6.0, 9.0], "joint_torque": [1.5, -0.5]}
+    for name in values:
+        builder.ExportInput(ref.GetInputPort(name), name)
+    builder.ExportOutput(pd.GetOutputPort("torque"), "torque")
+    builder.ExportOutput(ref.GetOutputPort("qr_ddot"), "qr_ddot")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert {e.disposition for e in compiled.report.entries} == {"fused"}
+    outputs = []
+    for d in (diagram, compiled.diagram):
+        simulator = Simulator(d)
+        for name, value in values.items():
+            d.GetInputPort(name).FixValue(simulator.get_mutable_context(), value)
+        simulator.AdvanceTo(2.5e-3)
+        if d is diagram:
+            eta_l = ref.GetMyContextFromRoot(simulator.get_context()).get_discrete_state_vector(
+                ).CopyToVector()
+        outputs.append([d.GetOutputPort(n).Eval(simulator.get_context())
+                        for n in ("torque", "qr_ddot")])
+    for drake, ours in zip(*outputs):
+        np.testing.assert_allclose(ours, drake, rtol=1e-15, atol=0)
+    assert np.all(np.abs(eta_l) > 0)
 
 
 def _speed(duration_s: float):

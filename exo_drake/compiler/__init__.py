@@ -14,9 +14,10 @@ each through its own kernel, and every system left out is the same Drake system.
 cannot be compiled is changed; with ``strict=True`` it is refused instead (``NotCompilable``).
 ``docs/compiler.md`` describes what is supported.
 
-Phase 2 (not built): a registered closed-form plant integrated inside the step with Drake's
-error-controlled RK3 (``exo_drake.rk3``). It would enter as one more kind of ``Node`` with
-continuous state, and the update would integrate between the events it already knows.
+Phase 2 (not built): a closed-form plant integrated inside the step with Drake's
+error-controlled RK3 (``exo_drake.rk3``). It would enter as a contract block with a
+``ContinuousState`` (today kept as a Drake system), and the update would integrate the
+continuous states of the group between the events it already knows (``docs/compiler.md``).
 """
 
 from __future__ import annotations

@@ -73,10 +73,12 @@ class _Emitter:
             values |= {f"c{j}": f"c[{i}][0][{j}]" for j in range(len(node.primitive.constants))}
             return template.format(**values)
         out = node.block.outputs[k]
-        if out.call is None:
-            lo, hi = out.state_slice
+        if out.call is not None:
+            return self.call(i, node.calls.index(out.call))
+        source, lo, hi = out.slice_of
+        if source == STATE:
             return f"x[{node.state[0] + lo}:{node.state[0] + hi}]"
-        return self.call(i, node.calls.index(out.call))
+        return f"{self.value(('out', i, node.block.output_index(source)))}[{lo}:{hi}]"
 
     def call(self, i: int, q: int) -> str:
         """The call of kernel call ``q`` of node ``i`` (a contract block)."""

@@ -28,7 +28,7 @@ import dataclasses
 
 from pydrake.systems.primitives import VectorLogSink
 
-from exo_drake.block import Block
+from exo_drake.block import Block, DiscreteState
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
 from exo_drake.compiler.primitives import SUPPORTED, describe
 
@@ -107,7 +107,8 @@ def plan(flat: FlatDiagram, period_s: float | None = None) -> Plan:
     """The compiled group of ``flat`` and the report (module docstring); ``period_s`` picks
     the group's period when several are present."""
     blocks = {s: contract_block(s) for s in flat.leaves}
-    discrete = [(s, b) for s, b in blocks.items() if b is not None and b.state is not None]
+    discrete = [(s, b) for s, b in blocks.items() 
+                if b is not None and isinstance(b.state, DiscreteState)]
     period, offset = _choose_period(discrete, period_s)
     fused = {s for s, b in discrete if (b.state.period_s, b.state.offset_s) == (period, offset)
              and not _unconnected(flat, s)}
@@ -142,19 +143,19 @@ def _entry(flat: FlatDiagram, system, block, fused: bool, timing) -> ReportEntry
     if fused:
         return entry(FUSED, "discrete block of the group" if block is not None and block.state
                      else "stateless, between fused blocks")
+    if system.num_continuous_states():
+        return entry(KEPT, "continuous state, integrated by Drake (a closed-form plant inside "
+                           "the compiled step is phase 2)")
     missing = _unconnected(flat, system)
     if block is not None and missing:
         return entry(NOT_COMPILABLE, f"input ports {missing} are not connected (a value fixed "
                                      f"in a context cannot be compiled)")
-    if block is not None and block.state is not None:
+    if block is not None and block.state is not None:  # discrete: continuous is kept above
         return entry(NOT_COMPILABLE, f"discrete at period {block.state.period_s} s offset "
                                      f"{block.state.offset_s} s; the compiled group runs at "
                                      f"period {timing[0]} s offset {timing[1]} s")
     if isinstance(system, VectorLogSink):
         return entry(KEPT, "logger, rewired to the compiled outputs")
-    if system.num_continuous_states():
-        return entry(KEPT, "continuous state, integrated by Drake (a closed-form plant inside "
-                           "the compiled step is phase 2)")
     if system.num_input_ports() == 0 and not _has_state(system):
         return entry(KEPT, "source, read by the compiled system as an input")
     if block is not None or describe(system) is not None:

@@ -35,6 +35,8 @@ class Node:
     the order of its outputs with a kernel, then its update; ``state`` its (start, stop) in X."""
 
     system: object
+    index: int
+    """Its position in ``Program.nodes``."""
     block: object = None
     primitive: object = None
     calls: tuple = ()
@@ -53,7 +55,12 @@ class Node:
         """The signals output ``k`` is computed from (``STATE`` for X)."""
         if self.primitive is not None:
             return list(self.sources)
-        return [self.read(r) for r in self.block.outputs[k].reads]
+        out = self.block.outputs[k]
+        if out.call is not None:
+            return [self.read(r) for r in out.call.reads]
+        if out.slice_of[0] == STATE:
+            return [STATE]
+        return [("out", self.index, self.block.output_index(out.slice_of[0]))]
 
     def read(self, name: str):
         return STATE if name == STATE else self.sources[self.block.input_index(name)]
@@ -139,7 +146,8 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
     inputs, input_index, nodes, x0, start = [], {}, [], [], 0
     for system in plan.fused:
         block = contract_block(system)
-        node = Node(system, block=block, primitive=None if block else describe(system))
+        node = Node(system, len(nodes), block=block,
+                    primitive=None if block else describe(system))
         if block is not None:
             calls = [o.call for o in block.outputs if o.call is not None]
             if block.state is not None:

@@ -261,7 +261,7 @@ def AdaptiveNeuralController_(params: AdaptiveControllerParams = AdaptiveControl
     norms = KernelCall(controller_norms_kernel, (STATE,), (n, basis.size, basis_tau.size))
     return Block(inputs=tuple(InputPort(name, n) for name in names),
                  state=DiscreteState(np.zeros(size), params.period_s, update),
-                 outputs=(OutputPort("torque_command", n, state_slice=(0, n)),
+                 outputs=(OutputPort("torque_command", n, slice_of=(STATE, 0, n)),
                           OutputPort("weight_norms", 2, call=norms)))
 
 

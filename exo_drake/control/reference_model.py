@@ -38,9 +38,17 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import (
+    STATE,
+    Block,
+    ContinuousState,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
 from exo_drake.params import check_choice, check_positive_definite, check_range, check_shape
 from exo_drake.kernels import as_array, kernel
 from exo_drake.scalar import positive_part, result_array
@@ -136,88 +144,57 @@ def eta_step_kernel(eta_l, eta_l_dot, gam, period):
     return decay * eta_l + (1.0 - decay) / gam * u
 
 
-@TemplateSystem.define("ReferenceImpedanceModel_")
-def ReferenceImpedanceModel_(T):
-    class Impl(LeafSystem_[T]):
-        """Reference impedance model and filtered matching error, Li et al. 2017 eqs (23)-(29).
+@kernel
+def reference_update_kernel(q, v, d, k, c, f, eta_l, matching, period):
+    """eta_l one ``period`` later (``eta_step_kernel``) from this sample's matching quantities
+    (``matching_kernel`` with the constants ``matching``)."""
+    n = q.shape[0]
+    quantities = matching_kernel(q, v, d, k, c, f, eta_l, *matching)
+    return eta_step_kernel(eta_l, quantities[5 * n:6 * n], quantities[6 * n:7 * n], period)
 
-        Inputs (n each): ``joint_angle`` x1 (rad), ``velocity_estimate`` x2_hat (rad/s),
-        ``desired_state`` [q_d, q_d', q_d''] (3n), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l
-        (N m s/rad), ``joint_torque`` tau_joint (N m).
-        State: eta_l (n), eta_l(0) = 0; sampled at ``period_s`` (default 1 kHz, the controller's
-        rate: the model is part of the 1 kHz controller and only the controller reads it) with the
-        exact zero-order-hold solution of (27) over a period, or continuous when period_s = 0.
-        Outputs (n each): ``qr_dot`` q_r', ``qr_ddot`` q_r'', ``z1`` = e, ``z2_estimate``
-        x2_hat - q_r', ``lambda`` Lambda. Readings: module docstring.
-        """
 
-        def _construct(self, params: ReferenceModelParams = ReferenceModelParams(),
-                       converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = params
-            n = len(params.mass_diagonal)
-            self._n = n
-            self._matching = matching_kernel.for_scalar(T)
-            self._eta_step = eta_step_kernel.for_scalar(T)
-            self._constants = matching_constants(params)
-            self._q = self.DeclareVectorInputPort("joint_angle", n)
-            self._v = self.DeclareVectorInputPort("velocity_estimate", n)
-            self._d = self.DeclareVectorInputPort("desired_state", 3 * n)
-            self._k = self.DeclareVectorInputPort("stiffness", n)
-            self._c = self.DeclareVectorInputPort("viscosity", n)
-            self._f = self.DeclareVectorInputPort("joint_torque", n)
-            if params.period_s > 0:
-                self._eta = self.DeclareDiscreteState(n)
-                self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
-                state_ticket = self.discrete_state_ticket(self._eta)
-            else:
-                self._eta = None
-                self.DeclareContinuousState(n)
-                state_ticket = self.all_state_ticket()
-            self._quantities = self.DeclareVectorOutputPort(
-                "matching_quantities", 7 * n, self._calc_all,
-                prerequisites_of_calc={self.all_input_ports_ticket(), state_ticket})
-            deps = {self._quantities.cache_entry().ticket()}
-            for k, name in enumerate(("qr_dot", "qr_ddot", "z1", "z2_estimate", "lambda")):
-                self.DeclareVectorOutputPort(name, n, self._slice(k), prerequisites_of_calc=deps)
+@kernel
+def eta_derivative_kernel(q, v, d, k, c, f, eta_l, matching):
+    """eta_l' of eq (27) (``matching_kernel`` with the constants ``matching``)."""
+    n = q.shape[0]
+    return matching_kernel(q, v, d, k, c, f, eta_l, *matching)[5 * n:6 * n]
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
 
-        def _slice(self, k):
-            n = self._n
+OUTPUTS = ("qr_dot", "qr_ddot", "z1", "z2_estimate", "lambda")
+"""The named outputs, slices of ``matching_quantities`` in its order."""
 
-            def calc(context, output):
-                output.SetFromVector(self._quantities.Eval(context)[k * n:(k + 1) * n])
-            return calc
 
-        def _calc_all(self, context, output):
-            """[q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma] in one pass."""
-            output.SetFromVector(self._matching(
-                self._q.Eval(context), self._v.Eval(context), self._d.Eval(context),
-                self._k.Eval(context), self._c.Eval(context), self._f.Eval(context),
-                self.eta_l(context), *self._constants))
+@block_system("ReferenceImpedanceModel_", continuous=True)
+def ReferenceImpedanceModel_(params: ReferenceModelParams = ReferenceModelParams()) -> Block:
+    """Reference impedance model and filtered matching error, Li et al. 2017 eqs (23)-(29).
 
-        def eta_l(self, context):
-            if self._eta is None:
-                return context.get_continuous_state_vector().CopyToVector()
-            return context.get_discrete_state(self._eta).CopyToVector()
-
-        def _update(self, context, discrete_state):
-            n = self._n
-            quantities = self._quantities.Eval(context)
-            discrete_state.set_value(self._eta, self._eta_step(
-                self.eta_l(context), quantities[5 * n:6 * n], quantities[6 * n:7 * n],
-                float(self.params.period_s)))
-
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            if self._eta is not None:
-                return
-            n = self._n
-            derivatives.get_mutable_vector().SetFromVector(
-                self._quantities.Eval(context)[5 * n:6 * n])
-
-    return Impl
+    Inputs (n each): ``joint_angle`` x1 (rad), ``velocity_estimate`` x2_hat (rad/s),
+    ``desired_state`` [q_d, q_d', q_d''] (3n), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l
+    (N m s/rad), ``joint_torque`` tau_joint (N m).
+    State: eta_l (n), eta_l(0) = 0; sampled at ``period_s`` (default 1 kHz, the controller's
+    rate: the model is part of the 1 kHz controller and only the controller reads it) with the
+    exact zero-order-hold solution of (27) over a period, or continuous when period_s = 0.
+    Outputs: ``matching_quantities`` [q_r', q_r'', z1, z2_hat, Lambda, eta_l', Gamma] (7n), and
+    its slices (n each) ``qr_dot`` q_r', ``qr_ddot`` q_r'', ``z1`` = e, ``z2_estimate``
+    x2_hat - q_r', ``lambda`` Lambda. Readings: module docstring.
+    """
+    n = len(params.mass_diagonal)
+    names = ("joint_angle", "velocity_estimate", "desired_state", "stiffness", "viscosity",
+             "joint_torque")
+    reads, matching = (*names, STATE), matching_constants(params)
+    if params.period_s > 0:
+        state = DiscreteState(np.zeros(n), params.period_s, KernelCall(
+            reference_update_kernel, reads, (matching, float(params.period_s))))
+    else:
+        state = ContinuousState(np.zeros(n), KernelCall(eta_derivative_kernel, reads,
+                                                        (matching,)))
+    quantities = OutputPort("matching_quantities", 7 * n,
+                            call=KernelCall(matching_kernel, reads, matching))
+    return Block(inputs=tuple(InputPort(name, 3 * n if name == "desired_state" else n)
+                              for name in names),
+                 state=state,
+                 outputs=(quantities, *(OutputPort(name, n, slice_of=(
+                     quantities.name, k * n, (k + 1) * n)) for k, name in enumerate(OUTPUTS))))
 
 
 ReferenceImpedanceModel = ReferenceImpedanceModel_[None]
