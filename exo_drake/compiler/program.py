@@ -136,14 +136,21 @@ class Program:
         return inputs, state
 
 
-def _port_name(system, index: int) -> str:
-    return f"{system.get_name()}.{system.get_output_port(index).get_name()}"
+def _port_name(system, index: int, taken: set) -> str:
+    """``"<system>.<port>"``, with the system's path name when another port took that name."""
+    port = system.get_output_port(index).get_name()
+    name = f"{system.get_name()}.{port}"
+    if name in taken:
+        name = f"{system.GetSystemPathname()}.{port}"
+    taken.add(name)
+    return name
 
 
 def build_program(flat: FlatDiagram, plan: Plan) -> Program:
     """The ``Program`` of ``plan``'s group in ``flat`` (module docstring)."""
     index = {s: i for i, s in enumerate(plan.fused)}
     inputs, input_index, nodes, x0, start = [], {}, [], [], 0
+    taken = set(flat.exported_inputs)
     for system in plan.fused:
         block = contract_block(system)
         node = Node(system, len(nodes), block=block,
@@ -162,16 +169,16 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
             if not isinstance(src, DiagramInput) and src[0] in index:
                 sources.append(("out", index[src[0]], src[1]))
                 continue
-            key = src if isinstance(src, DiagramInput) else (src[0], src[1])
-            if key not in input_index:
-                input_index[key] = len(inputs)
-                name = src.name if isinstance(src, DiagramInput) else _port_name(*src)
+            if src not in input_index:
+                input_index[src] = len(inputs)
+                name = src.name if isinstance(src, DiagramInput) else _port_name(*src, taken)
                 inputs.append((name, system.get_input_port(i).size(), src))
-            sources.append(("in", input_index[key]))
+            sources.append(("in", input_index[src]))
         node.sources = tuple(sources)
         nodes.append(node)
     program = Program(flat.name, plan.report.period_s, plan.report.offset_s, nodes, inputs, [],
                       np.concatenate(x0) if x0 else np.zeros(0), {})
+    outputs_taken = set()
     for i, system in enumerate(plan.fused):
         outside = {src[1] for (dst, _), src in flat.sources.items()
                    if not isinstance(src, DiagramInput) and src[0] is system
@@ -180,7 +187,7 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
         for k in sorted(outside | exported):
             signal = ("out", i, k)
             deps, reads_state = program.depends(signal)
-            name = _port_name(system, k)
+            name = _port_name(system, k, outputs_taken)
             program.outputs.append(Output(name, program.output_size(signal), signal,
                                           tuple(sorted(deps)), reads_state))
             program.port_of[(system, k)] = name
