@@ -244,7 +244,9 @@ def test_every_primitive_as_drake_computes_it():
     builder.ExportOutput(total.get_output_port(0), "total")
     diagram = builder.Build()
     compiled = compile_diagram(diagram)
-    assert {e.disposition for e in compiled.report.entries} == {"fused"}
+    dispositions = {e.system.rsplit("::", 1)[-1]: e.disposition for e in compiled.report.entries}
+    assert dispositions.pop("total") == "kept"    # reads the diagram's input, feeds its output
+    assert set(dispositions.values()) == {"fused"}
     values = []
     for d in (diagram, compiled.diagram):
         simulator = Simulator(d)

@@ -5,14 +5,16 @@ The compiled group is built around its *members*: the discrete blocks on the blo
 blocks share). Stateless nodes (contract blocks without state and the primitives of
 ``exo_drake.compiler.primitives``) join it, until nothing changes, when
 
-  - one of their inputs comes from the group (downstream of it: a deadzone after a
-    controller, a demultiplexer of a fused output), or
+  - every input comes from the group (downstream of it: a deadzone after a controller, a
+    demultiplexer of a fused output), or
   - the group reads one of their outputs and nothing outside the group but a logger does
     (upstream of it: the error signals a controller reads).
 
-A stateless node that reads only signals from outside and feeds systems outside stays a Drake
-system (it is cheap in C++ and fusing it would turn a Drake output into a Python one), and so
-do sources (``Sine``, constants): the compiled system reads them as inputs.
+Any other stateless node stays a Drake system: it reads a signal from outside and feeds a
+system outside (the demultiplexer of the plant state that the observer reads too, an adder of
+a disturbance before the plant), where fusing it would turn a C++ output read at every
+integration stage into a Python one. So do sources (``Sine``, constants): the compiled system
+reads them as inputs.
 
 Every leaf gets a ``ReportEntry``: ``fused``; ``kept`` (continuous systems, which Drake
 integrates; loggers, rewired to the compiled outputs; sources and stateless nodes outside the
@@ -121,12 +123,13 @@ def plan(flat: FlatDiagram, period_s: float | None = None) -> Plan:
         for s in stateless:
             if s in fused:
                 continue
-            producers = {src[0] for i in range(s.num_input_ports())
-                         if not isinstance(src := flat.sources[(s, i)], DiagramInput)}
+            sources = [flat.sources[(s, i)] for i in range(s.num_input_ports())]
+            downstream = all(not isinstance(src, DiagramInput) and src[0] in fused
+                             for src in sources)
             consumers = {dst[0] for dst in flat.consumers(s)}
-            inside = {c for c in consumers if c in fused}
-            if producers & fused or (inside and not flat.exported_outputs_of(s) and all(
-                    c in fused or isinstance(c, VectorLogSink) for c in consumers)):
+            upstream = (any(c in fused for c in consumers) and not flat.exported_outputs_of(s)
+                        and all(c in fused or isinstance(c, VectorLogSink) for c in consumers))
+            if downstream or upstream:
                 fused.add(s)
                 changed = True
     entries = tuple(_entry(flat, s, blocks[s], s in fused, (period, offset))
@@ -159,7 +162,8 @@ def _entry(flat: FlatDiagram, system, block, fused: bool, timing) -> ReportEntry
     if system.num_input_ports() == 0 and not _has_state(system):
         return entry(KEPT, "source, read by the compiled system as an input")
     if block is not None or describe(system) is not None:
-        return entry(KEPT, "stateless, reads only signals from outside the compiled group")
+        return entry(KEPT, "stateless, reads a signal from outside the compiled group and feeds "
+                           "a system outside it")
     if _has_state(system):
         return entry(NOT_COMPILABLE, "discrete or abstract state of a system that is not on the "
                                      "block contract (exo_drake.block)")
