@@ -259,6 +259,35 @@ def test_every_primitive_as_drake_computes_it():
     assert np.ptp(values[0][0][:3]) > 0 and np.max(np.abs(values[0][0][:3])) == 0.5  # clipped
 
 
+def test_blocks_at_another_period_are_named():
+    """The group runs at the period most contract blocks share, or the one asked for; a block
+    at another period is named and stays a Drake system, with the same results."""
+    builder = DiagramBuilder()
+    wave = builder.AddNamedSystem("wave", Sine([1.0, 2.0], [300.0, 500.0], [0.0, 1.0], 2))
+    for name, period in (("fast_a", 1e-3), ("fast_b", 1e-3), ("slow", 2e-3)):
+        pd = builder.AddNamedSystem(name, DiscretePD(PDParams(period_s=period)))
+        builder.Connect(wave.get_output_port(0), pd.GetInputPort("error"))
+        builder.Connect(wave.get_output_port(1), pd.GetInputPort("error_rate"))
+        builder.ExportOutput(pd.GetOutputPort("torque"), name)
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    (entry,) = compiled.report.not_compilable
+    assert entry.system.endswith("slow") and "period 0.002 s" in entry.reason
+    assert compiled.report.period_s == 1e-3
+    chosen = compile_diagram(diagram, period_s=2e-3)
+    assert {e.system.rsplit("::", 1)[-1] for e in chosen.report.not_compilable} == {
+        "fast_a", "fast_b"}
+    outputs = []
+    for d in (diagram, compiled.diagram, chosen.diagram):
+        simulator = Simulator(d)
+        simulator.AdvanceTo(5.5e-3)
+        outputs.append(np.concatenate([d.GetOutputPort(n).Eval(simulator.get_context())
+                                       for n in ("fast_a", "fast_b", "slow")]))
+    np.testing.assert_array_equal(outputs[1], outputs[0])
+    np.testing.assert_array_equal(outputs[2], outputs[0])
+    assert not np.allclose(outputs[0][:2], outputs[0][4:])    # sampled at 5 and at 4 ms
+
+
 def test_outputs_sliced_from_one_output():
     """The reference model's named outputs are slices of one kernel output, which its own
     update reads too: fused, they give the modular numbers."""
