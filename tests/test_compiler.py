@@ -324,14 +324,18 @@ def test_outputs_sliced_from_one_output():
 
 
 def _speed(duration_s: float):
-    diagram, _ = user_loop()
+    diagram, names = user_loop()
     start = time.perf_counter()
     compiled = compile_diagram(diagram)
     print(f"compile: {time.perf_counter() - start:.2f} s (first time includes numba)")
-    for label, d in (("modular", diagram), ("compiled", compiled.diagram)):
+    logs = []
+    for label, d, find in (("modular", diagram, _finder(diagram)),
+                           ("compiled", compiled.diagram, compiled.system)):
         simulate(d, 0.05)                                     # warm: kernels loaded
-        result = simulate(d, duration_s)
+        result, log = _run(d, find, names, duration_s)
+        logs.append(log["log_q"])
         print(f"{label:>9}: {result.realtime_factor:.2f} x real time over {duration_s} s")
+    print(f"max |q compiled - q modular| = {np.max(np.abs(logs[1] - logs[0])):.3g} rad")
 
 
 if __name__ == "__main__":
