@@ -48,7 +48,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 STATE = "state"
-"""A read of ``KernelCall``: the block's discrete state vector."""
+"""A read of ``KernelCall``: the block's state vector (discrete or continuous)."""
 
 
 @dataclasses.dataclass(frozen=True)
