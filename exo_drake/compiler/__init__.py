@@ -12,6 +12,8 @@ new diagram by their original path names (``system``: the loggers to read, the p
 results equal the original's: the members update at the same instants reading the same values,
 each through its own kernel, and every system left out is the same Drake system. Nothing that
 cannot be compiled is changed; with ``strict=True`` it is refused instead (``NotCompilable``).
+A system that must stay but cannot be copied (``Clone()``) into the new diagram is refused
+either way, with its name.
 ``docs/compiler.md`` describes what is supported.
 
 Phase 2 (not built): a closed-form plant integrated inside the step with Drake's

@@ -13,6 +13,7 @@ from __future__ import annotations
 from pydrake.systems.framework import DiagramBuilder
 
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
+from exo_drake.compiler.plan import NotCompilable
 from exo_drake.compiler.program import Program
 from exo_drake.compiler.system import CompiledGroup
 
@@ -21,7 +22,7 @@ def _clone(system):
     try:
         return system.Clone()
     except Exception as err:  # Drake raises RuntimeError or TypeError by system kind
-        raise ValueError(f"{system.GetSystemPathname()} ({type(system).__name__}) stays a Drake "
+        raise NotCompilable(f"{system.GetSystemPathname()} ({type(system).__name__}) stays a Drake "
                          f"system but cannot be copied into the compiled diagram: {err}") from err
 
 

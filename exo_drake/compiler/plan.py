@@ -18,7 +18,7 @@ reads them as inputs.
 
 Every leaf gets a ``ReportEntry``: ``fused``; ``kept`` (continuous systems, which Drake
 integrates; loggers, rewired to the compiled outputs; sources and stateless nodes outside the
-group), each with the reason; or ``not compilable`` (discrete systems off the contract or at
+group; the ``SceneGraph``), each with the reason; or ``not compilable`` (discrete systems off the contract or at
 another period, unsupported systems, blocks with an unconnected input), which the caller may
 accept (they stay Drake systems, results unchanged) or refuse (``strict``).
 """
@@ -28,6 +28,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 
+from pydrake.geometry import SceneGraph
 from pydrake.systems.primitives import VectorLogSink
 
 from exo_drake.block import Block, DiscreteState
@@ -159,6 +160,8 @@ def _entry(flat: FlatDiagram, system, block, fused: bool, timing) -> ReportEntry
                                      f"period {timing[0]} s offset {timing[1]} s")
     if isinstance(system, VectorLogSink):
         return entry(KEPT, "logger, rewired to the compiled outputs")
+    if isinstance(system, SceneGraph):
+        return entry(KEPT, "geometry, wired as before")
     if system.num_input_ports() == 0 and not _has_state(system):
         return entry(KEPT, "source, read by the compiled system as an input")
     if block is not None or describe(system) is not None:
