@@ -323,6 +323,7 @@ def test_outputs_sliced_from_one_output():
     assert np.all(np.abs(eta_l) > 0)
 
 
+@pytest.mark.filterwarnings("ignore:.*Assumption 3")     # the scenario's own deadzone range
 def test_library_eq19_loop_compiles_to_the_same_logs():
     """The library's modular eq (19) loop (``build_upper_limb(fast=False)``): its reference
     model, controller and deadzone fuse; the blocks off the contract are named; every log is
