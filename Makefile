@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench docs clean
 demo: $(STAMP)
 	$(BIN)/exo-drake muscle-chain --out results/muscle_chain
 	$(BIN)/exo-drake stiffness-calibration --out results/stiffness_calibration
@@ -23,6 +23,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/exo-drake bench --out results/benchmarks
+
+docs: $(STAMP)
+	$(BIN)/python -m pdoc -o docs/api exo_drake
 
 clean:
 	rm -rf $(VENV) results
