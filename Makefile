@@ -17,6 +17,7 @@ demo: $(STAMP)
 	$(BIN)/exo-drake stiffness-calibration --out results/stiffness_calibration
 	$(BIN)/exo-drake upper-limb --out results/upper_limb
 	$(BIN)/exo-drake lower-limb --out results/lower_limb
+	$(BIN)/exo-drake results --from results --out results/results.md
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -107,3 +107,19 @@ def test_a_study_exports_one_row_per_run(tmp_path):
     assert all(float(r["metric.rms_error_rad.0"]) > 0 for r in rows)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["provenance"]["seeds"] == {"study": 0}
+
+
+def test_results_page_is_made_from_the_runs_and_names_what_is_missing(tmp_path):
+    """Every number on the page comes from a run's file; a missing run is named, not filled."""
+    from exo_drake.cli.results import page
+    from exo_drake.experiments.stiffness_calibration import run_calibration
+    from exo_drake.simulation import write_json
+
+    result = run_calibration()
+    result.pop("report")
+    write_json(tmp_path / "stiffness_calibration" / "calibration.json", result)
+    text = page(tmp_path)
+    assert f"{result['protocol']['trials']} ({result['fitted_trials']} / " in text
+    assert f"{result['r_squared'][0]:.3g}" in text
+    assert f"No run: `{tmp_path / 'upper_limb'}` is missing." in text
+    assert "## lower_limb" in text and "No run." in text
