@@ -13,10 +13,10 @@ $(STAMP): pyproject.toml
 
 .PHONY: demo test bench docs clean
 demo: $(STAMP)
-	$(BIN)/exo-drake muscle-chain --out results/muscle_chain
-	$(BIN)/exo-drake stiffness-calibration --out results/stiffness_calibration
-	$(BIN)/exo-drake upper-limb --out results/upper_limb
-	$(BIN)/exo-drake lower-limb --out results/lower_limb
+	$(BIN)/exo-drake muscle-chain --out results/muscle_chain --overwrite
+	$(BIN)/exo-drake stiffness-calibration --out results/stiffness_calibration --overwrite
+	$(BIN)/exo-drake upper-limb --out results/upper_limb --overwrite
+	$(BIN)/exo-drake lower-limb --out results/lower_limb --overwrite
 	$(BIN)/exo-drake results --from results --out results/results.md
 
 test: $(STAMP)

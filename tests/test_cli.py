@@ -123,3 +123,44 @@ def test_results_page_is_made_from_the_runs_and_names_what_is_missing(tmp_path):
     assert f"{result['r_squared'][0]:.3g}" in text
     assert f"No run: `{tmp_path / 'upper_limb'}` is missing." in text
     assert "## lower_limb" in text and "No run." in text
+
+
+def test_a_used_out_folder_is_refused_replaced_on_overwrite_and_locked_while_in_use(tmp_path):
+    """Never a mix of two runs in one --out: a folder holding a run is refused, --overwrite
+    removes that run's files (and only a run's: a foreign file is refused), and a folder another
+    process is writing into is an error while it runs."""
+    import subprocess
+    import sys
+    import time
+
+    import pytest
+
+    from exo_drake.cli import common
+
+    out = tmp_path / "run"
+    common.claim_out(out)
+    (out / "metrics.json").write_text("{}")
+    (out / "tracking.png").write_bytes(b"png")
+    with pytest.raises(ValueError, match=r"already holds 2 files .*--overwrite"):
+        common.claim_out(out)
+    common.claim_out(out, overwrite=True)
+    assert sorted(p.name for p in out.iterdir()) == [common.LOCK_NAME]
+    (out / "my_notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds files no exo-drake run writes .my_notes.txt"):
+        common.claim_out(out, overwrite=True)
+    assert (out / "my_notes.txt").read_text() == "mine"
+
+    busy = tmp_path / "busy"
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import sys, time; from exo_drake.cli.common import claim_out; "
+                               f"claim_out({str(busy)!r}); print('held', flush=True); "
+                               "time.sleep(30)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(ValueError, match="in use by another exo-drake run"):
+            common.claim_out(busy)
+    finally:
+        holder.kill()
+        holder.wait()
+    time.sleep(0.1)
+    common.claim_out(busy)               # free again once the other run has ended

@@ -37,13 +37,18 @@ def config_help(cls) -> str:
 
 
 def command_parser(doc: str, prog: str | None = None, *, config=None, html: bool = False,
-                   simulates: bool = True) -> argparse.ArgumentParser:
-    """A subcommand's parser: its description (the module docstring ``doc``), ``--out``,
-    ``--config`` of the dataclass ``config`` (None: no such option), ``--max-wall-s`` where it
-    simulates, ``--no-html`` where it records."""
+                   simulates: bool = True, run_folder: bool = True) -> argparse.ArgumentParser:
+    """A subcommand's parser: its description (the module docstring ``doc``), ``--out``
+    (with ``--overwrite`` where the command writes a run folder, ``claim_out``), ``--config``
+    of the dataclass ``config`` (None: no such option), ``--max-wall-s`` where it simulates,
+    ``--no-html`` where it records."""
     parser = argparse.ArgumentParser(prog=prog, description=doc,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True, type=Path, help="output folder")
+    if run_folder:
+        parser.add_argument("--overwrite", action="store_true",
+                            help="replace the run already in --out (its files are removed "
+                                 "first); without it a used --out is refused")
     if config is not None:
         parser.add_argument("--config", help=config_help(config))
     if simulates:
@@ -83,3 +88,53 @@ def write_results(path: Path, results: dict, record: Provenance) -> Path:
     """``results`` as strict JSON with ``provenance`` (versions, commit, command line, seeds,
     start and wall time so far) added."""
     return write_json(path, {**results, "provenance": record.as_dict()})
+
+
+RUN_OUTPUTS = ("metrics.json", "scenario.yaml", "diagram.svg", "diagram.dot", "*.png",
+               "recording*.html", "timeseries*.csv", "timeseries*.sto", "comparison.md",
+               "calibration.json", "trials.csv", "stability.json", "tuning.json", ".*.part")
+"""The files a run command writes into its ``--out`` (``claim_out`` removes these, and only
+these, on ``--overwrite``)."""
+LOCK_NAME = ".exo-drake.lock"
+_HELD_LOCKS: dict = {}
+"""Folder -> its open lock file, for the folders this process has claimed."""
+
+
+def claim_out(path: Path, overwrite: bool = False) -> Path:
+    """The run folder ``path``, created, writable, and this process's alone, before anything is
+    simulated or written: a lock file (``.exo-drake.lock``, held until the process ends) makes
+    a second run into the same folder at the same time an error; a folder that already holds a
+    run's files is refused unless ``overwrite``, which removes them first (and refuses a folder
+    that holds files no run writes), so a folder never mixes two runs."""
+    import fcntl
+
+    from exo_drake.cli_support import prepare_out
+
+    path = prepare_out(path)
+    key = path.resolve()
+    if key not in _HELD_LOCKS:
+        lock = open(path / LOCK_NAME, "a")  # noqa: SIM115 (held for the process's life)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            raise ValueError(f"--out={str(path)!r} is in use by another exo-drake run; wait "
+                             f"for it to finish or choose another folder") from None
+        _HELD_LOCKS[key] = lock
+    present = [p for p in path.iterdir() if p.name != LOCK_NAME]
+    if not present:
+        return path
+    ours = {p for pattern in RUN_OUTPUTS for p in path.glob(pattern)}
+    if not overwrite:
+        names = ", ".join(sorted(p.name for p in present)[:4])
+        raise ValueError(f"--out={str(path)!r} already holds {len(present)} files ({names}"
+                         f"{', ...' if len(present) > 4 else ''}); pass --overwrite to replace "
+                         f"that run, or choose an empty folder")
+    foreign = sorted(p.name for p in present if p not in ours)
+    if foreign:
+        raise ValueError(f"--out={str(path)!r} holds files no exo-drake run writes "
+                         f"({', '.join(foreign[:4])}); --overwrite removes only a run's own "
+                         f"files: move them, or choose another folder")
+    for p in ours:
+        p.unlink()
+    return path

@@ -20,11 +20,17 @@ import dataclasses
 
 import numpy as np
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
+from exo_drake.cli.common import (
+    claim_out,
+    command_parser,
+    load_config,
+    parse,
+    write_results,
+    write_scenario,
+)
 from exo_drake.cli_support import (
     figures_or_warning,
     partial_results_on_interrupt,
-    prepare_out,
     stop_unless_finished,
     wall_budget,
 )
@@ -161,7 +167,7 @@ def columns(logs) -> list:
 def main(argv=None, prog=None):
     """Runs the comparison; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    prepare_out(args.out)
+    claim_out(args.out, args.overwrite)
     s = load_config(LowerLimbScenario, args.config)
     if args.cycles is not None:
         if args.cycles < 1:

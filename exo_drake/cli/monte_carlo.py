@@ -24,7 +24,7 @@ from exo_drake.studies.study_plots import plot_metrics_by_fault
 
 def build_parser(prog=None):
     """The options of ``exo-drake monte-carlo`` (and ``analysis/monte_carlo.py``)."""
-    parser = command_parser(__doc__, prog, simulates=False)
+    parser = command_parser(__doc__, prog, simulates=False, run_folder=False)
     parser.add_argument("--scenario", required=True, choices=SCENARIOS)
     parser.add_argument("--runs", required=True, type=int)
     where = parser.add_mutually_exclusive_group()

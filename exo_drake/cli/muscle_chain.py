@@ -11,10 +11,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
+from exo_drake.cli.common import (
+    claim_out,
+    command_parser,
+    load_config,
+    parse,
+    write_results,
+    write_scenario,
+)
 from exo_drake.cli_support import (
     figures_or_warning,
-    prepare_out,
     stop_unless_finished,
     wall_budget,
 )
@@ -70,7 +76,7 @@ def columns(data) -> list:
 def main(argv=None, prog=None):
     """Runs the chain; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    prepare_out(args.out)
+    claim_out(args.out, args.overwrite)
     if not args.duration > 0 or not np.isfinite(args.duration):
         raise ValueError(f"--duration={args.duration} must be a positive number of seconds")
     max_wall_s = wall_budget(args, DEFAULT_MAX_WALL_S)

@@ -22,7 +22,7 @@ SECTIONS = ("stiffness_calibration", "muscle_chain", "upper_limb", "lower_limb")
 
 def build_parser(prog=None):
     """The options of ``exo-drake results``."""
-    parser = command_parser(__doc__, prog, simulates=False)
+    parser = command_parser(__doc__, prog, simulates=False, run_folder=False)
     parser.add_argument("--from", dest="source", type=Path, default=Path("results"),
                         help="the folder make demo wrote (default: results)")
     return parser

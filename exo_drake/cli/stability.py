@@ -14,9 +14,15 @@ import warnings
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
+from exo_drake.cli.common import (
+    claim_out,
+    command_parser,
+    load_config,
+    parse,
+    write_results,
+    write_scenario,
+)
 from exo_drake.control.adaptive import check_theorem1
-from exo_drake.cli_support import prepare_out
 from exo_drake.figures import new_figure, save_figure
 from exo_drake.robot.observers import HighGainObserverParams
 from exo_drake.robot.plants import mass_matrix
@@ -85,7 +91,7 @@ def main(argv=None, prog=None):
     study = load_config(StabilityStudy, args.config)
     warnings.filterwarnings("ignore", message=".*Assumption 3")
     s = UpperLimbScenario()
-    out = prepare_out(args.out)
+    out = claim_out(args.out, args.overwrite)
     write_scenario(out, study, record)
     result = {"theorem1": theorem1(s, RELAXED_HUMAN_STIFFNESS)}
     print("linearising the default operating points")

@@ -11,8 +11,15 @@ is no time series) and endpoint_stiffness.png. Exit code 2 when the fit is not g
 
 from __future__ import annotations
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
-from exo_drake.cli_support import figures_or_warning, prepare_out
+from exo_drake.cli.common import (
+    claim_out,
+    command_parser,
+    load_config,
+    parse,
+    write_results,
+    write_scenario,
+)
+from exo_drake.cli_support import figures_or_warning
 from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
 from exo_drake.figures import new_figure, save_figure
 from exo_drake.timeseries import Column, write_csv
@@ -41,7 +48,7 @@ def trial_columns(result: dict) -> list[Column]:
 def main(argv=None, prog=None):
     """Runs the protocol; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    prepare_out(args.out)
+    claim_out(args.out, args.overwrite)
     s = load_config(CalibrationScenario, args.config)
     write_scenario(args.out, s, record)
     result = run_calibration(s)

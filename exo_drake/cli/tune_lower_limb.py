@@ -11,8 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 
-from exo_drake.cli.common import command_parser, load_config, parse, write_results, write_scenario
-from exo_drake.cli_support import prepare_out, wall_budget
+from exo_drake.cli.common import (
+    claim_out,
+    command_parser,
+    load_config,
+    parse,
+    write_results,
+    write_scenario,
+)
+from exo_drake.cli_support import wall_budget
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.experiments.lower_limb_tuning import tune
 
@@ -25,7 +32,7 @@ def build_parser(prog=None):
 def main(argv=None, prog=None):
     """Runs the search; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    prepare_out(args.out)
+    claim_out(args.out, args.overwrite)
     s = load_config(LowerLimbScenario, args.config)
     s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
     write_scenario(args.out, s, record)

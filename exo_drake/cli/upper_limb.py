@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 
 from exo_drake.cli.common import (
+    claim_out,
     command_parser,
     load_config,
     parse,
@@ -22,7 +23,6 @@ from exo_drake.cli.common import (
 )
 from exo_drake.cli_support import (
     figures_or_warning,
-    prepare_out,
     stop_unless_finished,
     wall_budget,
 )
@@ -53,7 +53,7 @@ def build_parser(prog=None):
 def main(argv=None, prog=None):
     """Runs the experiment; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    prepare_out(args.out)
+    claim_out(args.out, args.overwrite)
     scenario = load_config(UpperLimbScenario, args.config)
     if args.duration is not None:
         if not args.duration > 0:
