@@ -45,9 +45,9 @@ from exo_drake.human.arm_chain import (
     HumanArmParams,
     add_impedance_estimate,
     add_semg_envelope,
-    synthetic_mvc,
-    synthetic_recording,
 )
+from exo_drake.experiments.session_semg import open_loop_semg, session_semg
+from exo_drake.human.emg_files import EmgFileParams, EmgRecording
 from exo_drake.human.muscle import HillMuscles
 from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
 from exo_drake.human.stiffness_transfer import (
@@ -124,6 +124,13 @@ class UpperLimbScenario:
     """Added to q_d = A sin(w t): the posture the task oscillates about (``active``: the elbow at
     1 rad keeps 0.5 sin t inside the elbow's range [0, 2.4] rad)."""
     human: HumanArmParams = HumanArmParams()
+    emg: EmgFileParams = EmgFileParams()
+    """The user's own raw sEMG in place of the synthetic recording (``with_recording``;
+    ``exo_drake.human.emg_files``), at the rate ``human.fs``. With ``eq19`` it is the loop's sEMG
+    (open loop: the human is added mass). With ``active`` it replaces the sEMG the robot reads
+    (``ExcitationSemg``'s source): the simulated human still acts (intent, co-contraction
+    ``human.tight_s``, muscles, cuffs), while the robot's impedance estimate comes from the
+    recording. Empty ``emg.file``: the synthetic recording."""
     motor: HumanParams = HumanParams(strength=1.0, peak_torque_Nm=[50.0, 50.0])
     """The arm's motor control (intent, delay, feedback); a healthy subject by default."""
     cuffs: StrapParams = StrapParams()
@@ -194,7 +201,8 @@ def eq19_scenario(**overrides) -> UpperLimbScenario:
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
                      log_period_s: float = 0.01, human_source=None, desired_posture=None,
-                     fault: Fault = Fault(), fast: bool = False) -> Built:
+                     fault: Fault = Fault(), fast: bool = False,
+                     recording: EmgRecording | None = None) -> Built:
     """Builds the closed loop; returns the diagram, named systems and loggers.
 
     ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualise the arm on. ``human_source``:
@@ -212,7 +220,10 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     (``exo_drake.control.fused``) and, with the active human, the two arms (closed form), the
     human's muscles and the sEMG chain one ``FusedCoupledArm``
     (``exo_drake.experiments.fused_arm``, state [q_e, q_h, v_e, v_h]). Not with
-    ``human_source="constant"`` (there is no sEMG chain to fuse).
+    ``human_source="constant"`` (there is no sEMG chain to fuse). ``recording``: raw sEMG in
+    memory (an ``EmgRecording``, e.g. of an array) in place of the scenario's ``emg.file``
+    (``session_semg``); every form above plays it the same way (the fused systems read the
+    recording through the same ``ExcitationSemgSamples`` or precomputed envelope).
     """
     if fast and human_source == "constant":
         raise ValueError("fast=True fuses the sEMG chain, which human_source='constant' "
@@ -226,10 +237,11 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
     if fast and human_source != "constant" and whole_loop_fusable(s, fault, log_period_s,
                                                                   meshcat):
         build = _build_fused_loop if active else _build_fused_eq19_loop
-        return build(builder, s, fault, desired_state, desired_posture, meshcat, log_period_s)
+        return build(builder, s, fault, desired_state, desired_posture, meshcat, log_period_s,
+                     recording)
     extra_logs = {}
     if active:
-        act = _add_active_human(builder, s, fault, fast, meshcat is not None)
+        act = _add_active_human(builder, s, fault, fast, meshcat is not None, recording)
         plant, scene_graph, exo_state = act["plant"], act["scene_graph"], act["exo_state"]
         exo_actuation = act["exo_actuation"]
         extra_logs = act["logs"]
@@ -252,7 +264,7 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
             builder.Connect(q_true, port)
         envelope, impedance, transferred = act["envelope"], act["impedance"], act["transferred"]
     elif human_source != "constant":
-        raw, _, mvc = synthetic_recording(s.human, s.duration_s)
+        raw, mvc = open_loop_semg(s, recording)
         source, processing = add_semg_envelope(builder, s.human, s.duration_s,
                                                raw=apply_semg_fault(raw, s.human.fs, fault),
                                                mvc=mvc)
@@ -446,10 +458,10 @@ def whole_loop_fusable(s: UpperLimbScenario, fault: Fault, log_period_s: float,
 
 
 def _build_fused_eq19_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,
-                           desired_posture, meshcat, log_period_s: float) -> Built:
+                           desired_posture, meshcat, log_period_s: float, recording) -> Built:
     """Eq (19)'s loop as one ``FusedEq19Loop`` (updated once per logging period), with the same
     loggers as the modular diagram."""
-    raw, _, mvc = synthetic_recording(s.human, s.duration_s)
+    raw, mvc = open_loop_semg(s, recording)
     envelope = semg_playback_trajectory(semg_envelope(
         apply_semg_fault(raw, s.human.fs, fault), s.human.fs, mvc, s.human.filters), s.human.fs)
     deadzone = s.deadzone if s.use_deadzone else None
@@ -475,16 +487,17 @@ def _build_fused_eq19_loop(builder, s: UpperLimbScenario, fault: Fault, desired_
 
 
 def section_v_loop(s: UpperLimbScenario, fault: Fault = Fault(), desired_posture=None,
-                   block_s: float | None = None) -> FusedSectionVLoop:
+                   block_s: float | None = None,
+                   recording: EmgRecording | None = None) -> FusedSectionVLoop:
     """The active-human loop of ``s`` as one ``FusedSectionVLoop`` updated every ``block_s``
     (default: one control period), with its robot estimation (``robot_estimation``) in
-    ``loop.estimation``."""
+    ``loop.estimation``; ``recording``: as ``build_upper_limb``'s."""
     exo, arm, muscles = s.plant_params(exo_only=True), human_arm_params(), s.human.muscles
     estimation = robot_estimation(s)
     eq18 = estimation["endpoint_estimator"]
     constants = FusedArmConstants(
         exo, arm, s.cuffs, muscles, s.human.activation.shape_factor, s.activation_dynamics,
-        s.human.fs, s.duration_s, s.human.seed, s.human.synthetic, synthetic_mvc(s.human),
+        s.human.fs, s.duration_s, s.human.seed, *session_semg(s, recording),
         s.human.filters, fault, None if eq18 is None else (
             eq18, (*arm.length, np.asarray(s.human.impedance.nu, float))))
     deadzone = s.deadzone if s.use_deadzone else None
@@ -542,12 +555,12 @@ def _human_plan(s: UpperLimbScenario, desired_posture, block_s: float) -> tuple:
 
 
 def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,
-                      desired_posture, meshcat, log_period_s: float) -> Built:
+                      desired_posture, meshcat, log_period_s: float, recording) -> Built:
     """The active-human loop as one ``FusedSectionVLoop`` (updated once per logging period),
     with the same loggers as the modular diagram."""
     arm = human_arm_params()
     loop = builder.AddNamedSystem("section_v_loop", section_v_loop(
-        s, fault, desired_posture, log_period_s))
+        s, fault, desired_posture, log_period_s, recording))
     estimation = loop.estimation
     eq18 = estimation["endpoint_estimator"]
     systems = {"plant": loop, "controller": loop, "desired": desired_state, "scene_graph": None}
@@ -638,21 +651,22 @@ def robot_estimation(s: UpperLimbScenario) -> dict:
 
 
 def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
-                      draw: bool) -> dict:
+                      draw: bool, recording=None) -> dict:
     """The muscle-driven human arm cuffed to the exoskeleton, and the robot's sEMG chain reading
-    the human's own excitations (module docstring); ``fast``: the arms, the human's muscles and
-    the sEMG chain as one ``FusedCoupledArm``; ``draw``: a scene graph to visualise. Returns
-    ports, systems and logs."""
+    the human's own excitations (module docstring), or the recording (``session_semg``);
+    ``fast``: the arms, the human's muscles and the sEMG chain as one ``FusedCoupledArm``;
+    ``draw``: a scene graph to visualise. Returns ports, systems and logs."""
     arm, muscles = human_arm_params(), s.human.muscles
     estimation = robot_estimation(s)
     cal, impedance = estimation["calibration"], estimation["impedance"]
     systems = {"calibration": cal} if cal is not None else {}
     co = builder.AddNamedSystem("cocontraction_command", TrajectorySource(
         cocontraction_command(s)))
+    semg = session_semg(s, recording)
     if fast:
-        world = _add_fused_arm(builder, s, fault, estimation, draw)
+        world = _add_fused_arm(builder, s, fault, estimation, draw, semg)
     else:
-        world = _add_modular_arm(builder, s, fault, estimation)
+        world = _add_modular_arm(builder, s, fault, estimation, semg)
     exo_state, human_state = world["exo_state"], world["human_state"]
     motor = add_human_motor_control(builder, arm, s.motor, desired_trajectory(s), human_state)
     builder.Connect(motor["torque"], world["torque_demand"])
@@ -688,9 +702,10 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
     }
 
 
-def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict) -> dict:
+def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict,
+                     semg: tuple) -> dict:
     """The two arms of one ``MultibodyPlant``, the cuffs, the human's muscle chain and the
-    robot's sEMG chain, one system per block."""
+    robot's sEMG chain, one system per block; ``semg``: ``session_semg``'s (source, mvc)."""
     exo, arm = s.plant_params(exo_only=True), human_arm_params()
     plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, arm)
     exo_state, human_state = plant.get_state_output_port(exo_i), plant.get_state_output_port(
@@ -713,11 +728,12 @@ def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: di
     builder.Connect(reaction, human_total.get_input_port(1))
     builder.Connect(human_total.get_output_port(), plant.get_actuation_input_port(human_i))
     # the robot's side: sEMG of the human's excitations -> envelope -> eq (16)
+    source, mvc = semg
     semg = builder.AddNamedSystem("semg_source", ExcitationSemg(
-        len(muscles.names), s.human.fs, s.duration_s, s.human.seed, s.human.synthetic, fault))
+        len(muscles.names), s.human.fs, s.duration_s, s.human.seed, source, fault))
     builder.Connect(excite.get_output_port(), semg.get_input_port())
-    processing = builder.AddSystem(SemgProcessing(s.human.fs, len(muscles.names),
-                                                  synthetic_mvc(s.human), s.human.filters))
+    processing = builder.AddSystem(SemgProcessing(s.human.fs, len(muscles.names), mvc,
+                                                  s.human.filters))
     builder.Connect(semg.get_output_port(), processing.get_input_port())
     systems = {"semg_source": semg, "semg_processing": processing}
     ports = {}
@@ -740,14 +756,14 @@ def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: di
 
 
 def _add_fused_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict,
-                   draw: bool) -> dict:
+                   draw: bool, semg: tuple) -> dict:
     """``_add_modular_arm``'s part as one ``FusedCoupledArm`` (and, with ``draw``, the two chains'
     geometry posed by its state)."""
     exo, arm = s.plant_params(exo_only=True), human_arm_params()
     world = builder.AddNamedSystem("coupled_arm", FusedCoupledArm(
         exo, arm, s.cuffs, s.human.muscles, s.human.activation.shape_factor,
-        s.activation_dynamics, s.human.fs, s.duration_s, s.human.seed, s.human.synthetic,
-        synthetic_mvc(s.human), s.human.filters, fault, None if estimation[
+        s.activation_dynamics, s.human.fs, s.duration_s, s.human.seed, *semg,
+        s.human.filters, fault, None if estimation[
             "endpoint_estimator"] is None else (estimation["endpoint_estimator"], (
                 *arm.length, np.asarray(s.human.impedance.nu, float)))))
     split = builder.AddNamedSystem("coupled_state_split", Demultiplexer([2, 2, 2, 2]))

@@ -32,12 +32,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from exo_drake.human.semg import SemgFilterParams
+from exo_drake.human.semg import SemgFilterParams, estimate_mvc, semg_envelope
 
 TIME_COLUMNS = {"time": 1.0, "time_s": 1.0, "t": 1.0, "time_ms": 1e-3}
 """Time column names (lower case) and their scale to seconds."""
@@ -58,7 +59,7 @@ SETTLING_PERIODS = 3.0
 (``min_duration_s``): before that the envelope low-pass has not settled."""
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class EmgRecording:
     """A raw sEMG recording: ``raw`` (n_samples, n_channels) mV, ``fs`` Hz, ``channels`` the
     names of raw's columns (the model's muscles when read through a mapping), ``source`` the
@@ -75,6 +76,28 @@ class EmgRecording:
     def duration_s(self) -> float:
         """The time the recording covers: n_samples / fs (sample k held on [k/fs, (k+1)/fs))."""
         return self.raw.shape[0] / self.fs
+
+    def select(self, names: Sequence[str]) -> EmgRecording:
+        """The channels ``names`` (the model's muscles), in that order."""
+        missing = [n for n in names if n not in self.channels]
+        if missing:
+            raise ValueError(f"{self.source}: no channel for muscle {missing[0]} (channels "
+                             f"{', '.join(self.channels)}); map the muscles to the file's "
+                             f"columns with channels= (--emg-channels BILH=biceps,...)")
+        index = [self.channels.index(n) for n in names]
+        return dataclasses.replace(self, raw=self.raw[:, index], channels=tuple(names),
+                                   columns=tuple(self.columns[i] for i in index)
+                                   if self.columns else ())
+
+    def components(self, n: int, m: int, fs: float, seed: int):
+        """The recording as ``ExcitationSemg``'s source (``SyntheticSemgParams.components``):
+        carrier 0 (the excitations do not reach the raw signal) and the additive part the
+        recorded samples, n rows (k / fs; past the end the last sample holds, as in
+        ``semg_playback_trajectory``). ``seed`` is unused: the recording is the data."""
+        if m != self.raw.shape[1] or abs(fs - self.fs) > RATE_ROUNDING * fs:
+            raise ValueError(f"{self.source}: {self.raw.shape[1]} channels at {self.fs:g} Hz; "
+                             f"the loop reads {m} at {fs:g} Hz")
+        return np.zeros((n, m)), self.raw[np.minimum(np.arange(n), self.raw.shape[0] - 1)]
 
 
 def min_duration_s(filters: SemgFilterParams = SemgFilterParams()) -> float:
@@ -161,6 +184,92 @@ def write_emg_csv(path, raw, fs: float, channels: Sequence[str]) -> Path:
     header = ",".join(["time_s", *(f"{c}_mV" for c in channels)])
     np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g")
     return path
+
+
+@dataclasses.dataclass(frozen=True)
+class EmgFileParams:
+    """A user's recording as a loop's sEMG (YAML-loadable; ``load_emg``).
+
+    ``file``: the raw sEMG (CSV or C3D, ``read_emg``; a relative path is taken from the working
+    directory); empty: no recording (the loop's synthetic one). ``channels``: muscle -> column
+    (``parse_channel_map``); empty: the columns named as the muscles. ``units``: the unit of
+    columns that carry none (mV, uV, V). The MVC normaliser of eq (1) (envelope, mV): ``mvc_mV``
+    per muscle (also for a recording given in memory), or ``mvc_file``, a maximal-contraction
+    trial with the same columns (``estimate_mvc``), or, with neither, the recording's own peak
+    envelope (u peaks at 1).
+    """
+
+    file: str = ""
+    channels: dict[str, str] = dataclasses.field(default_factory=dict)
+    units: str = ""
+    mvc_mV: list[float] = dataclasses.field(default_factory=list)
+    mvc_file: str = ""
+
+    def __post_init__(self):
+        if self.units and self.units.lower() not in UNITS_TO_MV:
+            raise ValueError(f"emg.units={self.units!r} is not one of mV, uV, V")
+        if not self.file and (self.channels or self.mvc_file):
+            raise ValueError("emg.channels and emg.mvc_file need emg.file (the recording)")
+        if self.mvc_mV and self.mvc_file:
+            raise ValueError("give emg.mvc_mV or emg.mvc_file, not both")
+        mvc = np.asarray(self.mvc_mV, dtype=float)
+        if np.any(~np.isfinite(mvc) | (mvc <= 0)):
+            raise ValueError(f"emg.mvc_mV={self.mvc_mV!r} must be positive and finite (mV)")
+
+
+_LOADED: dict = {}
+_LOADED_KEPT = 4
+
+
+def load_emg(params: EmgFileParams, muscles: Sequence[str],
+             filters: SemgFilterParams = SemgFilterParams()):
+    """``params``' recording with the ``muscles``' channels in order and its MVC normaliser:
+    (``EmgRecording``, mvc (n_muscles,) mV), or None without ``params.file``. Read once per
+    file state (path, size, modification time) for the last ``_LOADED_KEPT`` files: a Monte
+    Carlo study's runs share it."""
+    if not params.file:
+        return None
+    files = [Path(f) for f in (params.file, params.mvc_file) if f]
+    stamp = [(str(f.resolve()), f.stat().st_size, f.stat().st_mtime_ns) if f.is_file()
+             else str(f) for f in files]
+    key = repr((stamp, params, tuple(muscles), filters))
+    if key not in _LOADED:
+        read = functools.partial(read_emg, channels=params.channels or list(muscles),
+                                 units=params.units or None, filters=filters)
+        recording = read(params.file).select(muscles)
+        while len(_LOADED) >= _LOADED_KEPT:
+            _LOADED.pop(next(iter(_LOADED)))
+        trial = read(params.mvc_file) if params.mvc_file else None
+        _LOADED[key] = (recording, recording_mvc(recording, filters, params.mvc_mV, trial))
+    return _LOADED[key]
+
+
+def recording_mvc(recording: EmgRecording, filters: SemgFilterParams = SemgFilterParams(),
+                  mvc_mV: Sequence[float] = (), mvc_trial: EmgRecording | None = None):
+    """Eq (1)'s MVC normaliser (mV, one per channel) for ``recording``: ``mvc_mV`` when given,
+    else the mean envelope of the maximal-contraction trial ``mvc_trial`` after 1 s
+    (``estimate_mvc``), else the recording's peak envelope (``semg_envelope``)."""
+    n = recording.raw.shape[1]
+    if len(mvc_mV):
+        if len(mvc_mV) != n:
+            raise ValueError(f"{recording.source}: mvc_mV={list(mvc_mV)!r} must have one value "
+                             f"per channel ({', '.join(recording.channels)})")
+        return np.asarray(mvc_mV, dtype=float)
+    if mvc_trial:
+        trial = mvc_trial.select(recording.channels)
+        if trial.fs != recording.fs:
+            raise ValueError(f"{trial.source}: the MVC trial is at {trial.fs:g} Hz, the "
+                             f"recording {recording.source} at {recording.fs:g} Hz")
+        mvc = estimate_mvc(trial.raw, trial.fs, filters)
+        where = trial.source
+    else:
+        mvc = semg_envelope(recording.raw, recording.fs, params=filters).max(axis=0)
+        where = recording.source
+    if np.any(mvc <= 0):
+        dead = recording.channels[int(np.argmin(mvc))]
+        raise ValueError(f"{where}: channel {dead} has a zero envelope (a dead electrode): "
+                         f"no MVC normaliser")
+    return mvc
 
 
 # ---------------------------------------------------------------------------------------------

@@ -211,6 +211,11 @@ class SyntheticSemgParams:
         check_positive("hum_hz", self.hum_hz)
         check_range("electrode_noise_mv", self.electrode_noise_mv, 0.0)
 
+    def components(self, n: int, m: int, fs: float, seed: int):
+        """``semg_components`` of these parameters: the raw sEMG source ``ExcitationSemg`` reads
+        (a recording, ``exo_drake.human.emg_files.EmgRecording``, is the other source)."""
+        return semg_components(n, m, fs, seed, self)
+
 
 def cocontraction_profile(t, tight_s=(5.0, 13.0), relaxed_level=0.08, tight_level=0.5,
                           ramp_s=0.5, n_channels: int = 4):
@@ -271,6 +276,10 @@ class ExcitationSemg(LeafSystem):
     fault of ``exo_drake.faults``) acts as it does on a recording (``apply_semg_fault``): dropout
     leaves only electrode noise from its onset, saturation clips the channel's raw value.
     Output ``raw_semg`` (n, mV).
+
+    ``params``: the source of carrier and additive, ``params.components(n_samples, n, fs,
+    seed)``: ``SyntheticSemgParams``, or a recording (``emg_files.EmgRecording``: carrier 0,
+    additive the recorded samples) that the electrodes then read instead of the excitations.
     """
 
     def __init__(self, n: int, fs: float, duration_s: float, seed: int,
@@ -294,7 +303,7 @@ class ExcitationSemgSamples:
     def __init__(self, n: int, fs: float, duration_s: float, seed: int,
                  params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
         samples = int(np.ceil(duration_s * fs)) + 2
-        self._carrier, self._additive = semg_components(samples, n, fs, seed, params)
+        self._carrier, self._additive = params.components(samples, n, fs, seed)
         clip, clip_from = np.full(n, np.inf), 0.0
         if fault is not None and fault.kind in SEMG_FAULTS:
             if fault.channel >= n:
