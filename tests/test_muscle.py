@@ -76,6 +76,21 @@ def test_geometry_outside_fibre_range_is_rejected():
         MuscleSetParams(joint_range_rad=(-3.0, 3.0))
 
 
+def test_per_joint_ranges_check_each_muscle_on_its_own_joint():
+    """Each muscle is checked over its own joint's range: BILH (elbow) fails on (-3, 1), as
+    the one shared range or as the elbow's, and passes with the elbow's own (-0.5, 0.5)."""
+    with pytest.raises(ValueError, match="BILH.*within joint_range_rad=.-3.0, 1.0."):
+        MuscleSetParams(joint_range_rad=(-3.0, 1.0))
+    p = MuscleSetParams(joint_ranges_rad=[[-1.0, 1.0], [-0.5, 0.5]])
+    assert p.joint_ranges_rad == [[-1.0, 1.0], [-0.5, 0.5]]
+    with pytest.raises(ValueError, match=r"BILH.*within joint_ranges_rad\[1\]=\(-3.0, 1.0\)"):
+        MuscleSetParams(joint_ranges_rad=[[-1.0, 1.0], [-3.0, 1.0]])
+    with pytest.raises(ValueError, match="one .low, high. per joint .2."):
+        MuscleSetParams(joint_ranges_rad=[[-1.0, 1.0]])
+    with pytest.raises(ValueError, match="each range must be .low, high."):
+        MuscleSetParams(joint_ranges_rad=[[-1.0, 1.0], [1.0, -1.0]])
+
+
 def test_offline_inputs_are_checked():
     p = MuscleSetParams()
     with pytest.raises(ValueError, match="joint_angles"):

@@ -65,7 +65,9 @@ class MuscleSetParams:
 
     Defaults: the four muscles of Section V from ``models/upper_limb_muscles.yaml`` (sources there).
     ``joint_range_rad`` is the range over which the geometry is checked at construction: every
-    normalised fibre length must stay inside [0.5, 1.5] there for every activation.
+    normalised fibre length must stay inside [0.5, 1.5] there for every activation;
+    ``joint_ranges_rad``, one (low, high) per joint, replaces it joint by joint (a set fitted
+    over each joint's own range, ``exo_drake.human.osim_import``).
     """
 
     names: list[str] = dataclasses.field(default_factory=lambda: ["BILH", "TRIM", "PMJC", "DELS"])
@@ -89,6 +91,7 @@ class MuscleSetParams:
     force_length: str = "paper"
     n_joints: int = 2
     joint_range_rad: tuple[float, float] = (-1.0, 1.0)
+    joint_ranges_rad: list[list[float]] = dataclasses.field(default_factory=list)
 
     def __post_init__(self):
         n = len(self.names)
@@ -118,11 +121,17 @@ class MuscleSetParams:
             check_positive("length_at_zero_m", self.length_at_zero_m)
         check_range("gamma", self.gamma, 0.0, 1.0, high_open=True)
         check_choice("force_length", self.force_length, {"paper", "continuous"})
-        check_size("joint_range_rad", self.joint_range_rad, 2)
-        check_finite("joint_range_rad", self.joint_range_rad)
-        lo, hi = self.joint_range_rad
-        if not lo < hi:
-            raise ValueError(f"joint_range_rad={self.joint_range_rad!r} must be (low, high)")
+        for name, ranges in (("joint_range_rad", [self.joint_range_rad]),
+                             ("joint_ranges_rad", self.joint_ranges_rad)):
+            for r in ranges:
+                check_size(name, r, 2)
+                check_finite(name, r)
+                if not r[0] < r[1]:
+                    raise ValueError(f"{name}={ranges if len(ranges) > 1 else r!r}: each range "
+                                     f"must be (low, high)")
+        if self.joint_ranges_rad and len(self.joint_ranges_rad) != self.n_joints:
+            raise ValueError(f"joint_ranges_rad={self.joint_ranges_rad!r} must be empty or have "
+                             f"one (low, high) per joint ({self.n_joints})")
         self._check_geometry()
 
     @functools.cached_property
@@ -149,13 +158,16 @@ class MuscleSetParams:
         return np.where(np.asarray(self.role) == "agonist", 1.0, -1.0)
 
     def _check_geometry(self):
-        theta = np.linspace(*self.joint_range_rad, 41)
         for i, name in enumerate(self.names):
+            ranges = self.joint_ranges_rad
+            where = (f"joint_ranges_rad[{self.joint[i]}]={tuple(ranges[self.joint[i]])}"
+                     if ranges else f"joint_range_rad={self.joint_range_rad}")
+            theta = np.linspace(*(ranges[self.joint[i]] if ranges else self.joint_range_rad), 41)
             l_mt = self.b0[i] + self.moment_arm_m[i] * theta
             slack = l_mt - self.tendon_slack_length_m[i]
             if np.any(slack <= 0):
                 raise ValueError(f"muscle {name}: muscle-tendon length falls below the tendon "
-                                 f"slack length within joint_range_rad={self.joint_range_rad}")
+                                 f"slack length within {where}")
             h = self.optimal_fiber_length_m[i] * np.sin(self.pennation_at_optimal_rad[i])
             l_m = np.sqrt(slack ** 2 + h ** 2)
             for a in (0.0, 1.0):
@@ -164,7 +176,7 @@ class MuscleSetParams:
                     raise ValueError(
                         f"muscle {name}: normalised fibre length {l_norm.min():.3f}-"
                         f"{l_norm.max():.3f} leaves the model's range {FIBER_RANGE} within "
-                        f"joint_range_rad={self.joint_range_rad} at activation {a}")
+                        f"{where} at activation {a}")
 
 
 def load_muscle_set(path: str | Path = MODELS_DIR / "upper_limb_muscles.yaml") -> MuscleSetParams:
