@@ -361,7 +361,7 @@ def _select(path, names, bases, channels, exclude) -> list[tuple[str, int]]:
             raise ValueError(f"{path}: no sEMG column (the file has only {', '.join(names)})")
         return out
     pairs = (channels.items() if isinstance(channels, Mapping)
-             else [(c, c) for c in channels] if not isinstance(channels, str) else None)
+             else [(None, c) for c in channels] if not isinstance(channels, str) else None)
     if pairs is None:
         raise ValueError(f"channels={channels!r} must be a list of columns or a mapping "
                          f"muscle -> column (parse_channel_map)")
@@ -369,9 +369,9 @@ def _select(path, names, bases, channels, exclude) -> list[tuple[str, int]]:
     for label, column in pairs:
         hits = [j for j in range(len(names)) if column in (names[j], bases[j]) and j != exclude]
         if not hits:
-            raise ValueError(f"{path}: no column {column!r} (for {label}); the file has "
-                             f"{', '.join(names)}")
-        out.append((_split_unit(label)[0] if label == column else label, hits[0]))
+            raise ValueError(f"{path}: no column {column!r}" + (f" (for {label})" if label
+                             else "") + f"; the file has {', '.join(names)}")
+        out.append((label or bases[hits[0]], hits[0]))
     if not out:
         raise ValueError(f"{path}: channels={channels!r} selects no column")
     return out
