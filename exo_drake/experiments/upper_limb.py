@@ -1,9 +1,10 @@
 """Paper 1's Section V experiment as one closed loop (Li et al. 2017, Figs. 1 and 6).
 
-synthetic sEMG (4 muscles) -> processing -> activation -> Hill muscles (fed by the plant's joint
-angles) -> joint impedance (K_l, C_l, tau_joint) -> reference impedance model with
-q_d = 0.5 sin t -> adaptive NN controller with the high-gain observer (no velocity measurement)
--> deadzone -> upper-limb exoskeleton plant, with a bounded disturbance f_dis.
+synthetic sEMG (4 muscles; or the user's recording, ``UpperLimbScenario.emg``) -> processing ->
+activation -> Hill muscles (fed by the plant's joint angles) -> joint impedance (K_l, C_l,
+tau_joint) -> reference impedance model with q_d = 0.5 sin t -> adaptive NN controller with the
+high-gain observer (no velocity measurement) -> deadzone -> upper-limb exoskeleton plant, with a
+bounded disturbance f_dis.
 
 The disturbance of eq (19) (M q'' + C q' + G + f_dis = D(tau)) is not given in Section V; the
 default is f_dis = amplitude * [sin(2 t), cos(2 t)] with amplitude 0.5 N m (bounded, Assumption 1,
