@@ -65,7 +65,8 @@ def test_parse_channel_map():
 
 def _good_rows(n=2048, fs=1024.0):
     rng = np.random.default_rng(1)
-    return [f"{k / fs:.17g},{v:.17g},{w:.17g}" for k, (v, w) in enumerate(rng.standard_normal((n, 2)))]
+    return [f"{k / fs:.17g},{v:.17g},{w:.17g}"
+            for k, (v, w) in enumerate(rng.standard_normal((n, 2)))]
 
 
 GOOD_HEADER = "time_s,BILH_mV,TRIM_mV"

@@ -12,7 +12,8 @@ from exo_drake.experiments.upper_limb import (
 )
 from exo_drake.human.arm_chain import HumanArmParams, synthetic_recording
 from exo_drake.human.emg_files import EmgRecording, write_emg_csv
-from exo_drake.human.semg import MUSCLES, semg_envelope
+from exo_drake.faults import Fault
+from exo_drake.human.semg import MUSCLES, estimate_mvc, semg_envelope, synthetic_semg
 from exo_drake.params import load_yaml
 from exo_drake.simulation import simulate
 
@@ -64,6 +65,24 @@ def test_session_semg_is_the_recording_and_its_peak_mvc(user_recording):
     s = with_recording(UpperLimbScenario(duration_s=DURATION_S), path, ELECTRODES,
                        mvc_mV=[1.0, 2.0, 3.0, 4.0])
     np.testing.assert_array_equal(session_semg(s)[1], [1.0, 2.0, 3.0, 4.0])
+    trial = synthetic_semg(np.ones((2048, 4)), array.fs, seed=3)    # 2 s of full activation
+    mvc_file = write_emg_csv(path.with_name("mvc.csv"), trial, array.fs,
+                             list(ELECTRODES.values()))
+    s = with_recording(UpperLimbScenario(duration_s=DURATION_S), path, ELECTRODES,
+                       mvc_file=mvc_file)
+    np.testing.assert_array_equal(session_semg(s)[1], estimate_mvc(trial, array.fs))
+    with pytest.raises(ValueError, match="user.csv: the MVC trial lasts 0.802 s; it must be"):
+        with_recording(UpperLimbScenario(duration_s=DURATION_S), path, ELECTRODES,
+                       mvc_file=path)
+
+
+def test_an_electrode_fault_acts_on_the_recording_alike_in_both_forms(user_recording):
+    path, _ = user_recording
+    s = with_recording(UpperLimbScenario(duration_s=DURATION_S), path, ELECTRODES)
+    fault = Fault(kind="electrode_dropout", channel=0, onset_s=0.1)
+    q = joint_angles(s, fault=fault)
+    np.testing.assert_allclose(joint_angles(s, fault=fault, fast=True), q, rtol=0, atol=1e-9)
+    assert np.max(np.abs(joint_angles(s) - q)) > 1e-5
 
 
 def test_scenario_yaml_names_the_recording(user_recording):

@@ -54,6 +54,9 @@ UNIFORM_TOLERANCE = 0.05
 """A time step may differ from the mean step by this fraction of it (printing round-off);
 more is a non-uniform (dropped or repeated samples) recording."""
 
+MVC_SETTLE_S = 1.0
+"""The start of an MVC trial its mean envelope skips (``estimate_mvc``'s default)."""
+
 SETTLING_PERIODS = 3.0
 """The shortest usable recording lasts this many periods of the envelope cut-off
 (``min_duration_s``): before that the envelope low-pass has not settled."""
@@ -247,8 +250,9 @@ def load_emg(params: EmgFileParams, muscles: Sequence[str],
 def recording_mvc(recording: EmgRecording, filters: SemgFilterParams = SemgFilterParams(),
                   mvc_mV: Sequence[float] = (), mvc_trial: EmgRecording | None = None):
     """Eq (1)'s MVC normaliser (mV, one per channel) for ``recording``: ``mvc_mV`` when given,
-    else the mean envelope of the maximal-contraction trial ``mvc_trial`` after 1 s
-    (``estimate_mvc``), else the recording's peak envelope (``semg_envelope``)."""
+    else the mean envelope of the maximal-contraction trial ``mvc_trial`` after
+    ``MVC_SETTLE_S`` (``estimate_mvc``), else the recording's peak envelope
+    (``semg_envelope``)."""
     n = recording.raw.shape[1]
     if len(mvc_mV):
         if len(mvc_mV) != n:
@@ -260,7 +264,10 @@ def recording_mvc(recording: EmgRecording, filters: SemgFilterParams = SemgFilte
         if trial.fs != recording.fs:
             raise ValueError(f"{trial.source}: the MVC trial is at {trial.fs:g} Hz, the "
                              f"recording {recording.source} at {recording.fs:g} Hz")
-        mvc = estimate_mvc(trial.raw, trial.fs, filters)
+        if trial.duration_s <= MVC_SETTLE_S:
+            raise ValueError(f"{trial.source}: the MVC trial lasts {trial.duration_s:.3g} s; it "
+                             f"must be longer than the {MVC_SETTLE_S:g} s its mean skips")
+        mvc = estimate_mvc(trial.raw, trial.fs, filters, settle_s=MVC_SETTLE_S)
         where = trial.source
     else:
         mvc = semg_envelope(recording.raw, recording.fs, params=filters).max(axis=0)

@@ -110,7 +110,7 @@ def import_osim(model_path, muscles: Mapping[str, str], coordinates: Mapping[str
     for c in order:
         if not coordinate_set.contains(c):
             raise ValueError(f"{path}: no coordinate {c!r}; the model has "
-                             f"{', '.join(coordinate_set.get(i).getName() for i in range(coordinate_set.getSize()))}")
+                             f"{_names(coordinate_set)}")
     out = {key: [] for key in ("names", "joint", "role", "max_isometric_force_N",
                                "optimal_fiber_length_m", "pennation_at_optimal_rad",
                                "tendon_slack_length_m", "moment_arm_m", "length_at_zero_m")}
@@ -119,7 +119,7 @@ def import_osim(model_path, muscles: Mapping[str, str], coordinates: Mapping[str
     for name, osim_name in muscles.items():
         if not muscle_set.contains(osim_name):
             raise ValueError(f"{path}: no muscle {osim_name!r} (for {name}); the model has "
-                             f"{', '.join(muscle_set.get(i).getName() for i in range(muscle_set.getSize()))}")
+                             f"{_names(muscle_set)}")
         coord_name = coordinates[name]
         if coord_name not in order:
             raise ValueError(f"coordinates[{name!r}]={coord_name!r} is not in joint_order "
@@ -150,6 +150,11 @@ def import_osim(model_path, muscles: Mapping[str, str], coordinates: Mapping[str
     out["joint_range_rad"] = [min(r[0] for r in joint_ranges), max(r[1] for r in joint_ranges)]
     out["joint_ranges_rad"] = [list(r) for r in joint_ranges]
     return out, report
+
+
+def _names(component_set) -> str:
+    """The names in an OpenSim set, comma separated."""
+    return ", ".join(component_set.get(i).getName() for i in range(component_set.getSize()))
 
 
 def _range(path, coord, wanted) -> tuple[float, float]:
