@@ -55,8 +55,10 @@ def test_shipped_arm26_set_loads_and_runs_the_loop():
 
 @pytest.fixture(scope="module")
 def opensim():
-    return pytest.importorskip("opensim", reason="the OpenSim import needs opensim "
-                                                 "(pip install exo-drake[opensim])")
+    module = pytest.importorskip("opensim", reason="the OpenSim import needs opensim "
+                                                   "(pip install exo-drake[opensim])")
+    module.Logger.removeFileSink()            # no opensim.log beside the model
+    return module
 
 
 @pytest.fixture(scope="module")

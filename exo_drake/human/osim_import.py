@@ -104,6 +104,17 @@ def import_osim(model_path, muscles: Mapping[str, str], coordinates: Mapping[str
         raise ValueError(f"muscles {sorted(muscles)} and coordinates {sorted(coordinates)} must "
                          f"name the same muscles")
     order = list(joint_order) if joint_order else list(dict.fromkeys(coordinates.values()))
+    opensim.Logger.removeFileSink()     # else OpenSim writes opensim.log beside the model
+    level = opensim.Logger.getLevelString()
+    opensim.Logger.setLevelString("error")  # not a warning per missing mesh file
+    try:
+        return _import(opensim, path, muscles, coordinates, order, ranges_rad, samples)
+    finally:
+        opensim.Logger.setLevelString(level)
+
+
+def _import(opensim, path, muscles, coordinates, order, ranges_rad, samples):
+    """``import_osim`` once OpenSim is imported and its logging quietened."""
     model = opensim.Model(str(path))
     state = model.initSystem()
     coordinate_set, muscle_set = model.getCoordinateSet(), model.getMuscles()
