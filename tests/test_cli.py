@@ -164,3 +164,44 @@ def test_a_used_out_folder_is_refused_replaced_on_overwrite_and_locked_while_in_
         holder.wait()
     time.sleep(0.1)
     common.claim_out(busy)               # free again once the other run has ended
+
+
+def test_upper_limb_plays_a_users_emg_csv_and_records_it_in_the_scenario(tmp_path):
+    """exo-drake upper-limb --emg FILE.csv: the test recording written as CSV, with columns named
+    otherwise and mapped by --emg-channels, plays into the loop; scenario.yaml names the file."""
+    import json
+
+    from exo_drake.cli import main
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+    from exo_drake.human.arm_chain import synthetic_recording
+    from exo_drake.human.emg_files import write_emg_csv
+
+    human = UpperLimbScenario().human
+    raw, _, _ = synthetic_recording(human, 1.0)
+    csv = write_emg_csv(tmp_path / "session.csv", raw, human.fs, ["bic", "tri", "pec", "delt"])
+    out = tmp_path / "run"
+    assert main(["upper-limb", "--out", str(out), "--duration", "0.3", "--no-html", "--emg",
+                 str(csv), "--emg-channels", "BILH=bic,TRIM=tri,PMJC=pec,DELS=delt"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    scenario = (out / "scenario.yaml").read_text()
+    assert str(csv.resolve()) in scenario and "BILH: bic" in scenario
+
+
+def test_import_osim_command_writes_a_muscle_set_the_loops_read(tmp_path):
+    import pytest
+
+    pytest.importorskip("opensim", reason="the opensim extra (pip install exo-drake[opensim]) "
+                                          "is not installed")
+    from pathlib import Path
+
+    from exo_drake.cli import main
+    from exo_drake.human.muscle import load_muscle_set
+
+    model = Path(__file__).parent / "data" / "arm26.osim"
+    out = tmp_path / "muscles.yaml"
+    assert main(["import-osim", str(model), "--muscles", "BIC=BIClong,TRI=TRIlong",
+                 "--coordinates", "BIC=r_shoulder_elev,TRI=r_shoulder_elev", "--out",
+                 str(out), "--samples", "11"]) == 0
+    muscles = load_muscle_set(out)
+    assert muscles.names == ["BIC", "TRI"]
+    assert "moment arm" in out.read_text()

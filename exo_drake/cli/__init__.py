@@ -36,6 +36,8 @@ COMMANDS = {
     "tune-lower-limb": ("tune_lower_limb", "the even-handed gain search of the leg "
                                            "controllers"),
     "bench": ("bench", "speed benchmarks (needs a clone of the repository: benchmarks/)"),
+    "import-osim": ("import_osim", "a muscle set fitted to an OpenSim model's muscle paths "
+                                   "(needs the opensim extra)"),
     "results": ("results", "the measured results as one Markdown page, from make demo's runs"),
 }
 """Subcommand -> (module of ``exo_drake.cli``, one-line help)."""

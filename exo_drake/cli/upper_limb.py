@@ -12,6 +12,7 @@ system per block instead (what diagram.svg then shows block by block).
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 from exo_drake.cli.common import (
     claim_out,
@@ -26,7 +27,9 @@ from exo_drake.cli_support import (
     stop_unless_finished,
     wall_budget,
 )
+from exo_drake.experiments.session_semg import with_recording
 from exo_drake.figures import Panel, plot_panels
+from exo_drake.human.emg_files import parse_channel_map
 from exo_drake.recording import make_meshcat, start_recording, write_recording
 from exo_drake.simulation import find_logs, simulate, write_diagram_svg
 from exo_drake.experiments.upper_limb import (
@@ -47,6 +50,14 @@ def build_parser(prog=None):
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     parser.add_argument("--modular", action="store_true",
                         help="one system per block instead of the fused fast path")
+    parser.add_argument("--emg", type=Path, metavar="FILE",
+                        help="play this recording (CSV or C3D) as the sEMG the robot reads")
+    parser.add_argument("--emg-channels", metavar="MUSCLE=COLUMN,...",
+                        help="which column is which muscle (default: columns named as the "
+                             "muscles)")
+    parser.add_argument("--emg-mvc-file", type=Path, metavar="FILE",
+                        help="an MVC trial of the same channels (default: the recording's own "
+                             "peak envelope)")
     return parser
 
 
@@ -60,6 +71,13 @@ def main(argv=None, prog=None):
             raise ValueError(f"--duration={args.duration} must be positive")
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     scenario = dataclasses.replace(scenario, max_wall_s=wall_budget(args, scenario.max_wall_s))
+    if args.emg is not None:
+        channels = parse_channel_map(args.emg_channels) if args.emg_channels else None
+        scenario = with_recording(scenario, args.emg.resolve(), channels,
+                                  mvc_file=args.emg_mvc_file.resolve() if args.emg_mvc_file
+                                  else "")
+    elif args.emg_channels or args.emg_mvc_file:
+        raise ValueError("--emg-channels and --emg-mvc-file need --emg FILE")
     meshcat = None if args.no_html else (
         make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3))
         if scenario.human_model == "active" else make_meshcat())
