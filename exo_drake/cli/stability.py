@@ -24,6 +24,13 @@ from exo_drake.cli.common import (
 )
 from exo_drake.control.adaptive import check_theorem1
 from exo_drake.figures import new_figure, save_figure
+from exo_drake.params import (
+    check_finite,
+    check_integer,
+    check_positive,
+    check_range,
+    check_size,
+)
 from exo_drake.robot.observers import HighGainObserverParams
 from exo_drake.robot.plants import mass_matrix
 from exo_drake.control.reference_model import factorise
@@ -42,6 +49,22 @@ class StabilityStudy:
     points: int = 8
     held_posture: list[float] = dataclasses.field(default_factory=lambda: [0.3, 0.4])
     settle_s: float = 6.0
+
+    def __post_init__(self):
+        """Every option checked before any linearisation runs (one line naming it)."""
+        for name in ("epsilon_range", "k2_range"):
+            low, high = getattr(self, name)
+            check_positive(name, [low, high])
+            if not low < high:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be (low, high) with "
+                                 f"low < high")
+        check_range("rotor_scale_values", self.rotor_scale_values, 0.0)
+        if not self.rotor_scale_values:
+            raise ValueError("rotor_scale_values must name at least one value")
+        check_integer("points", self.points, 2, 200)
+        check_size("held_posture", self.held_posture, 2)
+        check_finite("held_posture", self.held_posture)
+        check_positive("settle_s", self.settle_s)
 
 
 def theorem1(s: UpperLimbScenario, stiffness) -> dict:
