@@ -12,18 +12,26 @@ Without numba (``pip install numba``; a dependency, so normally present) or with
 ``EXO_DRAKE_NO_JIT=1`` in the environment, every call runs the plain function.
 
 Compiled code is cached on disk (numba's ``cache=True``), so a new process (a Monte Carlo worker,
-a test) loads it instead of compiling again. The cache lives in a directory named by a hash of
-the package's sources (``kernel_cache_dir``; ``NUMBA_CACHE_DIR`` overrides): numba checks only
-the file of the function it loads, so a kernel whose callee in another file was edited (a pull,
-a local change) would otherwise load the old compiled callee.
+a test) loads it instead of compiling again, and a kernel compiles only when first called. A
+compiled kernel holds the compiled code of the kernels it calls and the module globals it read,
+so it is stale as soon as any source its module can see changes, in whichever file; numba itself
+checks only the kernel's own file. So each kernel module's code lives in
+``<kernel_cache_dir()>/<module>/<hash>``, the hash of its ``source_closure``: its own source and,
+transitively, the package modules it imports, with this module (the helpers' numba versions).
+An edit recompiles exactly the kernels of the modules that import the edited one, directly or
+not; an edit anywhere else leaves them loading from the cache.
 """
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
 import inspect
 import os
 import shutil
+import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -34,31 +42,157 @@ try:
     if os.environ.get("EXO_DRAKE_NO_JIT"):
         raise ImportError("EXO_DRAKE_NO_JIT is set")
     import numba
+    from numba.core import caching
     from numba.extending import overload
 except ImportError:  # plain Python everywhere
     numba = None
 
+KEPT_VERSIONS = 3
+"""Cache directories of older sources kept per module (another checkout may be using them)."""
+
+
 def kernel_cache_dir() -> Path:
-    """Where compiled kernels are cached: ``$XDG_CACHE_HOME/exo_drake/numba/<hash>`` (default
-    ``~/.cache``), the hash of every source file of the package. Of the directories older
-    sources left, the three most recently written are kept (another checkout may be running)."""
-    package = Path(__file__).resolve().parent
-    digest = hashlib.sha1()
-    for path in sorted(package.rglob("*.py")):
-        digest.update(str(path.relative_to(package)).encode())
-        digest.update(path.read_bytes())
-    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "exo_drake" / "numba"
-    here = root / digest.hexdigest()[:16]
-    if root.is_dir():
-        others = sorted((p for p in root.iterdir() if p.is_dir() and p != here),
-                        key=lambda p: p.stat().st_mtime, reverse=True)
-        for old in others[3:]:
-            shutil.rmtree(old, ignore_errors=True)
-    return here
+    """The root of the compiled kernels' disk cache: ``NUMBA_CACHE_DIR`` when set, else
+    ``$XDG_CACHE_HOME/exo_drake/numba`` (default ``~/.cache``)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "exo_drake" / "numba"
 
 
-if numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):
-    numba.config.CACHE_DIR = str(kernel_cache_dir())
+def module_name(path: Path) -> tuple[str, Path]:
+    """(dotted module name, the directory its top-level package is in) of the source file
+    ``path``: ``exo_drake.robot.actuators`` for ``.../exo_drake/robot/actuators.py``."""
+    parts = [] if path.name == "__init__.py" else [path.stem]
+    folder = path.parent
+    while (folder / "__init__.py").is_file():
+        parts.insert(0, folder.name)
+        folder = folder.parent
+    return ".".join(parts), folder
+
+
+@functools.lru_cache(maxsize=None)
+def _source_facts(path: Path, mtime_ns: int, size: int) -> tuple[bytes, frozenset]:
+    """(SHA-256 of the file ``path``, the files of its own top-level package it imports,
+    anywhere in its source); memoised per version of the file (its mtime and size)."""
+    source = path.read_bytes()
+    name, base = module_name(path)
+    top = name.split(".")[0]
+    package = name.split(".")[:-1] if path.name != "__init__.py" else name.split(".")
+    imported = set()
+    for node in ast.walk(ast.parse(source, str(path))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            start = package[:len(package) - node.level + 1] if node.level else []
+            module = ".".join(start + ([node.module] if node.module else []))
+            names = [module] + [f"{module}.{a.name}" for a in node.names]  # x.y may be a module
+        else:
+            continue
+        for dotted in names:
+            if dotted.split(".")[0] != top:
+                continue
+            stem = base.joinpath(*dotted.split("."))
+            imported.update(f for f in (stem.with_suffix(".py"), stem / "__init__.py")
+                            if f.is_file())
+    return hashlib.sha256(source).digest(), frozenset(imported)
+
+
+def _facts(path: Path) -> tuple[bytes, frozenset]:
+    st = path.stat()
+    return _source_facts(path, st.st_mtime_ns, st.st_size)
+
+
+def source_closure(path) -> list[Path]:
+    """The source files a kernel defined in the file ``path`` can see, sorted: that file, the
+    modules of its top-level package it imports (``from a import b`` counts ``a`` and, when it
+    is a module, ``a.b``; a parent package's ``__init__`` only when imported by name), theirs,
+    and so on, and the same for this module (the numba versions of the scalar helpers are
+    compiled into every kernel)."""
+    todo, seen = [Path(path).resolve(), Path(__file__).resolve()], set()
+    while todo:
+        p = todo.pop()
+        if p not in seen:
+            seen.add(p)
+            todo.extend(_facts(p)[1])
+    return sorted(seen)
+
+
+def source_hash(path) -> str:
+    """The hex SHA-256 of the module names and contents of ``source_closure(path)``: equal in
+    every checkout with the same sources, different after an edit of any of them."""
+    digest = hashlib.sha256()
+    for p in source_closure(path):
+        digest.update(module_name(p)[0].encode() + b"\0" + _facts(p)[0])
+    return digest.hexdigest()
+
+
+def _prune(module_dir: Path, keep: Path) -> None:
+    """Removes all but the ``KEPT_VERSIONS`` most recently written directories of
+    ``module_dir`` other than ``keep``."""
+    def written(p):
+        try:
+            return p.stat().st_mtime
+        except OSError:     # removed meanwhile by another process
+            return 0.0
+    others = [p for p in module_dir.iterdir() if p.is_dir() and p != keep]
+    for old in sorted(others, key=written, reverse=True)[KEPT_VERSIONS:]:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+@functools.lru_cache(maxsize=None)
+def _cache_writable() -> bool:
+    """Whether compiled kernels can be cached in ``kernel_cache_dir()``; warns once when not
+    (each process then compiles what it calls)."""
+    root = kernel_cache_dir()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=root).close()
+    except OSError as err:
+        warnings.warn(f"compiled kernels are not cached: the cache directory {root} is not "
+                      f"writable ({err}); set NUMBA_CACHE_DIR or XDG_CACHE_HOME to a writable "
+                      "directory", stacklevel=3)
+        return False
+    return True
+
+
+_KERNEL_FUNCTIONS: set = set()
+"""The plain functions compiled as kernels: the ones ``SourceClosureLocator`` places."""
+
+if numba is not None:
+    class SourceClosureLocator(caching._CacheLocator):
+        """Numba's cache locator for kernels: ``<kernel_cache_dir()>/<module>/<first 16 hex of
+        source_hash>``, with the whole hash as the source stamp numba checks before loading
+        (module docstring). Older directories of the module beyond ``KEPT_VERSIONS`` go."""
+
+        def __init__(self, py_func, py_file):
+            path = Path(py_file).resolve()
+            self._stamp = source_hash(path)
+            module_dir = kernel_cache_dir() / module_name(path)[0]
+            self._path = module_dir / self._stamp[:16]
+            self._lineno = py_func.__code__.co_firstlineno
+            if module_dir.is_dir():
+                _prune(module_dir, self._path)
+
+        def get_cache_path(self):
+            return str(self._path)
+
+        def get_source_stamp(self):
+            return self._stamp
+
+        def get_disambiguator(self):
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if py_func not in _KERNEL_FUNCTIONS:
+                return None                  # not a kernel: numba's own locators
+            self = cls(py_func, py_file)
+            self.ensure_cache_path()
+            return self
+
+    # ahead of numba's own locators (the class is ``_CacheImpl`` in older numba)
+    (getattr(caching, "CacheImpl", None) or caching._CacheImpl)._locator_classes.insert(
+        0, SourceClosureLocator)
 
 KERNELS: list = []
 """Every kernel defined so far."""
@@ -89,7 +223,11 @@ def kernel(fn):
     flags in object loops over symbolic expressions) (module docstring)."""
     names = list(inspect.signature(fn).parameters)
     args = ", ".join(names)
-    compiled = numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
+    if numba is not None:
+        _KERNEL_FUNCTIONS.add(fn)
+        compiled = numba.njit(cache=_cache_writable(), nogil=True)(fn)
+    else:
+        compiled = fn
     # the dispatcher and numba's overload factory need fn's exact parameter names; inside
     # compiled code a kernel calls the other kernel's compiled dispatcher, whose disk cache
     # serves it, instead of compiling its source again in every caller (the fused update

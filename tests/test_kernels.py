@@ -1,8 +1,10 @@
 """Compiled kernels equal their own plain-Python source, and Drake scalars take the plain path."""
 
+import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +18,7 @@ from exo_drake.human.muscle import (
     hill_muscle,
 )
 from exo_drake.human.muscle_control import excitation_constants, excitations_kernel
-from exo_drake.kernels import KERNELS, numba
+from exo_drake.kernels import KERNELS, kernel_cache_dir, numba, source_closure, source_hash
 
 needs_numba = pytest.mark.skipif(numba is None, reason="numba not installed")
 
@@ -161,3 +163,69 @@ def test_without_jit_the_same_numbers_come_out():
                            text=True, check=True, timeout=120).stdout
     here = hill_muscle(np.full(4, 0.3), np.array([0.5, 1.2]), MuscleSetParams())["force"]
     np.testing.assert_allclose(eval(plain), here, rtol=1e-13)
+
+
+TINY = {"__init__.py": "",
+        "callee.py": "from exo_drake.kernels import kernel\n\n@kernel\ndef scale(x):\n"
+                     "    return x * 2.0\n",
+        "caller.py": "from exo_drake.kernels import kernel\nfrom tinypkg.callee import scale\n\n"
+                     "@kernel\ndef shifted(x):\n    return scale(x) + 1.0\n",
+        "other.py": "from exo_drake.kernels import kernel\n\n@kernel\ndef unrelated(x):\n"
+                    "    return x - 1.0\n"}
+"""A tiny package of kernels: ``caller.shifted`` calls ``callee.scale`` in another file."""
+
+
+def _tiny_package(tmp_path) -> Path:
+    package = tmp_path / "tinypkg"
+    package.mkdir()
+    for name, text in TINY.items():
+        (package / name).write_text(text)
+    return package
+
+
+def test_a_kernels_source_closure_is_what_its_module_imports(tmp_path):
+    package = _tiny_package(tmp_path)
+    core = Path(source_closure.__code__.co_filename).parent
+    closure = source_closure(package / "caller.py")
+    assert [p for p in closure if p.parent == package] == [package / "callee.py",
+                                                            package / "caller.py"]
+    assert {core / "kernels.py", core / "scalar.py"} <= set(closure)
+    before = source_hash(package / "caller.py")
+    (package / "other.py").write_text(TINY["other.py"] + "# edited\n")
+    assert source_hash(package / "caller.py") == before
+    (package / "callee.py").write_text(TINY["callee.py"] + "# edited\n")
+    assert source_hash(package / "caller.py") != before
+
+
+def test_the_cache_directory_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert kernel_cache_dir() == tmp_path / "exo_drake" / "numba"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    assert kernel_cache_dir() == tmp_path / "mine"
+
+
+@needs_numba
+def test_a_caller_recompiles_when_its_callee_in_another_file_changes_and_only_then(tmp_path):
+    """Each step a fresh process, as a test or a worker: numba alone would load ``shifted``
+    compiled with the old ``scale`` (its own file did not change)."""
+    package = _tiny_package(tmp_path)
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if k != "EXO_DRAKE_NO_JIT"}
+    env.update(NUMBA_CACHE_DIR=str(cache), PYTHONPATH=os.pathsep.join(
+        [str(tmp_path), str(Path(source_closure.__code__.co_filename).parent.parent)]))
+    code = ("import json; from tinypkg.caller import shifted; y = shifted(1.5); "
+            "s = shifted.compiled.stats; print(json.dumps([y, sum(s.cache_hits.values()), "
+            "sum(s.cache_misses.values()), s.cache_path]))")
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True, timeout=120).stdout
+        value, hits, misses, path = json.loads(out)
+        assert Path(path).parent == cache / "tinypkg.caller"
+        return value, hits, misses
+    assert run() == (4.0, 0, 1)                      # compiled and saved
+    (package / "callee.py").write_text(TINY["callee.py"].replace("2.0", "3.0"))
+    assert run() == (5.5, 0, 1)                      # the new callee: compiled again
+    (package / "other.py").write_text(TINY["other.py"].replace("1.0", "2.0"))
+    assert run() == (5.5, 1, 0)                      # loaded: nothing it sees changed
