@@ -45,10 +45,18 @@ def scalar_conversion():
     return check_scalar_conversion
 
 
-@pytest.fixture(scope="session", autouse=True)
-def compiled_kernels():
-    """Every kernel compiled (or loaded from numba's disk cache) before any test runs: a fresh
-    clone has no cache, and compiling inside a test with a wall-time bound would count against
-    it (``exo_drake.studies.warm_up``)."""
+@pytest.fixture(scope="session")
+def warm_loops():
+    """``warm_loops(scenario, fast=(True, False))``: that scenario's loops on those diagrams
+    compiled (or loaded from the disk cache) once per session, for a test that runs them under a
+    wall-time bound, in-process or in a script: compiling from a cold cache would count against
+    it (``exo_drake.studies.warm_up``). Every other test compiles just the kernels it calls."""
     from exo_drake.studies.warm_up import warm_kernels
-    warm_kernels()
+    done = set()
+
+    def warm(scenario, fast=(True, False)):
+        todo = tuple(f for f in fast if (scenario, f) not in done)
+        if todo:
+            warm_kernels((scenario,), fast=todo)
+            done.update((scenario, f) for f in todo)
+    return warm

@@ -300,8 +300,9 @@ def test_unwritable_out_is_refused_before_any_simulation(tmp_path):
     assert r.returncode == 2 and "--out" in r.stderr and "simulating" not in r.stdout
 
 
-def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files):
+def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files, warm_loops):
     """Observer epsilon 1e-9 makes the loop so stiff that it creeps at t = 0 for hours."""
+    warm_loops("upper_limb", fast=(False,))
     r, wall = _script([str(ROOT / "diagrams/upper_limb.py"), "--out", str(tmp_path / "o"),
                        "--config", files("c.yaml", "observer: {epsilon: 1.0e-9}\n"),
                        "--no-html", "--max-wall-s", "3", "--modular"])
@@ -317,7 +318,8 @@ def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files)
     (["diagrams/lower_limb.py", "--no-html", "--cycles", "12"], "simulating", signal.SIGTERM),
 ])
 def test_a_signal_to_a_script_writes_partial_metrics_and_exits_130(tmp_path, args, started,
-                                                                      sig):
+                                                                      sig, warm_loops):
+    warm_loops(Path(args[0]).stem, fast=(True,))   # compiling would take the signal
     out = tmp_path / "o"
     proc = subprocess.Popen([PY, str(ROOT / args[0]), *args[1:], "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -413,10 +415,12 @@ def test_study_refuses_before_writing_anything(tmp_path, files, extra, needle):
 
 
 @pytest.mark.parametrize("damage", ["garbage", "empty", "truncated"])
-def test_a_damaged_results_store_is_named_and_left_untouched(tmp_path, files, damage):
+def test_a_damaged_results_store_is_named_and_left_untouched(tmp_path, files, damage,
+                                                             warm_loops):
     spec = files("spec.yaml", SHORT)
     db = tmp_path / "study" / "results.sqlite"
     if damage == "truncated":
+        warm_loops("upper_limb", fast=(True,))
         r, _ = _mc(tmp_path, "--config", spec, runs="1")
         assert r.returncode == 0, r.stderr
         data = db.read_bytes()
@@ -432,7 +436,9 @@ def test_a_damaged_results_store_is_named_and_left_untouched(tmp_path, files, da
     assert hashlib.sha256(db.read_bytes()).hexdigest() == before
 
 
-def test_sigint_to_a_study_keeps_finished_runs_and_resume_ends_with_exactly_n(tmp_path, files):
+def test_sigint_to_a_study_keeps_finished_runs_and_resume_ends_with_exactly_n(tmp_path, files,
+                                                                             warm_loops):
+    warm_loops("upper_limb")     # what the study's parent warms before its workers start
     spec = files("spec.yaml", "parameters:\n  duration_s: !Deterministic {value: 0.6}\n")
     out = tmp_path / "study"
     cmd = [MC, "--scenario", "upper_limb", "--runs", "6", "--out", str(out), "--config", spec,
@@ -460,9 +466,10 @@ def test_sigint_to_a_study_keeps_finished_runs_and_resume_ends_with_exactly_n(tm
     assert [row["run_index"] for row in read_rows(db)] == list(range(6))
 
 
-def test_worker_processes_are_gone_after_an_interrupted_study(tmp_path, files):
+def test_worker_processes_are_gone_after_an_interrupted_study(tmp_path, files, warm_loops):
     """Interrupting must not leave orphaned workers computing runs nobody will record."""
     pytest.importorskip("psutil")
+    warm_loops("upper_limb")     # the workers start after the parent's warm-up
     import psutil
     spec = files("spec.yaml", "parameters:\n  duration_s: !Deterministic {value: 5.0}\n")
     proc = subprocess.Popen([PY, MC, "--scenario", "upper_limb", "--runs", "4", "--out",

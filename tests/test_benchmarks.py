@@ -8,7 +8,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_benchmark_quick_run(tmp_path):
+def test_benchmark_quick_run(tmp_path, warm_loops):
+    for scenario in ("upper_limb", "lower_limb"):   # every loop, fast and modular
+        warm_loops(scenario)
     subprocess.run([sys.executable, str(ROOT / "benchmarks/run.py"), "--out", str(tmp_path),
                     "--quick", "--mc-runs", "2"], check=True, capture_output=True, timeout=600)
     data = json.loads((tmp_path / "benchmarks.json").read_text())

@@ -193,7 +193,8 @@ def test_bad_values_name_the_field(make, name):
     assert "\n" not in str(err.value)
 
 
-def test_script_writes_the_comparison(tmp_path):
+def test_script_writes_the_comparison(tmp_path, warm_loops):
+    warm_loops("lower_limb", fast=(True,))
     out = tmp_path / "ll"
     subprocess.run([sys.executable, str(ROOT / "diagrams/lower_limb.py"), "--out", str(out),
                     "--cycles", "1", "--no-html"], check=True, capture_output=True, timeout=600)

@@ -55,7 +55,8 @@ def test_processes_and_dask_give_identical_rows(tmp_path):
     assert comparable(a) == comparable(b)
 
 
-def test_killed_study_resumes_to_exactly_n_rows(tmp_path):
+def test_killed_study_resumes_to_exactly_n_rows(tmp_path, warm_loops):
+    warm_loops("upper_limb", fast=(True,))
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text("parameters:\n  duration_s: !Deterministic {value: 0.6}\n")
     out = tmp_path / "study"
@@ -120,7 +121,8 @@ def test_semg_fault_rejected_for_lower_limb_and_yaml_typos(tmp_path):
         load_spec(ROOT / f"analysis/monte_carlo_{name}.yaml", name)
 
 
-def test_lower_limb_study_runs(tmp_path):
+def test_lower_limb_study_runs(tmp_path, warm_loops):
+    warm_loops("lower_limb", fast=(True,))     # a run's wall budget is a minute
     spec = MonteCarloSpec(parameters={"cycles": Deterministic(1),
                                       "k_imp": Uniform(12.0, 22.0)}, controller="impedance")
     rows = read_rows(run_study(spec, "lower_limb", 1, tmp_path, progress=False))
@@ -134,9 +136,10 @@ def test_wilson_interval():
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_a_study_script_without_a_main_guard_is_told_why_its_runs_failed(tmp_path):
+def test_a_study_script_without_a_main_guard_is_told_why_its_runs_failed(tmp_path, warm_loops):
     """Spawned workers run the starting script again; each refuses to start the study a second
     time and names the fix, and the parent's failed rows carry the same hint."""
+    warm_loops("upper_limb")     # what the study's parent warms before its workers start
     script = tmp_path / "study.py"
     script.write_text(
         "from pydrake.common.schema import Deterministic\n"
@@ -154,9 +157,10 @@ def test_a_study_script_without_a_main_guard_is_told_why_its_runs_failed(tmp_pat
     assert errors.count("BrokenProcessPool") == 2 and errors.count(guard) == 2
 
 
-def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram():
+def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram(warm_loops):
     """The fast path refuses a loop whose fixed steps are too coarse (``FusedSectionVLoop``); the
     study runs that draw on the modular diagram instead and says so in the row."""
+    warm_loops("upper_limb")     # a run's wall budget is a minute
     from exo_drake.studies.montecarlo import run_one
     row = run_one({"run_index": 0, "seed": 1, "params": {"duration_s": 0.1}, "fault": {},
                    "scenario": "upper_limb",
