@@ -18,8 +18,9 @@ so it is stale as soon as any source its module can see changes, in whichever fi
 checks only the kernel's own file. So each kernel module's code lives in
 ``<kernel_cache_dir()>/<module>/<hash>``, the hash of its ``source_closure``: its own source and,
 transitively, the package modules it imports, with this module (the helpers' numba versions).
-An edit recompiles exactly the kernels of the modules that import the edited one, directly or
-not; an edit anywhere else leaves them loading from the cache.
+An edit of a file recompiles the kernels of its module and of the modules that import it,
+directly or not, when they are next called; every other kernel goes on loading from the cache.
+A kernel defined outside a source file (``python -c``, a notebook) is not cached.
 """
 
 from __future__ import annotations
@@ -225,7 +226,8 @@ def kernel(fn):
     args = ", ".join(names)
     if numba is not None:
         _KERNEL_FUNCTIONS.add(fn)
-        compiled = numba.njit(cache=_cache_writable(), nogil=True)(fn)
+        cache = os.path.isfile(inspect.getfile(fn)) and _cache_writable()
+        compiled = numba.njit(cache=cache, nogil=True)(fn)
     else:
         compiled = fn
     # the dispatcher and numba's overload factory need fn's exact parameter names; inside

@@ -197,6 +197,15 @@ def test_a_kernels_source_closure_is_what_its_module_imports(tmp_path):
     assert source_hash(package / "caller.py") != before
 
 
+def _compiling_env(cache, *paths) -> dict:
+    """This environment with JIT on, ``NUMBA_CACHE_DIR=cache`` and ``paths`` and the checkout
+    under test on the Python path."""
+    env = {k: v for k, v in os.environ.items() if k != "EXO_DRAKE_NO_JIT"}
+    here = Path(source_closure.__code__.co_filename).parent.parent
+    env.update(NUMBA_CACHE_DIR=str(cache), PYTHONPATH=os.pathsep.join(map(str, [*paths, here])))
+    return env
+
+
 def test_the_cache_directory_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
@@ -211,9 +220,7 @@ def test_a_caller_recompiles_when_its_callee_in_another_file_changes_and_only_th
     compiled with the old ``scale`` (its own file did not change)."""
     package = _tiny_package(tmp_path)
     cache = tmp_path / "cache"
-    env = {k: v for k, v in os.environ.items() if k != "EXO_DRAKE_NO_JIT"}
-    env.update(NUMBA_CACHE_DIR=str(cache), PYTHONPATH=os.pathsep.join(
-        [str(tmp_path), str(Path(source_closure.__code__.co_filename).parent.parent)]))
+    env = _compiling_env(cache, tmp_path)
     code = ("import json; from tinypkg.caller import shifted; y = shifted(1.5); "
             "s = shifted.compiled.stats; print(json.dumps([y, sum(s.cache_hits.values()), "
             "sum(s.cache_misses.values()), s.cache_path]))")
@@ -229,3 +236,15 @@ def test_a_caller_recompiles_when_its_callee_in_another_file_changes_and_only_th
     assert run() == (5.5, 0, 1)                      # the new callee: compiled again
     (package / "other.py").write_text(TINY["other.py"].replace("1.0", "2.0"))
     assert run() == (5.5, 1, 0)                      # loaded: nothing it sees changed
+
+
+@needs_numba
+def test_an_unwritable_cache_is_named_and_kernels_compile_uncached(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code = ("from exo_drake.rk3 import rk3_attempt; print(rk3_attempt(0.1, 0.2, 1.0), "
+            "type(rk3_attempt.compiled._cache).__name__)")
+    r = subprocess.run([sys.executable, "-c", code], env=_compiling_env(blocker / "cache"),
+                       capture_output=True, text=True, check=True, timeout=120)
+    assert r.stdout.split() == ["(0.1,", "True)", "NullCache"]
+    assert f"the cache directory {blocker / 'cache'} is not writable" in r.stderr
