@@ -60,6 +60,7 @@ def kernel_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "exo_drake" / "numba"
 
 
+@functools.lru_cache(maxsize=None)
 def module_name(path: Path) -> tuple[str, Path]:
     """(dotted module name, the directory its top-level package is in) of the source file
     ``path``: ``exo_drake.robot.actuators`` for ``.../exo_drake/robot/actuators.py``."""
@@ -71,6 +72,14 @@ def module_name(path: Path) -> tuple[str, Path]:
     return ".".join(parts), folder
 
 
+def _statements(body):
+    """Every statement of ``body``, nested ones included (an import is a statement)."""
+    for node in body:
+        yield node
+        for field in ("body", "orelse", "finalbody", "handlers", "cases"):
+            yield from _statements(getattr(node, field, ()))
+
+
 @functools.lru_cache(maxsize=None)
 def _source_facts(path: Path, mtime_ns: int, size: int) -> tuple[bytes, frozenset]:
     """(SHA-256 of the file ``path``, the files of its own top-level package it imports,
@@ -80,7 +89,7 @@ def _source_facts(path: Path, mtime_ns: int, size: int) -> tuple[bytes, frozense
     top = name.split(".")[0]
     package = name.split(".")[:-1] if path.name != "__init__.py" else name.split(".")
     imported = set()
-    for node in ast.walk(ast.parse(source, str(path))):
+    for node in _statements(ast.parse(source, str(path)).body):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
