@@ -108,6 +108,7 @@ def _source_facts(path: Path, mtime_ns: int, size: int) -> tuple[bytes, frozense
 
 
 def _facts(path: Path) -> tuple[bytes, frozenset]:
+    """``_source_facts`` of the file ``path`` as it is now."""
     st = path.stat()
     return _source_facts(path, st.st_mtime_ns, st.st_size)
 
