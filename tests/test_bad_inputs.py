@@ -315,7 +315,9 @@ def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files,
 
 @pytest.mark.parametrize("args, started, sig", [
     (["diagrams/upper_limb.py", "--no-html", "--duration", "100"], "t =", signal.SIGINT),
-    (["diagrams/lower_limb.py", "--no-html", "--cycles", "12"], "simulating", signal.SIGTERM),
+    # the leg: after its first run has finished, so a signal during the next build (under load)
+    # still leaves a kept run to check
+    (["diagrams/lower_limb.py", "--no-html", "--cycles", "12"], "  ok:", signal.SIGTERM),
 ])
 def test_a_signal_to_a_script_writes_partial_metrics_and_exits_130(tmp_path, args, started,
                                                                       sig, warm_loops):
