@@ -2,7 +2,7 @@
 wall-time budget.
 
 Exit codes: 0 done; 2 bad input, or a simulation that did not finish (``diverged``, ``stalled``,
-``error``); 130 interrupted (SIGINT or SIGTERM), after the partial results are written.
+``error``); 130 interrupted (SIGINT, SIGTERM or SIGHUP), after the partial results are written.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import sys
 import threading
 
 EXIT_INTERRUPTED = 130
+INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class RunStopped(Exception):
@@ -26,11 +27,11 @@ class RunStopped(Exception):
 
 @contextlib.contextmanager
 def interrupt_signals():
-    """Inside the block SIGINT and SIGTERM stop a running simulation at its next step (status
-    ``interrupted``, ``simulation.defer_interrupt``) and otherwise raise KeyboardInterrupt, so
-    that both signals stop a run the same orderly way, even when the process was started with
-    SIGINT ignored (a background job of a non-interactive shell). Main thread only; elsewhere a
-    no-op."""
+    """Inside the block SIGINT, SIGTERM and SIGHUP (the terminal went away) stop a running
+    simulation at its next step (status ``interrupted``, ``simulation.defer_interrupt``) and
+    otherwise raise KeyboardInterrupt, so that the three signals stop a run the same orderly
+    way, even when the process was started with SIGINT ignored (a background job of a
+    non-interactive shell). Main thread only; elsewhere a no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -40,7 +41,7 @@ def interrupt_signals():
         if not defer_interrupt():          # a running simulation stops at its next step
             raise KeyboardInterrupt(f"{signal.Signals(signum).name} outside a simulation step")
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, handler) for sig in INTERRUPT_SIGNALS}
     try:
         yield
     finally:

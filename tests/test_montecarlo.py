@@ -134,24 +134,26 @@ def test_wilson_interval():
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_a_study_script_without_a_main_guard_is_told_why_its_runs_failed(tmp_path):
+def test_a_study_script_without_a_main_guard_stops_with_the_fix_and_stores_nothing(tmp_path):
     """Spawned workers run the starting script again; each refuses to start the study a second
-    time and names the fix, and the parent's failed rows carry the same hint."""
+    time and leaves a mark, and the parent stops at once with the fix named: no run is stored
+    (none ran), no pool is rebuilt."""
     script = tmp_path / "study.py"
     script.write_text(
         "from pydrake.common.schema import Deterministic\n"
-        "from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study\n"
+        "from exo_drake.studies.montecarlo import MonteCarloSpec, run_study\n"
         "spec = MonteCarloSpec(parameters={'duration_s': Deterministic(0.1)})\n"
-        "rows = read_rows(run_study(spec, 'upper_limb', 2, 'out', workers=2, progress=False))\n"
-        "print('ERRORS', [r['error'] for r in rows])\n")
+        "run_study(spec, 'upper_limb', 2, 'out', workers=2, progress=False)\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                           text=True, timeout=300, env=env)
     guard = 'under `if __name__ == "__main__":`'
     assert "run_study was called while a worker process was starting" in done.stderr
-    assert guard in done.stderr
-    errors = done.stdout.split("ERRORS", 1)[1]
-    assert errors.count("BrokenProcessPool") == 2 and errors.count(guard) == 2
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("exo_drake.studies.montecarlo.StudyStopped: the local workers died "
+                           "as they started") and guard in last, last
+    assert "2 lost of 2 runs" in last and "a new pool" not in done.stderr
+    assert read_rows(tmp_path / "out" / "results.sqlite") == []
 
 
 def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram():
@@ -163,3 +165,63 @@ def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram():
                    "config_yaml": "observer: {epsilon: 3.0e-4}\nstiffness_source: eq11\n"})
     assert row["status"] == "ok", row["error"]
     assert any("modular diagram" in w for w in row["metrics"]["warnings"])
+
+
+def _cli(argv, capsys):
+    """analysis/monte_carlo.py run in this process: (exit code, stdout, last stderr line)."""
+    import importlib.util
+
+    from exo_drake.cli_support import run_main
+    spec = importlib.util.spec_from_file_location("mc_cli", ROOT / "analysis/monte_carlo.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    code = run_main(module.main, [str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, (err.strip().splitlines() or [""])[-1]
+
+
+STUDY_ENDINGS = [   # (scenario, spec YAML, exit code, last line of stdout or stderr, statuses)
+    ("upper_limb", "parameters:\n  duration_s: !Deterministic {value: 0.05}\n", 0,
+     "2 runs: 2 ok, 0 failed, 0 lost", ["ok", "ok"]),
+    ("upper_limb", "parameters:\n  duration_s: !Deterministic {value: 0.05}\n"
+     "  mass_scale_shoulder: !Uniform {min: -1.0, max: -0.5}\n", 2,
+     "failed: all 2 runs failed (run 0: ValueError", ["failed", "failed"]),
+]
+
+
+@pytest.mark.parametrize("scenario, spec, code, line, statuses", STUDY_ENDINGS)
+def test_how_a_study_ends_exit_code_summary_and_rows(tmp_path, capsys, scenario, spec, code,
+                                                     line, statuses):
+    """Every run ok: exit 0 with the counts; every run failed: exit 2, the rows and the summary
+    kept (a study whose runs all fail is not a success)."""
+    (tmp_path / "spec.yaml").write_text(spec)
+    got, out, err = _cli(["--scenario", scenario, "--runs", 2, "--out", tmp_path / "s",
+                          "--config", tmp_path / "spec.yaml", "--no-progress"], capsys)
+    assert got == code and line in (out if code == 0 else err), (out, err)
+    assert [r["status"] for r in read_rows(tmp_path / "s" / "results.sqlite")] == statuses
+    assert (tmp_path / "s" / "summary.json").exists()
+
+
+def test_a_setup_error_is_one_line_before_anything_is_written(tmp_path, capsys, monkeypatch):
+    """The parent builds and steps the scenario before any worker starts: a missing data file
+    (the lower limb's gait table) is one line and exit 2, and no --out folder is made."""
+    import exo_drake.human.gait as gait
+    missing = tmp_path / "no_such_gait.csv"
+    monkeypatch.setattr(gait, "DATA", missing)
+    code, _, err = _cli(["--scenario", "lower_limb", "--runs", 2, "--workers", 2, "--out",
+                         tmp_path / "s", "--no-progress"], capsys)
+    assert code == 2 and err.startswith("error: the lower_limb scenario cannot be set up: "
+                                        "FileNotFoundError") and str(missing) in err, err
+    assert not (tmp_path / "s").exists()
+
+
+def test_the_setup_probe_is_cheap_and_passes_a_draw_the_fast_path_refuses():
+    """A scenario too stiff for the fast path is a modular run, not a setup error; the probe
+    costs a small part of a run once the kernels are compiled."""
+    from exo_drake.studies.montecarlo import _scenario, probe_scenario
+    stiff = _scenario("upper_limb", {}, 1, "observer: {epsilon: 3.0e-4}\n"
+                                           "stiffness_source: eq11\n")
+    probe_scenario("upper_limb", stiff, "rbf_fvi")
+    start = time.perf_counter()
+    probe_scenario("upper_limb", _scenario("upper_limb", {}, 1, None), "rbf_fvi")
+    assert time.perf_counter() - start < 2.0

@@ -9,38 +9,53 @@ nor the order. Draws happen in the parent; a worker gets plain numbers, builds t
 (``build_upper_limb(..., fast=True)``, ``build_lower_limb(..., fast=True)``), whose trajectories
 equal the modular diagrams'.
 
-Results go to SQLite (``results.sqlite``), one row per run committed as it finishes; a run that
-raises or diverges is a row with status ``failed`` and its reason. ``resume=True`` runs only the
-missing rows, so a study killed at any point (even SIGKILL) ends with exactly N rows. SIGINT and
-SIGTERM are handled in order: the workers ignore SIGINT, the parent commits every run that has
-finished, cancels the queued ones, stops the running workers and raises ``StudyInterrupted``; an
-interrupted run is never recorded as failed (``--resume`` runs it again).
+Before any worker starts, the parent checks the spec, the scenario YAML, the store and the
+scheduler, and builds and simulates ``PROBE_S`` of the scenario (``probe_scenario``). Results go
+to SQLite (``study_store``), one row per run committed as it finishes: a run that raises or
+diverges is a row with status ``failed`` and its reason. A run that did not run to its end (its
+worker or the scheduler died, a signal stopped the study) has no row, and ``resume=True`` runs
+only the missing rows, so a study killed at any point (even SIGKILL) ends with exactly N rows.
+Where the runs execute, and how dead workers, a dead scheduler and signals are handled, is
+``study_execution``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-import math
-import os
-import sqlite3
+import sys
 import time
 import traceback
 import typing
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
-from multiprocessing import get_context
+import warnings
 from pathlib import Path
 
 import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscrete
 
+from exo_drake.cli_support import RunStopped, interrupt_signals, prepare_out
 from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
-from exo_drake.cli_support import RunStopped, prepare_out, interrupt_signals
 from exo_drake.params import check_choice, check_positive, check_range, load_yaml
-from exo_drake.simulation import strict_json_value
+from exo_drake.studies.study_execution import (  # noqa: F401 - public names of a study
+    MAIN_GUARD,
+    Ending,
+    check_not_a_worker_start,
+    check_scheduler,
+    run_in_parent,
+    run_on_dask,
+    run_on_processes,
+)
+from exo_drake.studies.study_store import (  # noqa: F401 - public names of a study
+    StoreError,
+    check_store,
+    insert_row,
+    open_store,
+    read_rows,
+    status_counts,
+    stored_indices,
+)
+from exo_drake.studies.study_summary import summarise, wilson_interval  # noqa: F401
 from exo_drake.studies.warm_up import warm_kernels
 
 Distribution = typing.Union[Deterministic, Gaussian, Uniform, UniformDiscrete]
@@ -248,46 +263,59 @@ def _wall_budget(s) -> float:
     return min(s.max_wall_s, max(60.0, 20.0 * s.duration_s))
 
 
+PROBE_S = 2e-3
+"""Simulated time of the setup probe a study runs in its parent before any worker starts."""
+
+
+def _simulate(scenario: str, s, controller: str | None, fault: Fault, duration_s: float):
+    """Builds one run's fused diagram and simulates ``duration_s``; a loop too stiff for the fast
+    path is built and simulated again as the modular diagram, whose error control takes the
+    steps the draw needs. Returns (built, result, measure(built, result), stiff)."""
+    from exo_drake.experiments.fused_loop import TOO_STIFF
+    from exo_drake.simulation import simulate
+    if scenario == "upper_limb":
+        from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
+
+        def build(fast):
+            return build_upper_limb(s, fault=fault, fast=fast)
+
+        def measure(built, result):
+            return metrics(built, result, s)
+    else:
+        from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
+
+        def build(fast):
+            return build_lower_limb(s, controller, fault=fault, fast=fast)
+        measure = metrics
+
+    def run(fast):
+        built = build(fast)
+        return built, simulate(built.diagram, duration_s, context=initial_context(built, s),
+                               max_wall_s=_wall_budget(s))
+    built, result = run(True)                 # the same runs, faster
+    stiff = result.status == "error" and TOO_STIFF in result.message
+    if stiff:
+        built, result = run(False)
+    if result.status == "interrupted":        # not a result: --resume runs it again
+        raise KeyboardInterrupt(result.message)
+    return built, result, lambda: measure(built, result), stiff
+
+
 def run_one(task: dict) -> dict:
     """One run: build inside the worker, simulate, return plain numbers. Never raises."""
+    from exo_drake.experiments.fused_loop import TOO_STIFF
     start = time.perf_counter()
     out = {"run_index": task["run_index"], "seed": task["seed"], "params": task["params"],
            "fault": task["fault"], "metrics": None, "status": "failed", "error": ""}
     try:
-        import warnings
         warnings.filterwarnings("ignore", message=".*Assumption 3")
-        from exo_drake.simulation import simulate
         s = _scenario(task["scenario"], task["params"], task["seed"], task.get("config_yaml"))
-        fault = Fault(**task["fault"])
-        from exo_drake.experiments.fused_loop import TOO_STIFF
-        if task["scenario"] == "upper_limb":
-            from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
-
-            def build(fast):
-                return build_upper_limb(s, fault=fault, fast=fast)
-
-            def measure(built, result):
-                return metrics(built, result, s)
-        else:
-            from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
-
-            def build(fast):
-                return build_lower_limb(s, task["controller"], fault=fault, fast=fast)
-            measure = metrics
-        built = build(True)                   # the same runs, faster
-        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                          max_wall_s=_wall_budget(s))
-        stiff = result.status == "error" and TOO_STIFF in result.message
-        if stiff:   # the modular diagram's error control takes the steps this draw needs
-            built = build(False)
-            result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                              max_wall_s=_wall_budget(s))
-        m = measure(built, result)
+        _, result, measure, stiff = _simulate(task["scenario"], s, task.get("controller"),
+                                              Fault(**task["fault"]), s.duration_s)
+        m = measure()
         if stiff:
             m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram: "
                              + TOO_STIFF]
-        if result.status == "interrupted":    # not a result: --resume runs it again
-            raise KeyboardInterrupt(result.message)
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})
         if result.ok:
             out["status"] = "ok"
@@ -300,96 +328,51 @@ def run_one(task: dict) -> dict:
     return out
 
 
-SCHEMA = """
-CREATE TABLE IF NOT EXISTS study (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS runs (
-    run_index INTEGER PRIMARY KEY, seed INTEGER NOT NULL, fault_kind TEXT NOT NULL,
-    params TEXT NOT NULL, fault TEXT NOT NULL, metrics TEXT, status TEXT NOT NULL,
-    error TEXT NOT NULL, wall_time_s REAL NOT NULL);
-"""
-
-
-def check_store(db_path: Path) -> None:
-    """Raises ValueError (one line, naming the file) unless ``db_path`` is absent or a readable
-    results store; the file is opened read-only and left untouched."""
-    if not db_path.exists():
-        return
-    problem = None
-    if db_path.stat().st_size == 0:
-        problem = "the file is empty"
-    else:
-        try:
-            con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True)
-            try:
-                check = con.execute("PRAGMA quick_check").fetchone()[0]
-                if check != "ok":
-                    problem = f"integrity check: {check}"
-                else:
-                    tables = {n for (n,) in con.execute(
-                        "SELECT name FROM sqlite_master WHERE type = 'table'")}
-                    if tables and not {"study", "runs"} <= tables:
-                        problem = f"it holds tables {sorted(tables)}, not a study"
-            finally:
-                con.close()
-        except sqlite3.DatabaseError as err:
-            problem = str(err)
+def probe_scenario(scenario: str, s, controller: str) -> None:
+    """Builds the study's scenario (its defaults and YAML, no draw) and simulates ``PROBE_S`` in
+    this process; raises ValueError (one line) when it cannot be set up (a missing data file, a
+    system that raises), before any worker starts or anything is written."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, result, _, _ = _simulate(scenario, s, controller, Fault(), PROBE_S)
+        problem = result.message if result.status == "error" else ""
+    except Exception as err:  # noqa: BLE001 - any setup error is the one line
+        problem = f"{type(err).__name__}: {err}"
     if problem:
-        raise ValueError(f"{db_path} is not a readable results store ({problem}); it was left "
-                         f"untouched: move it away or choose another --out")
-
-
-def _open(db_path: Path, identity: dict, resume: bool) -> sqlite3.Connection:
-    """The study's store (already ``check_store``d by ``run_study``), its identity checked."""
-    con = sqlite3.connect(db_path)
-    con.executescript(SCHEMA)
-    stored = dict(con.execute("SELECT key, value FROM study").fetchall())
-    if stored:
-        if not resume:
-            con.close()
-            raise ValueError(f"{db_path} already holds a study; pass --resume to finish it or "
-                             f"choose another --out")
-        mismatch = [k for k, v in identity.items() if stored.get(k) != v]
-        if mismatch:
-            con.close()
-            raise ValueError(f"--resume: {db_path} was started with different {mismatch}")
-    con.executemany("INSERT OR IGNORE INTO study VALUES (?, ?)", identity.items())
-    con.commit()
-    return con
-
-
-def _insert(con: sqlite3.Connection, row: dict):
-    con.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", (
-        row["run_index"], row["seed"], row["fault"].get("kind", "none"),
-        json.dumps(row["params"], sort_keys=True), json.dumps(row["fault"], sort_keys=True),
-        json.dumps(strict_json_value(row["metrics"]), allow_nan=False)
-        if row["metrics"] is not None else None, row["status"],
-        row["error"], row["wall_time_s"]))
-    con.commit()
+        raise ValueError(f"the {scenario} scenario cannot be set up: "
+                         f"{problem.strip().splitlines()[0]}")
 
 
 def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *,
               workers: int = 1, scheduler: str | None = None, resume: bool = False,
               seed: int = 0, config_yaml: str | None = None, progress: bool = True,
-              connect_timeout_s: float = 10.0) -> Path:
-    """Runs (or finishes) a study; returns the path of ``results.sqlite``.
+              connect_timeout_s: float = 10.0, worker_timeout_s: float = 60.0) -> Path:
+    """Runs (or finishes) a study; returns the path of ``results.sqlite`` once every run has a
+    row (``ok`` or ``failed``).
 
     Everything is checked before anything is written to ``out``: the spec, the scenario YAML
-    (``config_yaml``), the results store, and the scheduler (``check_scheduler``). SIGINT or
-    SIGTERM cancels the pending runs, keeps every finished one and raises
-    ``StudyInterrupted`` ("interrupted: k of N runs kept; --resume finishes the study").
+    (``config_yaml``), a short run of the scenario (``probe_scenario``), the results store and
+    the scheduler (``check_scheduler``). SIGINT, SIGTERM or SIGHUP cancels the pending runs,
+    keeps every finished one and raises ``StudyInterrupted`` ("interrupted: k of N runs kept;
+    --resume finishes the study"). Runs lost to dead workers or a dead scheduler that could not
+    be run again raise ``StudyStopped`` with the counts; a store that cannot be written raises
+    ``StoreError``. Lost runs are never stored: ``resume=True`` runs them.
     """
     check_not_a_worker_start()
     validate_spec(spec, scenario)
     check_range("runs", runs, 1)
     check_range("workers", workers, 1)
     check_range("seed", seed, 0)
+    check_positive("worker_timeout_s", worker_timeout_s)
     if seed != int(seed):
         raise ValueError(f"seed={seed!r} must be a whole number")
     seeds = run_seeds(int(seed), runs)
     try:
-        _scenario(scenario, {}, seeds[0], config_yaml)
+        s = _scenario(scenario, {}, seeds[0], config_yaml)
     except ValueError as err:
         raise ValueError(f"scenario config: {err}") from None
+    probe_scenario(scenario, s, spec.controller)
     out = Path(out)
     db_path = out / "results.sqlite"
     check_store(db_path)
@@ -397,214 +380,92 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
         check_scheduler(scheduler, connect_timeout_s)
     prepare_out(out)
     identity = {"scenario": scenario, "runs": str(runs), "seed": str(seed),
-                "spec": _spec_text(spec),
-                "config": config_yaml or ""}
-    con = _open(db_path, identity, resume)
-    done = {r for (r,) in con.execute("SELECT run_index FROM runs")}
-    tasks = []
-    for i in range(runs):
-        if i in done:
-            continue
-        params, fault = draw(spec, scenario, seeds[i])
-        tasks.append({"run_index": i, "seed": seeds[i], "scenario": scenario, "params": params,
-                      "fault": fault, "controller": spec.controller, "config_yaml": config_yaml})
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=runs, initial=len(done), unit="run", desc=f"{scenario} study")
-    failed = con.execute("SELECT COUNT(*) FROM runs WHERE status = 'failed'").fetchone()[0]
-    recorded = set()
-
-    def record(row):
-        nonlocal failed
-        if row["run_index"] in recorded:
-            return
-        recorded.add(row["run_index"])
-        _insert(con, row)
-        failed += row["status"] != "ok"
-        if bar is not None:
-            bar.set_postfix(failed=failed)
-            bar.update(1)
-
-    interrupted = False
+                "spec": _spec_text(spec), "config": config_yaml or ""}
+    con = open_store(db_path, identity, resume)
     try:
-        with interrupt_signals():
+        done = stored_indices(con, db_path)
+        tasks = [_task(spec, scenario, i, seeds[i], config_yaml)
+                 for i in range(runs) if i not in done]
+
+        def execute(record):
             if not tasks:
-                pass  # nothing left: a resumed study that had finished
-            elif scheduler:
-                _run_on_dask(scheduler, tasks, record, connect_timeout_s)
-            elif workers == 1:
-                for task in tasks:
-                    record(run_one(task))
-            else:
-                warm_kernels((scenario,))   # compiled once here, loaded by every worker
-                _run_on_processes(workers, tasks, record)
-    except KeyboardInterrupt:
-        interrupted = True
+                return Ending()    # nothing left: a resumed study that had finished
+            if scheduler:
+                return run_on_dask(run_one, scheduler, tasks, record, connect_timeout_s,
+                                   worker_timeout_s)
+            if workers == 1:
+                return run_in_parent(run_one, tasks, record)
+            warm_kernels((scenario,))   # compiled once here, loaded by every worker
+            return run_on_processes(run_one, workers, tasks, record)
+        ending = _execute(execute, con, db_path, runs, len(done), progress and scenario)
+        counts = status_counts(con, db_path)
     finally:
-        if bar is not None:
-            bar.close()
-        kept = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
         con.close()
-    if interrupted:
+    for line in ending.warnings if ending else ():
+        print(f"warning: {line}", file=sys.stderr)
+    kept = sum(counts.values())
+    if ending is None:
         raise StudyInterrupted(f"{kept} of {runs} runs kept; --resume finishes the study")
+    if kept < runs:
+        raise StudyStopped(f"{ending.reason or 'runs were lost'}; {counts.get('ok', 0)} ok, "
+                           f"{counts.get('failed', 0)} failed, {runs - kept} lost of {runs} "
+                           f"runs; --resume runs the lost ones again")
     return db_path
 
 
+def _task(spec: MonteCarloSpec, scenario: str, i: int, seed: int, config_yaml) -> dict:
+    """Run i as plain numbers for a worker: its draw, seed and the study's settings."""
+    params, fault = draw(spec, scenario, seed)
+    return {"run_index": i, "seed": seed, "scenario": scenario, "params": params,
+            "fault": fault, "controller": spec.controller, "config_yaml": config_yaml}
+
+
+def _execute(execute, con, db_path: Path, runs: int, stored: int, bar_title) -> Ending | None:
+    """Calls ``execute(record)`` under ``interrupt_signals``, committing each row as it comes
+    (with a progress bar titled ``bar_title`` unless that is falsy); returns its ``Ending``, or
+    None when a signal interrupted the study. A row the store refuses is a ``StoreError``."""
+    bar = None
+    if bar_title:
+        from tqdm import tqdm
+        bar = tqdm(total=runs, initial=stored, unit="run", desc=f"{bar_title} study")
+    recorded = set()
+    failed = [0]
+
+    def record(row):
+        if row["run_index"] in recorded:
+            return
+        insert_row(con, db_path, row)
+        recorded.add(row["run_index"])
+        failed[0] += row["status"] != "ok"
+        if bar is not None:
+            bar.set_postfix(failed=failed[0])
+            bar.update(1)
+    try:
+        with interrupt_signals():
+            return execute(record)
+    except KeyboardInterrupt:
+        return None
+    except StoreError as err:
+        raise StoreError(f"{err}; {len(recorded) + stored} of {runs} runs are committed and "
+                         f"kept, --resume runs the rest") from None
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 class StudyInterrupted(RunStopped):
-    """A study stopped by SIGINT or SIGTERM after committing every finished run."""
+    """A study stopped by SIGINT, SIGTERM or SIGHUP after committing every finished run."""
 
     def __init__(self, message: str):
         super().__init__("interrupted", message)
 
 
-MAIN_GUARD = ('put the code that starts the study under `if __name__ == "__main__":` (local '
-              'workers start with the spawn method, which runs the starting script again in '
-              'each worker)')
+class StudyStopped(RunStopped):
+    """A study that ended with runs lost (dead workers, a dead scheduler), every finished run
+    committed; ``run_main`` exits 2."""
 
-
-def check_not_a_worker_start() -> None:
-    """Raises RuntimeError when a local worker, importing the script that started the study
-    (a script with no main guard), is about to start the study again."""
-    import multiprocessing
-    # _inheriting is set while a spawned process imports the parent's main script: what
-    # multiprocessing's own "bootstrapping phase" check reads
-    if getattr(multiprocessing.current_process(), "_inheriting", False):
-        raise RuntimeError(f"run_study was called while a worker process was starting: "
-                           f"{MAIN_GUARD}")
-
-
-def _ignore_sigint():
-    """Worker processes leave SIGINT to the parent, which cancels and commits in order."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_on_processes(workers: int, tasks: list, record) -> None:
-    import multiprocessing
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                             initializer=_ignore_sigint)
-    futures = {}
-    try:
-        with _single_threaded_children():    # the workers start during the submissions
-            futures = {ex.submit(run_one, task): task for task in tasks}
-        for fut in as_completed(futures):
-            record(_result_or_failure(fut, futures[fut]))
-        ex.shutdown()
-    except KeyboardInterrupt:
-        for fut in futures:      # finished meanwhile: kept, not thrown away
-            if fut.done() and not fut.cancelled() and fut.exception() is None:
-                record(fut.result())
-        # Stop the workers, then join the pool's manager thread, which marks every queued run
-        # broken (those runs are simply not recorded). Cancelling futures first, or leaving the
-        # join to the interpreter's exit hook, trips races in CPython 3.11's pool
-        # (InvalidStateError on a cancelled future; "Bad file descriptor" at exit).
-        for child in multiprocessing.active_children():
-            child.terminate()
-        for child in multiprocessing.active_children():
-            child.join(timeout=5)
-        ex.shutdown(wait=True)
-        raise
-
-
-def _run_on_dask(scheduler: str, tasks: list, record, timeout_s: float) -> None:
-    from dask.distributed import Client
-    from dask.distributed import as_completed as dask_completed
-    with Client(scheduler, timeout=timeout_s) as client:
-        futures = client.map(run_one, tasks, pure=False)
-        by_key = {f.key: task for f, task in zip(futures, tasks)}
-        try:
-            for fut in dask_completed(futures):
-                record(_result_or_failure(fut, by_key[fut.key]))
-        except KeyboardInterrupt:
-            for fut in futures:
-                if fut.status == "finished":
-                    record(fut.result())
-            client.cancel(futures)
-            raise
-
-
-def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
-    """Raises ValueError (one line) unless a Dask scheduler answers at ``address`` within
-    ``timeout_s``, handshake included: something else on the port (a web server, a silent
-    socket) or nothing at all is refused before the study writes anything.
-
-    Over TCP the probe reads the handshake a Dask listener sends first: an 8-byte frame length
-    and a small msgpack map naming ``pickle-protocol``; other protocols go to Dask's own
-    connect, bounded by the same timeout.
-    """
-    import socket
-    import struct
-    from urllib.parse import urlsplit
-
-    check_positive("connect_timeout_s", timeout_s)
-    url = urlsplit(address if "://" in address else f"tcp://{address}")
-    if url.scheme != "tcp":
-        return
-    try:
-        host, port = url.hostname, url.port
-    except ValueError as err:
-        raise ValueError(f"--scheduler={address!r}: {err}") from None
-    if not host or port is None:
-        raise ValueError(f"--scheduler={address!r} must be tcp://HOST:PORT")
-    try:
-        with socket.create_connection((host, port), timeout=timeout_s) as sock:
-            sock.settimeout(timeout_s)
-            header = _recv_exactly(sock, 8)
-            (length,) = struct.unpack("Q", header)
-            if length > 1 << 20:
-                raise ValueError("the first frame is not a Dask handshake")
-            payload = _recv_exactly(sock, length)
-            if b"pickle-protocol" not in payload:
-                raise ValueError("the first frame is not a Dask handshake")
-    except socket.timeout:
-        raise ValueError(f"--scheduler={address!r}: no Dask handshake within {timeout_s:g} s "
-                         f"(is a Dask scheduler listening there?)") from None
-    except ValueError as err:
-        raise ValueError(f"--scheduler={address!r} is not a Dask scheduler ({err})") from None
-    except OSError as err:
-        raise ValueError(f"--scheduler={address!r} cannot be reached "
-                         f"({err.strerror or err})") from None
-
-
-def _recv_exactly(sock, n: int) -> bytes:
-    data = b""
-    while len(data) < n:
-        chunk = sock.recv(n - len(data))
-        if not chunk:
-            raise ValueError("the connection closed during the handshake")
-        data += chunk
-    return data
-
-
-@contextlib.contextmanager
-def _single_threaded_children():
-    """One BLAS/OpenMP thread in the worker processes started meanwhile: K workers on K cores
-    must not oversubscribe them. The parent's environment is restored afterwards."""
-    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {n: os.environ.get(n) for n in names}
-    for n in names:
-        os.environ.setdefault(n, "1")
-    try:
-        yield
-    finally:
-        for n, v in saved.items():
-            if v is None:
-                os.environ.pop(n, None)
-            else:
-                os.environ[n] = v
-
-
-def _result_or_failure(fut, task):
-    try:
-        return fut.result()
-    except Exception as err:  # the worker process itself died
-        hint = (f" (if workers die as they start, {MAIN_GUARD})"
-                if isinstance(err, BrokenProcessPool) else "")
-        return {"run_index": task["run_index"], "seed": task["seed"], "params": task["params"],
-                "fault": task["fault"],
-                "metrics": None, "status": "failed", "wall_time_s": 0.0,
-                "error": f"worker died: {type(err).__name__}: {err}".splitlines()[0] + hint}
+    def __init__(self, message: str):
+        super().__init__("stopped", message)
 
 
 def _spec_text(spec: MonteCarloSpec) -> str:
@@ -622,62 +483,3 @@ def _spec_text(spec: MonteCarloSpec) -> str:
         "fault_kinds": list(spec.fault_kinds), "fault_onset_s": describe(spec.fault_onset_s),
         "fault_magnitude": {k: describe(v) for k, v in sorted(spec.fault_magnitude.items())},
         "fault_bias": describe(spec.fault_bias)}, sort_keys=True)
-
-
-def read_rows(db_path: str | Path) -> list[dict]:
-    """All rows of a study, ordered by run index, with JSON columns decoded."""
-    con = sqlite3.connect(db_path)
-    con.row_factory = sqlite3.Row
-    rows = []
-    for r in con.execute("SELECT * FROM runs ORDER BY run_index"):
-        d = dict(r)
-        for k in ("params", "fault", "metrics"):
-            d[k] = json.loads(d[k]) if d[k] is not None else None
-        rows.append(d)
-    con.close()
-    return rows
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def _flatten(metrics: dict) -> dict:
-    flat = {}
-    for k, v in (metrics or {}).items():
-        if isinstance(v, bool) or k in ("status", "safety_events"):
-            continue
-        if isinstance(v, (int, float)):
-            flat[k] = float(v)
-        elif isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
-            for i, x in enumerate(v):
-                flat[f"{k}[{i}]"] = float(x)
-    return flat
-
-
-def summarise(rows: list[dict]) -> dict:
-    """Success rate with its 95 % CI, percentiles of each metric, overall and by fault type."""
-    def block(subset):
-        ok = [r for r in subset if r["status"] == "ok"]
-        lo, hi = wilson_interval(len(ok), len(subset))
-        values = {}
-        for r in ok:
-            for k, v in _flatten(r["metrics"]).items():
-                values.setdefault(k, []).append(v)
-        return {"runs": len(subset), "succeeded": len(ok),
-                "success_rate": len(ok) / len(subset) if subset else 0.0,
-                "success_rate_ci95": [lo, hi],
-                "percentiles": {k: dict(zip(("p5", "p25", "p50", "p75", "p95"),
-                                            np.percentile(v, [5, 25, 50, 75, 95]).tolist()))
-                                for k, v in sorted(values.items())},
-                "failures": [{"run_index": r["run_index"], "error": r["error"]}
-                             for r in subset if r["status"] != "ok"][:20]}
-    kinds = sorted({r["fault_kind"] for r in rows})
-    return {"overall": block(rows),
-            "by_fault": {k: block([r for r in rows if r["fault_kind"] == k]) for k in kinds}}
