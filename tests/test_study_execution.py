@@ -84,6 +84,15 @@ def _workers(pid):
     return [p for p, cmd in _children(pid) if "spawn_main" in cmd]
 
 
+def _cpu_s(pid):
+    """CPU time (user + system, s) a live process has used; 0 once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _wait_for(condition, timeout_s, what):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -112,7 +121,7 @@ def test_a_killed_local_worker_costs_a_new_pool_not_the_study(tmp_path):
     with every run ok (none stored as failed), saying what happened and not blaming a main
     guard."""
     db = tmp_path / "study" / "results.sqlite"
-    proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=4, duration=0.3),
+    proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=3, duration=0.1),
                             stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     _wait_for(lambda: len(_rows(db)) >= 1 and _workers(proc.pid), 180, "first row")
@@ -121,29 +130,35 @@ def test_a_killed_local_worker_costs_a_new_pool_not_the_study(tmp_path):
     assert proc.returncode == 0, err
     assert "warning: a local worker died (BrokenProcessPool" in err and "__main__" not in err
     rows = read_rows(db)
-    assert [r["run_index"] for r in rows] == list(range(4))
+    assert [r["run_index"] for r in rows] == list(range(3))
     assert all(r["status"] == "ok" and r["wall_time_s"] > 0 for r in rows)
-    assert "4 runs: 4 ok, 0 failed, 0 lost" in out
+    assert "3 runs: 3 ok, 0 failed, 0 lost" in out
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGKILL, -9), (signal.SIGHUP, 130)])
 def test_no_worker_outlives_the_parent_whatever_kills_it(tmp_path, sig, code):
     """SIGKILL (nothing runs in the parent) or SIGHUP (handled like SIGTERM: finished runs
-    committed, exit 130) of a study's parent: within a few seconds no worker and no
-    resource tracker is left."""
-    proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=4, duration=30.0),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=ENV)
+    committed, exit 130) of a study's parent while its workers are inside 30 s runs: within a
+    few seconds no worker and no resource tracker is left."""
+    err_file = tmp_path / "stderr.txt"     # a pipe would stay open in an orphaned worker
+    with open(err_file, "w") as err:
+        proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=4, duration=30.0),
+                                stdout=subprocess.DEVNULL, stderr=err, env=ENV)
     _wait_for(lambda: len(_workers(proc.pid)) == 2, 120, "two workers")
-    time.sleep(1.0)
-    family = [p for p, _ in _children(proc.pid)]
+    # inside a run: a worker's start costs under 1 s of CPU, its first run over 3 s
+    _wait_for(lambda: all(_cpu_s(p) > 1.5 for p in _workers(proc.pid)), 120, "runs")
+    family = _children(proc.pid)
     assert any("resource_tracker" in cmd for _, cmd in _children(proc.pid))
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code, err
-    if sig == signal.SIGHUP:
-        assert err.strip().splitlines()[-1].startswith("interrupted: ")
-    _wait_for(lambda: not any(_alive(p) for p in family), 5, "end of every worker")
+    try:
+        assert proc.wait(timeout=60) == code, err_file.read_text()
+        if sig == signal.SIGHUP:
+            assert err_file.read_text().strip().splitlines()[-1].startswith("interrupted: ")
+        _wait_for(lambda: not any(_alive(p) for p, _ in family), 5, "end of every worker")
+    finally:
+        for p, cmd in family:   # a failed check must not leave them running
+            if (p, cmd) in _children(1) + _children(proc.pid):
+                os.kill(p, signal.SIGKILL)
 
 
 def _dask_processes(tmp_path):

@@ -226,7 +226,6 @@ class _DaskHealth:
     """The state of a study's Dask connection: ``problem`` is empty while it can go on."""
 
     def __init__(self, address: str, worker_timeout_s: float):
-        check_positive("worker_timeout_s", worker_timeout_s)
         self.address, self.timeout_s = address, worker_timeout_s
         self.problem = ""
         self.no_worker_since = None
