@@ -57,27 +57,30 @@ def test_a_broken_local_pool_is_rebuilt_a_bounded_number_of_times(tmp_path, die,
         assert (len(rows), ending.lost, len(ending.warnings)) == (recorded, lost, 1)
 
 
+def _process(pid):
+    """(parent pid, state, command line) of a process, or None when there is none."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[1].split()
+    return int(fields[1]), fields[0], cmd
+
+
 def _children(pid):
     """(pid, command line) of the live processes whose parent is ``pid`` (from /proc)."""
     found = []
     for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-                cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            fields = stat.rsplit(")", 1)[1].split()
-            if int(fields[1]) == pid and fields[0] != "Z":
-                found.append((int(entry.name), cmd))
+        info = _process(entry.name) if entry.name.isdigit() else None
+        if info and info[0] == pid and info[1] != "Z":
+            found.append((int(entry.name), info[2]))
     return found
 
 
 def _alive(pid):
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
+    info = _process(pid)
+    return info is not None and info[1] != "Z"
 
 
 def _workers(pid):
@@ -157,7 +160,8 @@ def test_no_worker_outlives_the_parent_whatever_kills_it(tmp_path, sig, code):
         _wait_for(lambda: not any(_alive(p) for p, _ in family), 5, "end of every worker")
     finally:
         for p, cmd in family:   # a failed check must not leave them running
-            if (p, cmd) in _children(1) + _children(proc.pid):
+            info = _process(p)
+            if info and info[1] != "Z" and info[2] == cmd:
                 os.kill(p, signal.SIGKILL)
 
 

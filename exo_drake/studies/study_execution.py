@@ -110,7 +110,7 @@ def run_on_processes(run, workers: int, tasks: list, record) -> Ending:
                 break
             if attempt == POOL_REBUILDS:
                 ending.reason = (f"the local worker pool broke {attempt + 1} times (last: "
-                                 f"{broken}); the study stopped")
+                                 f"{broken})")
                 break
             ending.warnings.append(f"a local worker died ({broken}); a new pool runs the "
                                    f"{len(pending)} unfinished runs")
