@@ -117,20 +117,30 @@ def test_a_writer_holding_the_lock_past_the_busy_timeout_stops_the_study_cleanly
     assert [r["run_index"] for r in read_rows(out / "results.sqlite")] == [0]
 
 
-def test_a_store_that_cannot_be_opened_for_writing_is_one_line(tmp_path, capsys, monkeypatch):
+def test_a_read_only_store_is_one_line_and_left_as_it_was(tmp_path, capsys):
+    """A store the study may not write (immutable: even root cannot write it): --resume is one
+    line naming it, exit 2, the file unchanged; once writable, --resume runs the missing run."""
+    import shutil
+    import subprocess
     out = tmp_path / "s"
-    assert _cli(_study_args(tmp_path, out, runs=1), capsys)[0] == 0
-
-    class ReadOnly(sqlite3.Connection):
-        def execute(self, sql, *args):
-            if sql.startswith("PRAGMA journal_mode"):
-                raise sqlite3.OperationalError("attempt to write a readonly database")
-            return super().execute(sql, *args)
-    monkeypatch.setattr(store, "_connect", lambda target, uri=False: sqlite3.connect(
-        target, uri=uri, factory=ReadOnly))
-    code, line = _cli([*_study_args(tmp_path, out, runs=1), "--resume"], capsys)
-    assert code == 2 and line == (f"error: {out / 'results.sqlite'}: cannot open the results "
-                                  f"store (attempt to write a readonly database)")
+    assert _cli(_study_args(tmp_path, out, runs=2), capsys)[0] == 0
+    db = out / "results.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("DELETE FROM runs WHERE run_index = 1")   # one run left to do
+    con.commit()
+    con.close()
+    before = hashlib.sha256(db.read_bytes()).hexdigest()
+    if not shutil.which("chattr") or subprocess.run(["chattr", "+i", str(db)]).returncode:
+        pytest.skip("chattr +i is not available here")
+    try:
+        code, line = _cli([*_study_args(tmp_path, out, runs=2), "--resume"], capsys)
+    finally:
+        subprocess.run(["chattr", "-i", str(db)], check=True)
+    assert code == 2 and line == (f"error: {db}: cannot open the results store (attempt to "
+                                  f"write a readonly database)"), line
+    assert hashlib.sha256(db.read_bytes()).hexdigest() == before
+    assert _cli([*_study_args(tmp_path, out, runs=2), "--resume"], capsys)[0] == 0
+    assert [r["status"] for r in read_rows(db)] == ["ok", "ok"]
 
 
 FOREIGN = [   # (SQL of another program's store, what the one line says)
