@@ -194,7 +194,9 @@ def run_on_dask(run, scheduler: str, tasks: list, record, connect_timeout_s: flo
             while pending and not health.problem:
                 with contextlib.suppress(TimeoutError, FuturesCancelledError):
                     wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
-                done = {fut for fut in pending if fut.status != "pending"}
+                # "lost" (its worker died holding the result) goes back to pending in Dask
+                done = {fut for fut in pending if fut.status in ("finished", "error",
+                                                                  "cancelled")}
                 pending -= done
                 for fut in done:
                     if fut.status == "finished":
@@ -233,13 +235,14 @@ class _DaskHealth:
     def check(self, client) -> None:
         """Asks the scheduler how many workers it has; sets ``problem`` when the connection is
         gone or there has been no worker for ``timeout_s``."""
+        lost = f"lost the connection to the Dask scheduler at {self.address}"
+        if client.status != "running":
+            self.problem = lost
+            return
         try:
-            if client.status != "running":
-                raise OSError(f"client {client.status}")
             workers = len(client.nthreads(callback_timeout=5.0))
         except (OSError, TimeoutError) as err:
-            self.problem = (f"lost the connection to the Dask scheduler at {self.address} "
-                            f"({type(err).__name__}: {err})".splitlines()[0])
+            self.problem = f"{lost} ({type(err).__name__}: {err})".splitlines()[0]
             return
         now = time.monotonic()
         if workers:
