@@ -66,6 +66,30 @@ def check_positive(name: str, value):
     return check_range(name, value, 0.0, low_open=True)
 
 
+def machine_memory_bytes() -> float:
+    """This machine's physical memory (bytes; infinite where the OS does not say)."""
+    import os
+
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def check_fits_in_memory(name: str, value: float, bytes_per_unit: float, unit: str,
+                         fraction: float = 0.5) -> None:
+    """Raises unless ``value`` (a duration, a count) times ``bytes_per_unit`` fits in
+    ``fraction`` of this machine's memory: checked before anything is allocated, so a duration
+    of 1e7 s is one line naming it, not an attempt to allocate hundreds of GiB."""
+    limit = fraction * machine_memory_bytes()
+    need = float(value) * bytes_per_unit
+    if need > limit:
+        raise ValueError(f"{name}={value:g} would need about {need / 2**30:.3g} GiB "
+                         f"({bytes_per_unit / 2**20:.2g} MiB per {unit}); this machine allows at "
+                         f"most {limit / bytes_per_unit:.4g} ({fraction:.0%} of its "
+                         f"{machine_memory_bytes() / 2**30:.3g} GiB)")
+
+
 def check_size(name: str, value, size: int):
     """Raises unless ``value`` has exactly ``size`` entries."""
     if np.size(value) != size:
@@ -230,8 +254,13 @@ def check_yaml_shapes(cls, tree, source: str = "<string>", where: str = "") -> N
     for key, value in tree.items():
         hint = hints.get(key)
         name = f"{where}{key}"
-        if hint is None or value is None:
+        if hint is None:
             continue                       # unknown keys: the typed loader names them
+        if value is None:
+            if type(None) in typing.get_args(hint):
+                continue                   # an optional field: null means None
+            raise ValueError(f"{source}: {name} is null: give a value, or leave the key out "
+                             f"to keep the default")
         if dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):
                 raise ValueError(f"{source}: {name}={value!r} must be a mapping of "
@@ -262,9 +291,12 @@ def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = Non
     src = filename if filename is not None else "<string>"
     if filename is not None:
         try:
-            text = Path(filename).read_text()
+            text = Path(filename).read_text(encoding="utf-8")
         except OSError as err:
             raise OSError(f"{filename}: cannot read the YAML file ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{filename}: not UTF-8 text (byte {err.object[err.start]:#04x} at "
+                             f"offset {err.start}); save the YAML file as UTF-8") from None
     else:
         text = data
     tree = check_duplicate_keys(text, str(src))
@@ -276,3 +308,27 @@ def load_yaml(cls, *, filename: str | Path | None = None, data: str | None = Non
     except RuntimeError as err:
         raise ValueError(f"{src}: {err}") from None
     return _from_mirror(cls, mirror)
+
+
+def _plain(value):
+    """A dataclass field's value as YAML writes it: tuples as lists, NumPy as Python numbers."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def dump_yaml(params) -> str:
+    """Every field of the parameter dataclass ``params``, nested ones included, as the YAML text
+    that ``load_yaml(type(params), data=...)`` reads back to an equal object (floats are written
+    with ``repr``'s round-trip precision)."""
+    import yaml
+
+    return yaml.safe_dump(_plain(params), sort_keys=False, default_flow_style=None, width=100)

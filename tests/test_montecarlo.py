@@ -168,14 +168,10 @@ def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram():
 
 
 def _cli(argv, capsys):
-    """analysis/monte_carlo.py run in this process: (exit code, stdout, last stderr line)."""
-    import importlib.util
-
+    """``exo-drake monte-carlo`` in this process: (exit code, stdout, last stderr line)."""
+    from exo_drake.cli.monte_carlo import main
     from exo_drake.cli_support import run_main
-    spec = importlib.util.spec_from_file_location("mc_cli", ROOT / "analysis/monte_carlo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    code = run_main(module.main, [str(a) for a in argv])
+    code = run_main(main, [str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, (err.strip().splitlines() or [""])[-1]
 

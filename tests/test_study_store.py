@@ -2,30 +2,25 @@
 with nothing lost, and any legal path is opened as that path."""
 
 import hashlib
-import importlib.util
 import sqlite3
-from pathlib import Path
 
 import pytest
 from pydrake.common.schema import Deterministic
 
 import exo_drake.studies.montecarlo as mc
 import exo_drake.studies.study_store as store
+from exo_drake.cli.monte_carlo import main
 from exo_drake.cli_support import run_main
 from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study
 
-ROOT = Path(__file__).resolve().parent.parent
 SPEC = MonteCarloSpec(parameters={"duration_s": Deterministic(0.05)})
 SPEC_YAML = "parameters:\n  duration_s: !Deterministic {value: 0.05}\n"
 IDENTITY = {"scenario": "upper_limb", "runs": "3"}
 
 
 def _cli(argv, capsys):
-    """analysis/monte_carlo.py in this process: (exit code, last stderr line)."""
-    spec = importlib.util.spec_from_file_location("mc_cli", ROOT / "analysis/monte_carlo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    code = run_main(module.main, [str(a) for a in argv])
+    """``exo-drake monte-carlo`` in this process: (exit code, last stderr line)."""
+    code = run_main(main, [str(a) for a in argv])
     err = capsys.readouterr().err.strip().splitlines() or [""]
     return code, err[-1]
 

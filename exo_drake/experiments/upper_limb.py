@@ -82,7 +82,14 @@ from exo_drake.human.muscle_control import (
     TrueJointStiffness,
     joint_torque_matrix,
 )
-from exo_drake.params import check_choice, check_finite, check_positive, check_range, check_size
+from exo_drake.params import (
+    check_choice,
+    check_finite,
+    check_fits_in_memory,
+    check_positive,
+    check_range,
+    check_size,
+)
 from exo_drake.robot.plants import (
     TwoLinkParams,
     add_coupled_geometry,
@@ -102,6 +109,12 @@ from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what
 RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
 """N m/rad, shoulder and elbow: about the relaxed level the sEMG chain gives (the muscle-chain
 demo measures 7.2 and 10.4); the constant human used for linearisation (``human_source``)."""
+
+
+BYTES_PER_SIMULATED_S = 2e6
+"""Memory a simulated second of this loop takes, its build and logs together (bytes; about 1 MB
+measured for the build, doubled for the logs and headroom): ``duration_s`` is checked against
+the machine's memory with it before anything is allocated."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,6 +160,7 @@ class UpperLimbScenario:
 
     def __post_init__(self):
         check_positive("duration_s", self.duration_s)
+        check_fits_in_memory("duration_s", self.duration_s, BYTES_PER_SIMULATED_S, "s")
         check_positive("max_wall_s", self.max_wall_s)
         if self.controller.n != 2:
             raise ValueError(f"controller.K2={self.controller.K2!r} (and its other per-joint "
@@ -863,6 +877,10 @@ def _endpoint_estimate(logs, settled) -> dict:
     }
 
 
+LAST_WINDOW_S = 5.0
+"""The window of ``rms_error_last5s_rad``: the run's last 5 s (s), the paper's steady state."""
+
+
 def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     """The experiment's figures of merit from a finished run; of a stopped one, only what its
     data support (``simulation.only_what_was_computed``)."""
@@ -873,7 +891,8 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     e = (logs["state"].data()[:2] - logs["desired"].data()[:2]).T
     tau = logs["torque_command"].data().T
     k = logs["stiffness"].data().T
-    last = t >= t[-1] - 5.0
+    last = t >= t[-1] - LAST_WINDOW_S
+    whole_window = t[-1] - t[0] >= LAST_WINDOW_S - 1e-9
     tight = (t >= s.human.tight_s[0]) & (t <= s.human.tight_s[1])
     settled = t > 1.0
     finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(tau)))
@@ -881,10 +900,15 @@ def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
     warnings = [] if np.any(tight) else [
         f"human.tight_s={tuple(s.human.tight_s)} lies outside the run (0 to "
         f"{t[-1]:.2f} s): no tight-phase metrics"]
+    if not whole_window:
+        warnings.append(f"the run is {t[-1] - t[0]:.2f} s long, shorter than the "
+                        f"{LAST_WINDOW_S:g} s window of rms_error_last5s_rad: null")
     return only_what_was_computed(human | {"warnings": warnings} | _bookkeeping(result) | {
         "rms_error_rad": np.sqrt(np.mean(e ** 2, axis=0)),
         "max_error_rad": np.max(np.abs(e), axis=0),
-        "rms_error_last5s_rad": np.sqrt(np.mean(e[last] ** 2, axis=0)),
+        "rms_error_last5s_rad": (np.sqrt(np.mean(e[last] ** 2, axis=0)) if whole_window
+                                 else None),
+        "rms_error_last5s_window_s": [float(t[-1] - LAST_WINDOW_S), float(t[-1])],
         "max_abs_torque_Nm": np.max(np.abs(tau), axis=0),
         "bounded": bool(result.ok and finite and np.max(np.abs(e)) < 1.5),
         "stiffness_mean_tight_Nm_per_rad": _mean(k[tight]),
