@@ -87,6 +87,17 @@ def _workers(pid):
     return [p for p, cmd in _children(pid) if "spawn_main" in cmd]
 
 
+def _initialized(pid):
+    """Whether a local worker has run its initializer (it ignores SIGHUP and SIGINT, bits 0
+    and 1 of /proc's SigIgn mask, just before it asks for the parent-death signal)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn"))
+    return int(mask, 16) & 0b11 == 0b11
+
+
 def _cpu_s(pid):
     """CPU time (user + system, s) a live process has used; 0 once it is gone."""
     try:
@@ -148,8 +159,10 @@ def test_no_worker_outlives_the_parent_whatever_kills_it(tmp_path, sig, code):
         proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=4, duration=30.0),
                                 stdout=subprocess.DEVNULL, stderr=err, env=ENV)
     _wait_for(lambda: len(_workers(proc.pid)) == 2, 120, "two workers")
-    # inside a run: a worker's start costs under 1 s of CPU, its first run over 3 s
-    _wait_for(lambda: all(_cpu_s(p) > 1.5 for p in _workers(proc.pid)), 120, "runs")
+    workers = _workers(proc.pid)
+    _wait_for(lambda: all(_initialized(p) for p in workers), 120, "initialized workers")
+    started = {p: _cpu_s(p) for p in workers}      # then 1 s of CPU into their first runs
+    _wait_for(lambda: all(_cpu_s(p) > started[p] + 1.0 for p in workers), 120, "runs")
     family = _children(proc.pid)
     assert any("resource_tracker" in cmd for _, cmd in _children(proc.pid))
     proc.send_signal(sig)
@@ -157,7 +170,8 @@ def test_no_worker_outlives_the_parent_whatever_kills_it(tmp_path, sig, code):
         assert proc.wait(timeout=60) == code, err_file.read_text()
         if sig == signal.SIGHUP:
             assert err_file.read_text().strip().splitlines()[-1].startswith("interrupted: ")
-        _wait_for(lambda: not any(_alive(p) for p, _ in family), 5, "end of every worker")
+        _wait_for(lambda: not any(_alive(p) for p, _ in family), 5,
+                  f"end of every one of {family}")
     finally:
         for p, cmd in family:   # a failed check must not leave them running
             info = _process(p)
