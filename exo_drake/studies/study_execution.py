@@ -199,29 +199,37 @@ def run_on_dask(run, scheduler: str, tasks: list, record, connect_timeout_s: flo
                                                                   "cancelled")}
                 pending -= done
                 for fut in done:
-                    if fut.status == "finished":
-                        record(fut.result())
+                    row, why = _result_of(fut)
+                    if row is None:
+                        lost.append(why)
                     else:
-                        lost.append(_why_lost(fut))
+                        record(row)
                 health.check(client)
         except KeyboardInterrupt:
             for fut in futures:
-                if fut.status == "finished":
-                    record(fut.result())
-            client.cancel(futures)
+                row = _result_of(fut)[0] if fut.status == "finished" else None
+                if row is not None:
+                    record(row)
+            with contextlib.suppress(OSError, TimeoutError):
+                client.cancel(futures)
             raise
-        if pending:
-            client.cancel(list(pending))
+        if pending and client.status == "running":
+            with contextlib.suppress(OSError, TimeoutError):   # the scheduler may go meanwhile
+                client.cancel(list(pending))
     reason = health.problem or (f"{len(lost)} runs lost on the Dask cluster ({lost[0]})"
                                 if lost else "")
     return Ending(lost=len(lost) + len(pending), reason=reason)
 
 
-def _why_lost(fut) -> str:
+def _result_of(fut) -> tuple[dict | None, str]:
+    """(row, "") of a done Dask future, or (None, why there is none): cancelled, failed outside
+    ``run_one`` (``KilledWorker``), or its result not fetched (the scheduler went away)."""
     if fut.status == "cancelled":
-        return "cancelled"
-    err = fut.exception()
-    return f"{type(err).__name__}: {err}".splitlines()[0]
+        return None, "cancelled"
+    try:
+        return fut.result(), ""
+    except Exception as err:  # noqa: BLE001 - any of them: the run is lost, never failed
+        return None, f"{type(err).__name__}: {err}".splitlines()[0]
 
 
 class _DaskHealth:
