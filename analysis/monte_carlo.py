@@ -2,7 +2,8 @@
 
     python analysis/monte_carlo.py --scenario {upper_limb,lower_limb} --runs N --out DIR
         [--workers K | --scheduler tcp://HOST:PORT] [--resume] [--config FILE] [--seed S]
-        [--scenario-config FILE|NAME] [--connect-timeout S] [--no-progress]
+        [--scenario-config FILE|NAME] [--connect-timeout S] [--worker-timeout S]
+        [--no-progress]
 
 Its logic is ``exo_drake.cli.monte_carlo`` (``--help`` lists what it writes); the study itself is
 ``exo_drake.studies.montecarlo.run_study``, its table ``exo_drake.studies.study_export``.

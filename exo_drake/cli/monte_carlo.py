@@ -6,6 +6,11 @@ or a shipped one by name, the draws are applied on top of. Writes into --out: re
 row per run, committed as it finishes), runs.csv (one row per run: every drawn parameter, the
 fault, every metric; also runs.parquet where pyarrow is installed), summary.json (with its
 provenance) and box plots metrics_by_fault.png.
+
+Exit 0 when every run has a row and at least one is ok (the last line counts them: N runs: a ok,
+b failed, 0 lost); 2 when every run failed (rows and summary written), when runs were lost to
+dead workers or a dead scheduler (not stored: --resume runs them), or on bad input, a setup
+error or a store that cannot be read or written; 130 when interrupted (SIGINT, SIGTERM, SIGHUP).
 """
 
 from __future__ import annotations
@@ -13,13 +18,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from exo_drake.cli.common import command_parser, parse, shipped, write_results
-from exo_drake.cli_support import figures_or_warning
+from exo_drake.cli_support import RunStopped, figures_or_warning
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.experiments.upper_limb import UpperLimbScenario
 from exo_drake.models import STUDIES_DIR, resolve_config
 from exo_drake.studies.montecarlo import SCENARIOS, load_spec, read_rows, run_study, summarise
 from exo_drake.studies.study_export import export_runs
 from exo_drake.studies.study_plots import plot_metrics_by_fault
+from exo_drake.studies.study_store import store_errors
 
 
 def build_parser(prog=None):
@@ -38,6 +44,8 @@ def build_parser(prog=None):
     parser.add_argument("--seed", type=int, default=0, help="study seed (>= 0)")
     parser.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
                         help="seconds to reach the scheduler, handshake included")
+    parser.add_argument("--worker-timeout", type=float, default=60.0, metavar="S",
+                        help="seconds a Dask study waits while the scheduler has no worker")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -66,15 +74,21 @@ def main(argv=None, prog=None):
     db = run_study(spec, args.scenario, args.runs, args.out, workers=args.workers,
                    scheduler=args.scheduler, resume=args.resume, seed=args.seed,
                    config_yaml=scenario_yaml, progress=not args.no_progress,
-                   connect_timeout_s=args.connect_timeout)
+                   connect_timeout_s=args.connect_timeout, worker_timeout_s=args.worker_timeout)
     record.seeds = {"study": args.seed}
-    rows = read_rows(db)
+    with store_errors(db, "read the results store"):
+        rows = read_rows(db)
     summary = summarise(rows)
     export_runs(db, args.out)
     write_results(args.out / "summary.json", summary, record)
     figures_or_warning(plot_metrics_by_fault, rows, args.out / "metrics_by_fault.png",
                        args.scenario)
     o = summary["overall"]
-    print(f"{o['succeeded']}/{o['runs']} runs succeeded (95 % CI "
+    failed = o["runs"] - o["succeeded"]
+    print(f"{o['runs']} runs: {o['succeeded']} ok, {failed} failed, 0 lost (success rate 95 % CI "
           f"{o['success_rate_ci95'][0]:.2f}-{o['success_rate_ci95'][1]:.2f}); wrote {args.out}")
+    if not o["succeeded"]:
+        first = o["failures"][0]
+        raise RunStopped("failed", f"all {o['runs']} runs failed (run {first['run_index']}: "
+                                   f"{first['error']}); rows in {db}")
     return 0
