@@ -1,8 +1,13 @@
-"""Monte Carlo robustness of either experiment, on local processes or a Dask cluster.
+"""Monte Carlo robustness of any loop, on local processes or a Dask cluster.
 
---config: the study's distributions and faults (default: the shipped
-monte_carlo_<scenario>.yaml, exo_drake.models.STUDIES_DIR); --scenario-config: a scenario YAML,
-or a shipped one by name, the draws are applied on top of. Writes into --out: results.sqlite (one
+The loop: --scenario NAME, a registered one (upper_limb; lower_limb, the RBF-FVI controller, or
+lower_limb_impedance, lower_limb_fvi, lower_limb_torque_feedback), or --loop MODULE:NAME, a user's
+exo_drake.studies.loops.Loop (package.module:NAME importable from PYTHONPATH, or
+path/to/file.py:NAME). --config: the study's distributions (on dotted fields of the loop's
+scenario: controller.gamma, deadzone.b_left[0]) and faults (default: the loop's own spec, for
+the shipped loops monte_carlo_<scenario>.yaml in exo_drake.models.STUDIES_DIR); --scenario-config:
+a scenario YAML, or a shipped one by name, the draws are applied on top of. Writes into --out:
+results.sqlite (one
 row per run, committed as it finishes), runs.csv (one row per run: every drawn parameter, the
 fault, every metric; also runs.parquet where pyarrow is installed), summary.json (with its
 provenance) and box plots metrics_by_fault.png.
@@ -16,8 +21,9 @@ from exo_drake.cli.common import command_parser, parse, shipped, write_results
 from exo_drake.cli_support import figures_or_warning
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.experiments.upper_limb import UpperLimbScenario
-from exo_drake.models import STUDIES_DIR, resolve_config
-from exo_drake.studies.montecarlo import SCENARIOS, load_spec, read_rows, run_study, summarise
+from exo_drake.models import resolve_config
+from exo_drake.studies.loops import LOOPS, get_loop
+from exo_drake.studies.montecarlo import load_spec, read_rows, run_study, summarise
 from exo_drake.studies.study_export import export_runs
 from exo_drake.studies.study_plots import plot_metrics_by_fault
 
@@ -25,7 +31,10 @@ from exo_drake.studies.study_plots import plot_metrics_by_fault
 def build_parser(prog=None):
     """The options of ``exo-drake monte-carlo`` (and ``analysis/monte_carlo.py``)."""
     parser = command_parser(__doc__, prog, simulates=False)
-    parser.add_argument("--scenario", required=True, choices=SCENARIOS)
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--scenario", choices=sorted(LOOPS), help="a registered loop")
+    which.add_argument("--loop", metavar="MODULE:NAME",
+                       help="a user's Loop: package.module:NAME or path/to/file.py:NAME")
     parser.add_argument("--runs", required=True, type=int)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=1, help="local worker processes")
@@ -52,8 +61,8 @@ def main(argv=None, prog=None):
         raise ValueError(f"--workers={args.workers} must be at least 1")
     if args.seed < 0:
         raise ValueError(f"--seed={args.seed} must be 0 or more")
-    config = args.config or STUDIES_DIR / f"monte_carlo_{args.scenario}.yaml"
-    spec = load_spec(config, args.scenario)
+    ref = args.scenario or args.loop
+    loop = get_loop(ref)
     scenario_yaml = None
     if args.scenario_config:
         try:
@@ -63,7 +72,11 @@ def main(argv=None, prog=None):
         except OSError as err:
             raise OSError(f"--scenario-config={args.scenario_config!r}: "
                           f"{err.strerror}") from None
-    db = run_study(spec, args.scenario, args.runs, args.out, workers=args.workers,
+    config = args.config or loop.default_spec
+    if config is None:
+        raise ValueError(f"the {loop.name} loop ships no study spec: give --config FILE")
+    spec = load_spec(config, loop, scenario_yaml)
+    db = run_study(spec, ref, args.runs, args.out, workers=args.workers,
                    scheduler=args.scheduler, resume=args.resume, seed=args.seed,
                    config_yaml=scenario_yaml, progress=not args.no_progress,
                    connect_timeout_s=args.connect_timeout)
@@ -73,7 +86,7 @@ def main(argv=None, prog=None):
     export_runs(db, args.out)
     write_results(args.out / "summary.json", summary, record)
     figures_or_warning(plot_metrics_by_fault, rows, args.out / "metrics_by_fault.png",
-                       args.scenario)
+                       loop)
     o = summary["overall"]
     print(f"{o['succeeded']}/{o['runs']} runs succeeded (95 % CI "
           f"{o['success_rate_ci95'][0]:.2f}-{o['success_rate_ci95'][1]:.2f}); wrote {args.out}")

@@ -1,11 +1,14 @@
-"""Monte Carlo robustness studies on either experiment, on local processes or a Dask cluster.
+"""Monte Carlo robustness studies of any registered loop, on local processes or a Dask cluster.
 
-A study is a ``MonteCarloSpec`` (YAML, Drake's schema distributions ``!Uniform``, ``!Gaussian``,
-``!Deterministic``, ``!UniformDiscrete``), a number of runs and a study seed. Run i draws its
-parameters (and, with probability ``fault_probability``, one fault) from a generator seeded by
-``numpy.random.SeedSequence(study_seed).spawn(n)[i]``, so a run's draw depends on neither the worker
-nor the order. Draws happen in the parent; a worker gets plain numbers, builds the diagram itself
-(Drake objects do not pickle), simulates and returns plain numbers. Runs use the fused fast paths
+A study is a loop (``exo_drake.studies.loops``: a shipped one by name, or a user's
+``"package.module:NAME"``), a ``MonteCarloSpec`` (YAML, Drake's schema distributions ``!Uniform``,
+``!Gaussian``, ``!Deterministic``, ``!UniformDiscrete``, each on a dotted field of the loop's
+scenario: ``exo_drake.studies.study_spec``), a number of runs and a study seed. Run i draws its
+parameters, in the order the spec lists them (and, with probability ``fault_probability``, one
+fault), from a generator seeded by ``numpy.random.SeedSequence(study_seed).spawn(n)[i]``, so a
+run's draw depends on neither the worker nor the order of the runs. Draws happen in the parent; a
+worker gets plain numbers and the loop's reference, builds the diagram itself (Drake objects do
+not pickle), simulates and returns plain numbers. The shipped loops run their fused fast paths
 (``build_upper_limb(..., fast=True)``, ``build_lower_limb(..., fast=True)``), whose trajectories
 equal the modular diagrams'.
 
@@ -37,75 +40,23 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscrete
 
-from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
+from exo_drake.faults import FAULT_KINDS, Fault
 from exo_drake.cli_support import RunStopped, prepare_out, interrupt_signals
-from exo_drake.params import check_choice, check_positive, check_range, load_yaml
+from exo_drake.params import check_choice, check_duplicate_keys, check_positive, check_range
+from exo_drake.params import load_yaml
 from exo_drake.simulation import strict_json_value
-from exo_drake.studies.warm_up import warm_kernels
+from exo_drake.studies.loops import Loop, get_loop, simulate_run, warm
+from exo_drake.studies.study_spec import (
+    check_distribution,
+    check_distribution_fields,
+    check_spec,
+    describe,
+    sample,
+    set_field,
+    tagged_yaml,
+)
 
 Distribution = typing.Union[Deterministic, Gaussian, Uniform, UniformDiscrete]
-SCENARIOS = ("upper_limb", "lower_limb")
-
-
-def _set(obj, path: str, value):
-    """dataclasses.replace along a dotted path; ``name[i]`` sets one list entry."""
-    head, _, rest = path.partition(".")
-    index = None
-    if head.endswith("]"):
-        head, index = head[:-1].split("[")
-        index = int(index)
-    current = getattr(obj, head)
-    if rest:
-        new = _set(current, rest, value)
-    elif index is not None:
-        new = list(current)
-        new[index] = value
-        new = type(current)(new) if isinstance(current, tuple) else new
-    else:
-        new = type(current)(value) if isinstance(current, (int, float)) and not isinstance(
-            current, bool) else value
-    return dataclasses.replace(obj, **{head: new})
-
-
-# Parameter name -> dotted field of the scenario it sets (the drawn value replaces the default).
-UPPER_LIMB_PARAMETERS = {
-    "duration_s": "duration_s",
-    "mass_scale_shoulder": "mass_scale[0]",
-    "mass_scale_elbow": "mass_scale[1]",
-    "inertia_scale_shoulder": "inertia_scale[0]",
-    "inertia_scale_elbow": "inertia_scale[1]",
-    "rotor_inertia_scale": "rotor_inertia_scale",
-    "disturbance_amplitude_Nm": "disturbance_amplitude_Nm",
-    "deadzone_left_shoulder_Nm": "deadzone.b_left[0]",
-    "deadzone_left_elbow_Nm": "deadzone.b_left[1]",
-    "deadzone_right_shoulder_Nm": "deadzone.b_right[0]",
-    "deadzone_right_elbow_Nm": "deadzone.b_right[1]",
-    "semg_electrode_noise_mv": "human.synthetic.electrode_noise_mv",
-    "semg_hum_mv": "human.synthetic.hum_mv",
-    "mvc_error_BILH": "human.mvc_error[0]",
-    "mvc_error_TRIM": "human.mvc_error[1]",
-    "mvc_error_PMJC": "human.mvc_error[2]",
-    "mvc_error_DELS": "human.mvc_error[3]",
-    "observer_epsilon": "observer.epsilon",
-    "K2_shoulder": "controller.K2[0]",
-    "K2_elbow": "controller.K2[1]",
-}
-LOWER_LIMB_PARAMETERS = {
-    "cycles": "cycles",
-    "plant_mass_scale_hip": "plant_mass_scale[0]",
-    "plant_mass_scale_knee": "plant_mass_scale[1]",
-    "model_mass_scale_hip": "model_mass_scale[0]",
-    "model_mass_scale_knee": "model_mass_scale[1]",
-    "model_inertia_scale_hip": "model_inertia_scale[0]",
-    "model_inertia_scale_knee": "model_inertia_scale[1]",
-    "friction_hip_Nms": "friction_Nms[0]",
-    "friction_knee_Nms": "friction_Nms[1]",
-    "disturbance_amplitude_Nm": "disturbance_amplitude_Nm",
-    "k_imp": "straps.stiffness_Nm_per_rad",
-    "strength": "human.strength",
-}
-PARAMETERS = {"upper_limb": UPPER_LIMB_PARAMETERS, "lower_limb": LOWER_LIMB_PARAMETERS}
-FAULT_CHANNELS = {"upper_limb": {"semg": 4, "joint": 2}, "lower_limb": {"semg": 0, "joint": 2}}
 
 
 @dataclasses.dataclass
@@ -113,8 +64,7 @@ class MonteCarloSpec:
     """What a study varies. Loaded from YAML (see ``analysis/monte_carlo_*.yaml``)."""
 
     parameters: dict[str, Distribution] = dataclasses.field(default_factory=dict)
-    controller: str = "rbf_fvi"
-    """Lower limb: which of the four controllers."""
+    """Dotted scenario field -> its distribution (``study_spec``), drawn in this order."""
     fault_probability: float = 0.0
     fault_kinds: list[str] = dataclasses.field(default_factory=list)
     fault_onset_s: Distribution = dataclasses.field(default_factory=lambda: Deterministic(1.0))
@@ -125,59 +75,51 @@ class MonteCarloSpec:
         """What can be checked without the scenario (``validate_spec`` checks the rest)."""
         check_range("fault_probability", self.fault_probability, 0.0, 1.0)
         for name, d in self.parameters.items():
-            _check_distribution(name, d)
+            check_distribution(f"parameters.{name}", d)
         for kind, d in self.fault_magnitude.items():
-            _check_distribution(f"fault_magnitude.{kind}", d)
-        _check_distribution("fault_onset_s", self.fault_onset_s)
-        _check_distribution("fault_bias", self.fault_bias)
+            check_distribution(f"fault_magnitude.{kind}", d)
+        check_distribution("fault_onset_s", self.fault_onset_s)
+        check_distribution("fault_bias", self.fault_bias)
 
 
-def _check_distribution(name: str, d):
-    if isinstance(d, Gaussian):
-        check_range(f"{name}.stddev", d.stddev, 0.0)
-        check_range(f"{name}.mean", d.mean)
-    elif isinstance(d, Uniform):
-        check_range(f"{name}.min", d.min)
-        check_range(f"{name}.max", d.max)
-        if d.min > d.max:
-            raise ValueError(f"{name}: Uniform min={d.min} is above max={d.max}")
-    elif isinstance(d, UniformDiscrete):
-        if not list(d.values):
-            raise ValueError(f"{name}: UniformDiscrete needs at least one value")
-    elif isinstance(d, Deterministic):
-        check_range(f"{name}.value", d.value)
-
-
-def validate_spec(spec: MonteCarloSpec, scenario: str):
-    """Raises ValueError (naming the key) for anything a run would trip over later."""
-    check_choice("scenario", scenario, set(SCENARIOS))
-    allowed = PARAMETERS[scenario]
-    for name, d in spec.parameters.items():
-        if name not in allowed:
-            raise ValueError(f"unknown parameter {name!r} for the {scenario} scenario; allowed: "
-                             f"{sorted(allowed)}")
-        _check_distribution(name, d)
+def validate_spec(spec: MonteCarloSpec, loop: str | Loop, base=None):
+    """Raises ValueError (one line, naming the key) for anything a run would trip over later:
+    the fault settings against ``loop``'s fault channels, and every parameter against its
+    scenario ``base`` (default: the scenario's defaults; ``study_spec.check_spec``)."""
+    loop = get_loop(loop)
     check_range("fault_probability", spec.fault_probability, 0.0, 1.0)
     for kind in spec.fault_kinds:
         check_choice("fault_kinds", kind, set(FAULT_KINDS) - {"none"})
-        if kind in SEMG_FAULTS and not FAULT_CHANNELS[scenario]["semg"]:
-            raise ValueError(f"fault kind {kind!r} needs sEMG, which the {scenario} scenario "
-                             f"does not have")
+        if not loop.channels(kind):
+            raise ValueError(f"fault_kinds: {kind!r} cannot be injected in the {loop.name} "
+                             f"loop (its fault channels: {dict(loop.fault_channels)})")
     if spec.fault_probability > 0 and not spec.fault_kinds:
         raise ValueError("fault_probability > 0 needs at least one entry in fault_kinds")
     for kind, d in spec.fault_magnitude.items():
         check_choice("fault_magnitude key", kind, set(FAULT_KINDS) - {"none"})
-        _check_distribution(f"fault_magnitude.{kind}", d)
-    _check_distribution("fault_onset_s", spec.fault_onset_s)
-    _check_distribution("fault_bias", spec.fault_bias)
-    if scenario == "lower_limb":
-        from exo_drake.control.variable_impedance import CONTROLLERS
-        check_choice("controller", spec.controller, set(CONTROLLERS))
+        check_distribution(f"fault_magnitude.{kind}", d)
+    check_distribution("fault_onset_s", spec.fault_onset_s)
+    check_distribution("fault_bias", spec.fault_bias)
+    check_spec(spec, loop, loop.scenario() if base is None else base)
 
 
-def load_spec(path: str | Path, scenario: str) -> MonteCarloSpec:
-    spec = load_yaml(MonteCarloSpec, filename=path) if path else MonteCarloSpec()
-    validate_spec(spec, scenario)
+def load_spec(path: str | Path | None, loop: str | Loop,
+              config_yaml: str | None = None) -> MonteCarloSpec:
+    """The study spec in the YAML file ``path`` (None: an empty spec), checked against
+    ``loop``'s scenario (``config_yaml``, or its defaults: ``validate_spec``); a distribution
+    missing a field is refused (``study_spec.check_distribution_fields``)."""
+    if not path:
+        spec = MonteCarloSpec()
+    else:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as err:
+            raise OSError(f"{path}: cannot read the study spec ({err.strerror})") from None
+        check_duplicate_keys(text, str(path))
+        check_distribution_fields(tagged_yaml(text), str(path))
+        spec = load_yaml(MonteCarloSpec, filename=path)
+    loop = get_loop(loop)
+    validate_spec(spec, loop, base_scenario(loop, config_yaml))
     return spec
 
 
@@ -187,47 +129,38 @@ def run_seeds(study_seed: int, n: int) -> list[int]:
     return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in seq.spawn(n)]
 
 
-def draw(spec: MonteCarloSpec, scenario: str, seed: int) -> tuple[dict, dict]:
+def draw(spec: MonteCarloSpec, loop: str | Loop, seed: int) -> tuple[dict, dict]:
     """(parameter values, fault as a dict) of one run, from its seed alone."""
     g = RandomGenerator(seed)
-    values = {name: float(d.Sample(g)) for name, d in sorted(spec.parameters.items())}
+    values = {name: sample(d, g) for name, d in spec.parameters.items()}
     fault = {"kind": "none"}
     u = np.random.default_rng(seed)
     if spec.fault_kinds and u.uniform() < spec.fault_probability:
         kind = spec.fault_kinds[int(u.integers(len(spec.fault_kinds)))]
-        n_ch = FAULT_CHANNELS[scenario]["semg" if kind in SEMG_FAULTS else "joint"]
         magnitude = spec.fault_magnitude.get(kind, Deterministic(0.0))
-        fault = {"kind": kind, "channel": int(u.integers(n_ch)),
-                 "onset_s": max(0.0, float(spec.fault_onset_s.Sample(g))),
-                 "magnitude": max(0.0, float(magnitude.Sample(g))),
-                 "bias": float(spec.fault_bias.Sample(g)), "seed": int(seed)}
+        fault = {"kind": kind, "channel": int(u.integers(get_loop(loop).channels(kind))),
+                 "onset_s": max(0.0, sample(spec.fault_onset_s, g)),
+                 "magnitude": max(0.0, sample(magnitude, g)),
+                 "bias": sample(spec.fault_bias, g), "seed": int(seed)}
     return values, fault
 
 
-def _scenario(scenario: str, values: dict, seed: int, config_yaml: str | None):
-    if scenario == "upper_limb":
-        from exo_drake.experiments.upper_limb import UpperLimbScenario as cls
-    else:
-        from exo_drake.experiments.lower_limb import LowerLimbScenario as cls
-    s = load_yaml(cls, data=config_yaml) if config_yaml else cls()
-    if scenario == "upper_limb":
-        s = _set(s, "human.seed", seed % (2 ** 31))
+def base_scenario(loop: Loop, config_yaml: str | None, seed: int = 0):
+    """The study's scenario before any draw; a bad ``config_yaml`` is one ValueError line."""
+    try:
+        return _scenario(loop, {}, seed, config_yaml)
+    except ValueError as err:
+        raise ValueError(f"scenario config: {err}") from None
+
+
+def _scenario(loop: Loop, values: dict, seed: int, config_yaml: str | None):
+    """The loop's scenario (its YAML ``config_yaml`` or defaults) with the run's seed and draw."""
+    s = load_yaml(loop.scenario, data=config_yaml) if config_yaml else loop.scenario()
+    if loop.seed_field:
+        s = set_field(s, loop.seed_field, seed % (2 ** 31))
     for name, value in values.items():
-        field = PARAMETERS[scenario][name]
-        s = _set(s, field, int(round(value)) if isinstance(_get(s, field), int) else value)
+        s = set_field(s, name, value)
     return s
-
-
-def _get(obj, path: str):
-    """The value at a dotted path (``name[i]`` for a list entry)."""
-    head, _, rest = path.partition(".")
-    index = None
-    if head.endswith("]"):
-        head, index = head[:-1].split("[")
-    value = getattr(obj, head)
-    if rest:
-        return _get(value, rest)
-    return value[int(index)] if index is not None else value
 
 
 def _plain(x):
@@ -242,12 +175,6 @@ def _plain(x):
     return x
 
 
-def _wall_budget(s) -> float:
-    """Wall time after which a run counts as stalled: 20x the simulated time, at least a minute,
-    at most the scenario's own ``max_wall_s``."""
-    return min(s.max_wall_s, max(60.0, 20.0 * s.duration_s))
-
-
 def run_one(task: dict) -> dict:
     """One run: build inside the worker, simulate, return plain numbers. Never raises."""
     start = time.perf_counter()
@@ -256,38 +183,14 @@ def run_one(task: dict) -> dict:
     try:
         import warnings
         warnings.filterwarnings("ignore", message=".*Assumption 3")
-        from exo_drake.simulation import simulate
-        s = _scenario(task["scenario"], task["params"], task["seed"], task.get("config_yaml"))
-        fault = Fault(**task["fault"])
         from exo_drake.experiments.fused_loop import TOO_STIFF
-        if task["scenario"] == "upper_limb":
-            from exo_drake.experiments.upper_limb import build_upper_limb, initial_context, metrics
-
-            def build(fast):
-                return build_upper_limb(s, fault=fault, fast=fast)
-
-            def measure(built, result):
-                return metrics(built, result, s)
-        else:
-            from exo_drake.experiments.lower_limb import build_lower_limb, initial_context, metrics
-
-            def build(fast):
-                return build_lower_limb(s, task["controller"], fault=fault, fast=fast)
-            measure = metrics
-        built = build(True)                   # the same runs, faster
-        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                          max_wall_s=_wall_budget(s))
-        stiff = result.status == "error" and TOO_STIFF in result.message
-        if stiff:   # the modular diagram's error control takes the steps this draw needs
-            built = build(False)
-            result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                              max_wall_s=_wall_budget(s))
-        m = measure(built, result)
+        loop = get_loop(task["scenario"])
+        s = _scenario(loop, task["params"], task["seed"], task.get("config_yaml"))
+        built, result, stiff = simulate_run(loop, s, Fault(**task["fault"]))
+        m = loop.metrics(built, result, s)
         if stiff:
             m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram: "
                              + TOO_STIFF]
-        if result.status == "interrupted":    # not a result: --resume runs it again
-            raise KeyboardInterrupt(result.message)
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})
         if result.ok:
             out["status"] = "ok"
@@ -373,23 +276,23 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
               connect_timeout_s: float = 10.0) -> Path:
     """Runs (or finishes) a study; returns the path of ``results.sqlite``.
 
-    Everything is checked before anything is written to ``out``: the spec, the scenario YAML
+    ``scenario`` names the loop: a registered one (``loops.LOOPS``), ``"package.module:NAME"``
+    or ``"file.py:NAME"`` (``loops.get_loop``; the workers resolve the same string). Everything
+    is checked before anything is written to ``out``: the spec against the scenario YAML
     (``config_yaml``), the results store, and the scheduler (``check_scheduler``). SIGINT or
     SIGTERM cancels the pending runs, keeps every finished one and raises
     ``StudyInterrupted`` ("interrupted: k of N runs kept; --resume finishes the study").
     """
     check_not_a_worker_start()
-    validate_spec(spec, scenario)
+    loop = get_loop(scenario)
     check_range("runs", runs, 1)
     check_range("workers", workers, 1)
     check_range("seed", seed, 0)
     if seed != int(seed):
         raise ValueError(f"seed={seed!r} must be a whole number")
     seeds = run_seeds(int(seed), runs)
-    try:
-        _scenario(scenario, {}, seeds[0], config_yaml)
-    except ValueError as err:
-        raise ValueError(f"scenario config: {err}") from None
+    base = base_scenario(loop, config_yaml, seeds[0])
+    validate_spec(spec, loop, base)
     out = Path(out)
     db_path = out / "results.sqlite"
     check_store(db_path)
@@ -405,9 +308,9 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
     for i in range(runs):
         if i in done:
             continue
-        params, fault = draw(spec, scenario, seeds[i])
+        params, fault = draw(spec, loop, seeds[i])
         tasks.append({"run_index": i, "seed": seeds[i], "scenario": scenario, "params": params,
-                      "fault": fault, "controller": spec.controller, "config_yaml": config_yaml})
+                      "fault": fault, "config_yaml": config_yaml})
     bar = None
     if progress:
         from tqdm import tqdm
@@ -437,7 +340,7 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
                 for task in tasks:
                     record(run_one(task))
             else:
-                warm_kernels((scenario,))   # compiled once here, loaded by every worker
+                warm(loop, base)   # compiled once here, loaded by every worker
                 _run_on_processes(workers, tasks, record)
     except KeyboardInterrupt:
         interrupted = True
@@ -608,17 +511,10 @@ def _result_or_failure(fut, task):
 
 
 def _spec_text(spec: MonteCarloSpec) -> str:
-    def describe(d):
-        if isinstance(d, Gaussian):
-            return f"Gaussian({d.mean}, {d.stddev})"
-        if isinstance(d, Uniform):
-            return f"Uniform({d.min}, {d.max})"
-        if isinstance(d, UniformDiscrete):
-            return f"UniformDiscrete({list(d.values)})"
-        return f"Deterministic({d.value})"
+    """The spec as the store's identity: the parameters in their (drawing) order."""
     return json.dumps({
-        "parameters": {k: describe(v) for k, v in sorted(spec.parameters.items())},
-        "controller": spec.controller, "fault_probability": spec.fault_probability,
+        "parameters": [[k, describe(v)] for k, v in spec.parameters.items()],
+        "fault_probability": spec.fault_probability,
         "fault_kinds": list(spec.fault_kinds), "fault_onset_s": describe(spec.fault_onset_s),
         "fault_magnitude": {k: describe(v) for k, v in sorted(spec.fault_magnitude.items())},
         "fault_bias": describe(spec.fault_bias)}, sort_keys=True)

@@ -5,25 +5,21 @@ from __future__ import annotations
 from pathlib import Path
 
 from exo_drake.figures import new_figure, save_figure
-
-KEY_METRICS = {
-    "upper_limb": [("rms_error_last5s_rad", "RMS error, last 5 s (rad)"),
-                   ("max_abs_torque_Nm", "max |torque| (N m)")],
-    "lower_limb": [("max_error_deg", "max tracking error (deg)"),
-                   ("mean_abs_interaction_torque_Nm", "mean |interaction torque| (N m)")],
-}
-JOINTS = {"upper_limb": ("shoulder", "elbow"), "lower_limb": ("hip", "knee")}
+from exo_drake.studies.loops import Loop
 
 
-def plot_metrics_by_fault(rows: list[dict], path: str | Path, scenario: str) -> Path:
-    """Box plots of the key metrics per joint, one box per fault type, failures counted."""
+def plot_metrics_by_fault(rows: list[dict], path: str | Path, loop: Loop) -> Path:
+    """Box plots of ``loop``'s key metrics (``Loop.key_metrics``) per joint (``Loop.joints``),
+    one box per fault type, failures counted."""
     path = Path(path)
     kinds = sorted({r["fault_kind"] for r in rows})
-    metrics = KEY_METRICS[scenario]
-    fig = new_figure((11, 3.4 * len(metrics)))
-    axes = fig.subplots(len(metrics), 2, squeeze=False)
+    metrics = loop.key_metrics
+    if not metrics or not loop.joints:
+        raise ValueError(f"the {loop.name} loop names no key_metrics and joints to plot")
+    fig = new_figure((5.5 * len(loop.joints), 3.4 * len(metrics)))
+    axes = fig.subplots(len(metrics), len(loop.joints), squeeze=False)
     for m, (key, label) in enumerate(metrics):
-        for j, joint in enumerate(JOINTS[scenario]):
+        for j, joint in enumerate(loop.joints):
             ax = axes[m, j]
             data, names = [], []
             for kind in kinds:
@@ -36,5 +32,5 @@ def plot_metrics_by_fault(rows: list[dict], path: str | Path, scenario: str) -> 
             ax.set_xticks(range(1, len(names) + 1), names, fontsize=7, rotation=20)
             ax.set_title(f"{joint}: {label}", fontsize=10, loc="left")
             ax.grid(True, axis="y", alpha=0.3)
-    fig.suptitle(f"{scenario} Monte Carlo: {len(rows)} runs by injected fault", fontsize=11)
+    fig.suptitle(f"{loop.name} Monte Carlo: {len(rows)} runs by injected fault", fontsize=11)
     return save_figure(fig, path, dpi=120)
