@@ -115,7 +115,11 @@ def load_spec(path: str | Path | None, loop: str | Loop,
             text = Path(path).read_text(encoding="utf-8")
         except OSError as err:
             raise OSError(f"{path}: cannot read the study spec ({err.strerror})") from None
-        check_duplicate_keys(text, str(path))
+        tree = check_duplicate_keys(text, str(path))
+        if isinstance(tree, dict) and "controller" in tree:
+            raise ValueError(f"{path}: controller: {tree['controller']!r} is not a study key: "
+                             f"the lower limb's controller is its loop's, --scenario lower_limb "
+                             f"(rbf_fvi) or lower_limb_<kind>")
         check_distribution_fields(tagged_yaml(text), str(path))
         spec = load_yaml(MonteCarloSpec, filename=path)
     loop = get_loop(loop)

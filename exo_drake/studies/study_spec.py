@@ -116,7 +116,8 @@ def check_distribution_fields(tree, source: str) -> None:
         given = node.value if isinstance(node.value, dict) else {}
         missing = [f for f in REQUIRED_FIELDS[node.tag] if f not in given]
         if missing:
-            raise ValueError(f"{source}: {name}: !{node.tag} {given or '{}'} lacks "
+            shown = "{" + ", ".join(f"{k}: {v}" for k, v in given.items()) + "}"
+            raise ValueError(f"{source}: {name}: !{node.tag} {shown} lacks "
                              f"{', '.join(missing)} (Drake's loader would silently take 0); "
                              f"!{node.tag} needs {', '.join(REQUIRED_FIELDS[node.tag])}")
 
@@ -276,5 +277,5 @@ def _check_faults(spec, duration_s: float) -> None:
                 Fault(kind=kind, magnitude=value)
             except ValueError as err:
                 raise ValueError(f"fault_magnitude.{kind}: {describe(d)} reaches {value:g}, "
-                                 f"which a {kind} fault refuses: {err}") from None
+                                 f"which Fault(kind={kind!r}) refuses: {err}") from None
 
