@@ -1,6 +1,6 @@
 """Monte Carlo robustness, as a script: the same study as ``exo-drake monte-carlo``.
 
-    python analysis/monte_carlo.py --scenario {upper_limb,lower_limb} --runs N --out DIR
+    python analysis/monte_carlo.py (--scenario NAME | --loop MODULE:NAME) --runs N --out DIR
         [--workers K | --scheduler tcp://HOST:PORT] [--resume] [--config FILE] [--seed S]
         [--scenario-config FILE|NAME] [--connect-timeout S] [--no-progress]
 

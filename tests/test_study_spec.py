@@ -67,7 +67,8 @@ BAD_SPECS = [  # (loop, spec YAML, what the one-line error must say)
      r"fault_magnitude.actuator_loss: !Uniform \{min: 0.5, max: 1.5\} reaches 1.5, which "
      r"Fault\(kind='actuator_loss'\) refuses: magnitude=1.5 is outside"),
     ("lower_limb", "fault_probability: 0.5\nfault_kinds: [electrode_dropout]",
-     r"fault_kinds: 'electrode_dropout' cannot be injected in the lower_limb loop"),
+     r"fault_kinds: 'electrode_dropout' cannot be injected in the lower_limb loop: it has "
+     r"no sEMG channels"),
     ("lower_limb", "controller: impedance",
      r"controller: 'impedance' is not a study key: the lower limb's controller is its loop's"),
 ]

@@ -237,6 +237,15 @@ def test_eq18_stiffness_source_runs_the_calibrated_estimator_in_the_loop():
         eq19_scenario(stiffness_source="eq18")
 
 
+STUDY_FIELDS = ("mass_scale[0]", "mass_scale[1]", "inertia_scale[0]", "inertia_scale[1]",
+                "rotor_inertia_scale", "disturbance_amplitude_Nm", "deadzone.b_left[0]",
+                "deadzone.b_left[1]", "deadzone.b_right[0]", "deadzone.b_right[1]",
+                "human.synthetic.electrode_noise_mv", "human.synthetic.hum_mv",
+                "human.mvc_error[0]", "human.mvc_error[1]", "human.mvc_error[2]",
+                "human.mvc_error[3]", "observer.epsilon", "controller.K2[0]", "controller.K2[1]")
+"""Fields Monte Carlo studies of the upper limb vary (the shipped spec's and a few more)."""
+
+
 def test_a_studys_runs_share_the_human_plan_it_cannot_vary():
     """The intent, feed-forward and co-contraction tables are computed once per distinct plan:
     runs that differ in a drawn Monte Carlo parameter (or the seed) share them, and each of
@@ -244,21 +253,22 @@ def test_a_studys_runs_share_the_human_plan_it_cannot_vary():
     intent gets its own tables."""
     from exo_drake.experiments import upper_limb
     from exo_drake.experiments.upper_limb import section_v_loop
-    from exo_drake.studies.montecarlo import UPPER_LIMB_PARAMETERS, _get, _scenario
+    from exo_drake.studies.loops import get_loop
+    from exo_drake.studies.montecarlo import _scenario
+    from exo_drake.studies.study_spec import get_field
 
-    base = _scenario("upper_limb", {"duration_s": 0.05}, 1, None)
+    loop = get_loop("upper_limb")
+    base = _scenario(loop, {"duration_s": 0.05}, 1, None)
     shared = section_v_loop(base)._tables[:7]
-    for name, field in UPPER_LIMB_PARAMETERS.items():
-        if name == "duration_s":
-            continue
-        value = _get(base, field)
-        s = _scenario("upper_limb", {"duration_s": 0.05, name: 1.1 * value + (
+    for field in STUDY_FIELDS:
+        value = get_field(base, field)
+        s = _scenario(loop, {"duration_s": 0.05, field: 1.1 * value + (
             0.01 if value >= 0 else -0.01)}, 2, None)
-        assert _get(s, field) != value
-        assert section_v_loop(s)._tables[0] is section_v_loop(base)._tables[0], name
+        assert get_field(s, field) != value
+        assert section_v_loop(s)._tables[0] is section_v_loop(base)._tables[0], field
         upper_limb._PLANS.clear()
         for got, want in zip(section_v_loop(s)._tables[:7], shared):
-            np.testing.assert_array_equal(got, want, err_msg=name)
+            np.testing.assert_array_equal(got, want, err_msg=field)
     other = dataclasses.replace(base, desired_amplitude_rad=0.5 * base.desired_amplitude_rad)
     tables = section_v_loop(other)._tables[:7]
     assert not np.array_equal(tables[1], shared[1])

@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscrete
 
-from exo_drake.faults import FAULT_KINDS, Fault
+from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
 from exo_drake.cli_support import RunStopped, prepare_out, interrupt_signals
 from exo_drake.params import check_choice, check_duplicate_keys, check_positive, check_range
 from exo_drake.params import load_yaml
@@ -91,8 +91,9 @@ def validate_spec(spec: MonteCarloSpec, loop: str | Loop, base=None):
     for kind in spec.fault_kinds:
         check_choice("fault_kinds", kind, set(FAULT_KINDS) - {"none"})
         if not loop.channels(kind):
+            family = "sEMG" if kind in SEMG_FAULTS else "joint"
             raise ValueError(f"fault_kinds: {kind!r} cannot be injected in the {loop.name} "
-                             f"loop (its fault channels: {dict(loop.fault_channels)})")
+                             f"loop: it has no {family} channels")
     if spec.fault_probability > 0 and not spec.fault_kinds:
         raise ValueError("fault_probability > 0 needs at least one entry in fault_kinds")
     for kind, d in spec.fault_magnitude.items():
