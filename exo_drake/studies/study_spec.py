@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import typing
 
 from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscrete
 
@@ -202,28 +203,32 @@ def check_numeric(obj, path: str) -> None:
 
 def set_field(obj, path: str, value: float):
     """A copy of the dataclass ``obj`` with dotted ``path`` set to the number ``value``
-    (``dataclasses.replace`` down the path, so each level's validation runs): rounded for an
-    int field, in every entry of a list or tuple field named without an index."""
+    (``dataclasses.replace`` down the path, so each level's validation runs): rounded for a
+    field annotated ``int`` (or ``list[int]``), in every entry of a list or tuple field named
+    without an index."""
     (name, index), rest = _steps(path)[0], path.partition(".")[2]
     current = getattr(obj, name)
+    number = int(round(value)) if _whole(type(obj), name) else float(value)
     if index is not None:
         entries = list(current)
-        entries[index] = (set_field(entries[index], rest, value) if rest
-                          else _as(entries[index], value))
+        entries[index] = set_field(entries[index], rest, value) if rest else number
         new = type(current)(entries) if isinstance(current, tuple) else entries
     elif rest:
         new = set_field(current, rest, value)
     elif isinstance(current, (list, tuple)):
-        new = type(current)(_as(v, value) for v in current)
+        new = type(current)(number for _ in current)
     else:
-        new = _as(current, value)
+        new = number
     return dataclasses.replace(obj, **{name: new})
 
 
-def _as(current, value: float):
-    """``value`` with the type of the field's ``current`` value (int fields rounded)."""
-    return int(round(value)) if isinstance(current, int) and not isinstance(current, bool) \
-        else float(value)
+def _whole(cls, name: str) -> bool:
+    """Whether field ``name`` of the dataclass ``cls`` is annotated as whole numbers: ``int``,
+    ``list[int]``, ``tuple[int, ...]``."""
+    hint = typing.get_type_hints(cls).get(name)
+    if typing.get_origin(hint) in (list, tuple):
+        hint = (typing.get_args(hint) or (None,))[0]
+    return hint is int
 
 
 def check_spec(spec, loop, base) -> None:
