@@ -107,3 +107,101 @@ def test_a_study_exports_one_row_per_run(tmp_path):
     assert all(float(r["metric.rms_error_rad.0"]) > 0 for r in rows)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["provenance"]["seeds"] == {"study": 0}
+
+
+def test_results_page_is_made_from_the_runs_and_names_what_is_missing(tmp_path):
+    """Every number on the page comes from a run's file; a missing run is named, not filled."""
+    from exo_drake.cli.results import page
+    from exo_drake.experiments.stiffness_calibration import run_calibration
+    from exo_drake.simulation import write_json
+
+    result = run_calibration()
+    result.pop("report")
+    write_json(tmp_path / "stiffness_calibration" / "calibration.json", result)
+    text = page(tmp_path)
+    assert f"{result['protocol']['trials']} ({result['fitted_trials']} / " in text
+    assert f"{result['r_squared'][0]:.3g}" in text
+    assert f"No run: `{tmp_path / 'upper_limb'}` is missing." in text
+    assert "## lower_limb" in text and "No run." in text
+
+
+def test_a_used_out_folder_is_refused_replaced_on_overwrite_and_locked_while_in_use(tmp_path):
+    """Never a mix of two runs in one --out: a folder holding a run is refused, --overwrite
+    removes that run's files (and only a run's: a foreign file is refused), and a folder another
+    process is writing into is an error while it runs."""
+    import subprocess
+    import sys
+    import time
+
+    import pytest
+
+    from exo_drake.cli import common
+
+    out = tmp_path / "run"
+    common.claim_out(out)
+    (out / "metrics.json").write_text("{}")
+    (out / "tracking.png").write_bytes(b"png")
+    with pytest.raises(ValueError, match=r"already holds 2 files .*--overwrite"):
+        common.claim_out(out)
+    common.claim_out(out, overwrite=True)
+    assert sorted(p.name for p in out.iterdir()) == [common.LOCK_NAME]
+    (out / "my_notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds files no exo-drake run writes .my_notes.txt"):
+        common.claim_out(out, overwrite=True)
+    assert (out / "my_notes.txt").read_text() == "mine"
+
+    busy = tmp_path / "busy"
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import sys, time; from exo_drake.cli.common import claim_out; "
+                               f"claim_out({str(busy)!r}); print('held', flush=True); "
+                               "time.sleep(30)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(ValueError, match="in use by another exo-drake run"):
+            common.claim_out(busy)
+    finally:
+        holder.kill()
+        holder.wait()
+    time.sleep(0.1)
+    common.claim_out(busy)               # free again once the other run has ended
+
+
+def test_upper_limb_plays_a_users_emg_csv_and_records_it_in_the_scenario(tmp_path):
+    """exo-drake upper-limb --emg FILE.csv: the test recording written as CSV, with columns named
+    otherwise and mapped by --emg-channels, plays into the loop; scenario.yaml names the file."""
+    import json
+
+    from exo_drake.cli import main
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+    from exo_drake.human.arm_chain import synthetic_recording
+    from exo_drake.human.emg_files import write_emg_csv
+
+    human = UpperLimbScenario().human
+    raw, _, _ = synthetic_recording(human, 1.0)
+    csv = write_emg_csv(tmp_path / "session.csv", raw, human.fs, ["bic", "tri", "pec", "delt"])
+    out = tmp_path / "run"
+    assert main(["upper-limb", "--out", str(out), "--duration", "0.3", "--no-html", "--emg",
+                 str(csv), "--emg-channels", "BILH=bic,TRIM=tri,PMJC=pec,DELS=delt"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    scenario = (out / "scenario.yaml").read_text()
+    assert str(csv.resolve()) in scenario and "BILH: bic" in scenario
+
+
+def test_import_osim_command_writes_a_muscle_set_the_loops_read(tmp_path):
+    import pytest
+
+    pytest.importorskip("opensim", reason="the opensim extra (pip install exo-drake[opensim]) "
+                                          "is not installed")
+    from pathlib import Path
+
+    from exo_drake.cli import main
+    from exo_drake.human.muscle import load_muscle_set
+
+    model = Path(__file__).parent / "data" / "arm26.osim"
+    out = tmp_path / "muscles.yaml"
+    assert main(["import-osim", str(model), "--muscles", "BIC=BIClong,TRI=TRIlong",
+                 "--coordinates", "BIC=r_shoulder_elev,TRI=r_shoulder_elev", "--out",
+                 str(out), "--samples", "11"]) == 0
+    muscles = load_muscle_set(out)
+    assert muscles.names == ["BIC", "TRI"]
+    assert "moment arm" in out.read_text()

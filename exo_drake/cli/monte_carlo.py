@@ -30,7 +30,7 @@ from exo_drake.studies.study_plots import plot_metrics_by_fault
 
 def build_parser(prog=None):
     """The options of ``exo-drake monte-carlo`` (and ``analysis/monte_carlo.py``)."""
-    parser = command_parser(__doc__, prog, simulates=False)
+    parser = command_parser(__doc__, prog, simulates=False, run_folder=False)
     which = parser.add_mutually_exclusive_group(required=True)
     which.add_argument("--scenario", choices=sorted(LOOPS), help="a registered loop")
     which.add_argument("--loop", metavar="MODULE:NAME",
