@@ -12,7 +12,7 @@ import pytest
 
 from exo_drake.cli.monte_carlo import main
 from exo_drake.cli_support import run_main
-from exo_drake.studies.loops import LOOPS, Loop, get_loop, load_loop
+from exo_drake.studies.loops import LOOPS, Loop, get_loop, load_loop, reference
 from exo_drake.studies.montecarlo import read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,6 +47,9 @@ def test_a_users_loop_by_file_path_or_module(monkeypatch):
     by_path = load_loop(f"{USER_LOOP}:LOOP")
     assert isinstance(by_path, Loop) and by_path.name == "user_loop"
     assert load_loop(f"{USER_LOOP}:LOOP") is by_path           # imported once
+    assert reference(LOOPS["upper_limb"]) == "upper_limb"
+    with pytest.raises(ValueError, match="the user_loop loop is not registered: pass its"):
+        reference(by_path)                                     # workers could not import it
     monkeypatch.syspath_prepend(str(ROOT / "examples"))
     by_module = load_loop("user_loop:LOOP")
     assert by_module.name == "user_loop" and by_module.scenario().controller.gamma

@@ -111,6 +111,17 @@ def get_loop(ref: str | Loop) -> Loop:
     return load_loop(ref)
 
 
+def reference(loop: str | Loop) -> str:
+    """The string workers resolve ``loop`` from: a reference as given, a registered ``Loop``'s
+    name; an unregistered ``Loop`` object is refused (workers cannot import it)."""
+    if isinstance(loop, str):
+        return loop
+    if LOOPS.get(loop.name) is not loop:
+        raise ValueError(f"the {loop.name} loop is not registered: pass its 'package.module:NAME'"
+                         f" or 'file.py:NAME' reference, which the workers import")
+    return loop.name
+
+
 def load_loop(ref: str) -> Loop:
     """The ``Loop`` named by ``"package.module:NAME"`` (imported as usual) or
     ``"path/to/file.py:NAME"`` (imported from that file). Raises ValueError, one line naming the

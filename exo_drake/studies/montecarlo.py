@@ -45,7 +45,7 @@ from exo_drake.cli_support import RunStopped, prepare_out, interrupt_signals
 from exo_drake.params import check_choice, check_duplicate_keys, check_positive, check_range
 from exo_drake.params import load_yaml
 from exo_drake.simulation import strict_json_value
-from exo_drake.studies.loops import Loop, get_loop, simulate_run, warm
+from exo_drake.studies.loops import Loop, get_loop, reference, simulate_run, warm
 from exo_drake.studies.study_spec import (
     check_distribution,
     check_distribution_fields,
@@ -281,14 +281,16 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
               connect_timeout_s: float = 10.0) -> Path:
     """Runs (or finishes) a study; returns the path of ``results.sqlite``.
 
-    ``scenario`` names the loop: a registered one (``loops.LOOPS``), ``"package.module:NAME"``
-    or ``"file.py:NAME"`` (``loops.get_loop``; the workers resolve the same string). Everything
+    ``scenario`` names the loop: a registered one (``loops.LOOPS``, by name or as the ``Loop``),
+    ``"package.module:NAME"`` or ``"file.py:NAME"`` (``loops.get_loop``; the workers resolve
+    the same string). Everything
     is checked before anything is written to ``out``: the spec against the scenario YAML
     (``config_yaml``), the results store, and the scheduler (``check_scheduler``). SIGINT or
     SIGTERM cancels the pending runs, keeps every finished one and raises
     ``StudyInterrupted`` ("interrupted: k of N runs kept; --resume finishes the study").
     """
     check_not_a_worker_start()
+    scenario = reference(scenario)
     loop = get_loop(scenario)
     check_range("runs", runs, 1)
     check_range("workers", workers, 1)
