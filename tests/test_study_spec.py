@@ -137,3 +137,30 @@ def test_the_shipped_specs_vary_dotted_fields():
     lower = load_spec(STUDIES_DIR / "monte_carlo_lower_limb.yaml", "lower_limb")
     assert len(upper.parameters) == 14 and "human.mvc_error[3]" in upper.parameters
     assert len(lower.parameters) == 9 and "straps.stiffness_Nm_per_rad" in lower.parameters
+
+
+# Run 0 of study seed 0, as the shipped specs drew it with the former parameter names
+# (commit 5f87289), translated to the dotted fields they set.
+FORMER_DRAWS = {
+    "upper_limb": ({"deadzone.b_left[1]": -0.35893395417204416, "mass_scale[0]": 1.036703059214662,
+                    "human.mvc_error[3]": -0.20026382503672835,
+                    "human.synthetic.electrode_noise_mv": 0.03779271448708257},
+                   {"kind": "electrode_dropout", "channel": 1, "onset_s": 4.784110599604206,
+                    "magnitude": 0.0, "bias": 0.010632657833283918, "seed": 3757552657}),
+    "lower_limb": ({"friction_Nms[0]": 0.390713923129694,
+                    "straps.stiffness_Nm_per_rad": 20.705203898388696,
+                    "human.strength": 0.5458788240183277},
+                   {"kind": "sensor_noise", "channel": 0, "onset_s": 1.3545199962241603,
+                    "magnitude": 0.004930630002962694, "bias": -0.000317665131597894,
+                    "seed": 3757552657}),
+}
+
+
+@pytest.mark.parametrize("loop", sorted(FORMER_DRAWS))
+def test_the_shipped_specs_draw_what_they_drew_before_the_dotted_names(loop):
+    from exo_drake.models import STUDIES_DIR
+    from exo_drake.studies.montecarlo import draw, run_seeds
+    values, fault = draw(load_spec(STUDIES_DIR / f"monte_carlo_{loop}.yaml", loop), loop,
+                         run_seeds(0, 1)[0])
+    want_values, want_fault = FORMER_DRAWS[loop]
+    assert {k: values[k] for k in want_values} == want_values and fault == want_fault
