@@ -23,7 +23,7 @@ from exo_drake.studies.montecarlo import (
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = MonteCarloSpec(
-    parameters={"duration_s": Deterministic(0.25), "mass_scale_shoulder": Uniform(0.8, 1.2),
+    parameters={"duration_s": Deterministic(0.25), "mass_scale[0]": Uniform(0.8, 1.2),
                 "disturbance_amplitude_Nm": Uniform(0.0, 1.0)},
     fault_probability=0.7, fault_kinds=["sensor_noise", "actuator_loss", "electrode_dropout"],
     fault_magnitude={"sensor_noise": Uniform(0.0, 0.02), "actuator_loss": Uniform(0.2, 0.8)},
@@ -85,20 +85,23 @@ def test_killed_study_resumes_to_exactly_n_rows(tmp_path, warm_loops):
 
 
 def test_run_that_raises_is_a_failed_row_with_its_message(tmp_path):
+    """Each value is valid alone (checked up front); together they make every run's scenario
+    invalid, which the run reports as its failure."""
     spec = MonteCarloSpec(parameters={"duration_s": Deterministic(0.2),
-                                      "mass_scale_shoulder": Uniform(-1.0, -0.5)})
+                                      "human.tight_s[0]": Deterministic(12.0),
+                                      "human.tight_s[1]": Deterministic(5.5)})
     rows = read_rows(run_study(spec, "upper_limb", 2, tmp_path, progress=False))
     assert [r["status"] for r in rows] == ["failed", "failed"]
-    assert all("mass" in r["error"] and "ValueError" in r["error"] for r in rows)
+    assert all("tight_s" in r["error"] and "ValueError" in r["error"] for r in rows)
     summary = summarise(rows)
     assert summary["overall"]["success_rate"] == 0.0
     assert summary["overall"]["failures"][0]["run_index"] == 0
 
 
 @pytest.mark.parametrize("spec, match", [
-    (dict(parameters={"mass_scale_shoulder": Gaussian(1.0, -0.1)}), "stddev"),
+    (dict(parameters={"mass_scale[0]": Gaussian(1.0, -0.1)}), "stddev"),
     (dict(parameters={"arm_length": Uniform(0.2, 0.3)}), "arm_length"),
-    (dict(parameters={"mass_scale_shoulder": Uniform(1.2, 0.8)}), "min"),
+    (dict(parameters={"mass_scale[0]": Uniform(1.2, 0.8)}), "min"),
     (dict(fault_probability=0.5, fault_kinds=["meteor"]), "meteor"),
     (dict(fault_probability=1.5, fault_kinds=["sensor_noise"]), "fault_probability"),
 ])
@@ -124,8 +127,8 @@ def test_semg_fault_rejected_for_lower_limb_and_yaml_typos(tmp_path):
 def test_lower_limb_study_runs(tmp_path, warm_loops):
     warm_loops("lower_limb", fast=(True,))     # a run's wall budget is a minute
     spec = MonteCarloSpec(parameters={"cycles": Deterministic(1),
-                                      "k_imp": Uniform(12.0, 22.0)}, controller="impedance")
-    rows = read_rows(run_study(spec, "lower_limb", 1, tmp_path, progress=False))
+                                      "straps.stiffness_Nm_per_rad": Uniform(12.0, 22.0)})
+    rows = read_rows(run_study(spec, "lower_limb_impedance", 1, tmp_path, progress=False))
     assert rows[0]["status"] == "ok", rows[0]["error"]
     assert len(rows[0]["metrics"]["max_error_deg"]) == 2
 
@@ -185,7 +188,8 @@ STUDY_ENDINGS = [   # (scenario, spec YAML, exit code, last line of stdout or st
     ("upper_limb", "parameters:\n  duration_s: !Deterministic {value: 0.05}\n", 0,
      "2 runs: 2 ok, 0 failed, 0 lost", ["ok", "ok"]),
     ("upper_limb", "parameters:\n  duration_s: !Deterministic {value: 0.05}\n"
-     "  mass_scale_shoulder: !Uniform {min: -1.0, max: -0.5}\n", 2,
+     "  human.tight_s[0]: !Deterministic {value: 12.0}\n"
+     "  human.tight_s[1]: !Deterministic {value: 5.5}\n", 2,
      "failed: all 2 runs failed (run 0: ValueError", ["failed", "failed"]),
 ]
 
