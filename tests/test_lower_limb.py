@@ -218,8 +218,10 @@ def test_script_writes_the_comparison(tmp_path, warm_loops):
         assert "knee_angle_r\t" in (out / f"timeseries_{run}.sto").read_text()
     assert load_yaml(LowerLimbScenario, filename=out / "scenario.yaml").cycles == 1
     bad = subprocess.run([sys.executable, str(ROOT / "diagrams/lower_limb.py"), "--out",
-                          str(out), "--cycles", "0"], capture_output=True, text=True, timeout=60)
+                          str(out), "--cycles", "0", "--overwrite"], capture_output=True,
+                         text=True, timeout=60)
     assert bad.returncode == 2 and "--cycles" in bad.stderr
+    assert (out / "metrics.json").exists()        # the bad rerun removed nothing
 
 
 def test_interaction_estimator_converts_and_equals_its_equation():

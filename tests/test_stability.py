@@ -99,10 +99,11 @@ def test_weights_as_state_and_lower_limb_points():
 def test_script_writes_maps_and_theorem1(tmp_path):
     cfg = tmp_path / "study.yaml"
     cfg.write_text("points: 2\nrotor_scale_values: [0.0, 1.0]\nsettle_s: 0.5\n")
+    out = tmp_path / "out"
     subprocess.run([sys.executable, str(ROOT / "analysis/stability.py"), "--out",
-                    str(tmp_path), "--config", str(cfg)], check=True, capture_output=True,
+                    str(out), "--config", str(cfg)], check=True, capture_output=True,
                    timeout=300)
-    data = json.loads((tmp_path / "stability.json").read_text())
+    data = json.loads((out / "stability.json").read_text())
     t1 = data["theorem1"]
     assert t1["satisfied"] is False
     assert t1["conditions"]["K2 - 7/2 I > 0"]["margin"] == pytest.approx(-0.986)
@@ -110,4 +111,4 @@ def test_script_writes_maps_and_theorem1(tmp_path):
     assert np.array(sweep["stable"]).shape == (2, 2)
     assert data["operating_points"]["upper_limb_rest_frozen_weights"]["stable"]
     for name in ("stability_K2_epsilon.png", "stability_inertia_epsilon.png"):
-        assert (tmp_path / name).stat().st_size > 0
+        assert (out / name).stat().st_size > 0

@@ -167,7 +167,6 @@ def columns(logs) -> list:
 def main(argv=None, prog=None):
     """Runs the comparison; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    claim_out(args.out, args.overwrite)
     s = load_config(LowerLimbScenario, args.config)
     if args.cycles is not None:
         if args.cycles < 1:
@@ -175,6 +174,7 @@ def main(argv=None, prog=None):
         s = dataclasses.replace(s, cycles=args.cycles)
     s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
     out = args.out
+    claim_out(args.out, args.overwrite)
     write_scenario(out, s, record)
     results, logs, section5 = {}, {}, {}
 

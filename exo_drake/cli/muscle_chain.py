@@ -76,7 +76,6 @@ def columns(data) -> list:
 def main(argv=None, prog=None):
     """Runs the chain; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    claim_out(args.out, args.overwrite)
     if not args.duration > 0 or not np.isfinite(args.duration):
         raise ValueError(f"--duration={args.duration} must be a positive number of seconds")
     max_wall_s = wall_budget(args, DEFAULT_MAX_WALL_S)
@@ -85,6 +84,7 @@ def main(argv=None, prog=None):
         raise ValueError(f"--duration={args.duration} must exceed the end of the tight phase, "
                          f"tight_s={tuple(params.tight_s)}: the relaxed/tight comparison needs "
                          f"both phases")
+    claim_out(args.out, args.overwrite)
     built = build_muscle_chain(params, args.duration)
     write_scenario(args.out, params, record, rerun=f"--duration {args.duration!r}")
     print(f"muscle chain: simulating {args.duration:.1f} s of sEMG at {params.fs:g} Hz")

@@ -48,8 +48,8 @@ def trial_columns(result: dict) -> list[Column]:
 def main(argv=None, prog=None):
     """Runs the protocol; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    claim_out(args.out, args.overwrite)
     s = load_config(CalibrationScenario, args.config)
+    claim_out(args.out, args.overwrite)
     write_scenario(args.out, s, record)
     result = run_calibration(s)
     result.pop("report")

@@ -32,9 +32,9 @@ def build_parser(prog=None):
 def main(argv=None, prog=None):
     """Runs the search; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    claim_out(args.out, args.overwrite)
     s = load_config(LowerLimbScenario, args.config)
     s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
+    claim_out(args.out, args.overwrite)
     write_scenario(args.out, s, record)
     result = tune(s)
     write_results(args.out / "tuning.json", {

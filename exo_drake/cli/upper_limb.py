@@ -64,7 +64,6 @@ def build_parser(prog=None):
 def main(argv=None, prog=None):
     """Runs the experiment; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    claim_out(args.out, args.overwrite)
     scenario = load_config(UpperLimbScenario, args.config)
     if args.duration is not None:
         if not args.duration > 0:
@@ -78,6 +77,7 @@ def main(argv=None, prog=None):
                                   else "")
     elif args.emg_channels or args.emg_mvc_file:
         raise ValueError("--emg-channels and --emg-mvc-file need --emg FILE")
+    claim_out(args.out, args.overwrite)
     meshcat = None if args.no_html else (
         make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3))
         if scenario.human_model == "active" else make_meshcat())
