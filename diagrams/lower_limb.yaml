@@ -22,6 +22,8 @@ controller:
   tf_kp: 1.5                      # Table II, torque feedback
   tf_ki: 0.0
   tf_kd: 3.0
+  tf_derivative: filtered         # Simulink PID block's filtered derivative | raw (difference)
+  tf_filter_N: 100.0              # the filter coefficient N (rad/s): Simulink's default
   imp_M: 2.0                      # Table II, impedance
   imp_B: 0.5
   imp_K: 100.0

@@ -82,6 +82,20 @@ def test_fast_equals_modular_for_every_controller(kind):
     assert_same(*runs(short(human_model="kinematic"), kind))
 
 
+@pytest.mark.parametrize("human_model, form", [("kinematic", "raw"), ("active", "filtered"),
+                                               ("active", "raw")])
+def test_fast_equals_modular_for_both_torque_feedback_derivatives(human_model, form):
+    """The filtered derivative (the default, in the kinematic case above) and the raw difference,
+    also on the sensor-minus-model estimate of the active human, where both run into the
+    current rule (the same stops at the same instants)."""
+    s = short(human_model=human_model)
+    s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, tf_derivative=form))
+    diff, results = runs(s, "torque_feedback")
+    assert_same(diff, results)
+    if human_model == "active":
+        assert results[0]["safety_events"]
+
+
 STOPS = {   # each drives the supervisor into a different branch mid-run
     "range_hold": {"safety": SafetyParams(upper_rad=[0.3, 0.0], margin_rad=0.0)},
     "current_hold": {"safety": SafetyParams(current_limit_A=0.2)},

@@ -123,10 +123,14 @@ def test_impedance_family_walks_with_the_active_human(kind):
     assert np.all(np.asarray(m["interaction_estimate_rms_error_Nm"]) < 1.5)
 
 
-def test_torque_feedback_on_the_estimate_is_stopped_by_the_current_rule():
-    """Table II's Kd = 3 s on the 1 kHz difference of 'sensor minus model' diverges (module
-    docstring of exo_drake.robot.interaction_sensor); Section 5's current rule stops it."""
-    _, result, m = run(LowerLimbScenario(cycles=1), "torque_feedback")
+@pytest.mark.parametrize("form", ["filtered", "raw"])
+def test_torque_feedback_on_the_estimate_is_stopped_by_the_current_rule(form):
+    """Table II's Kd = 3 s on 'sensor minus model', differentiated raw at 1 kHz or through
+    Simulink's filter (N = 100 rad/s), diverges (module docstring of
+    exo_drake.robot.interaction_sensor); Section 5's current rule stops it."""
+    s = LowerLimbScenario(cycles=1)
+    s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, tf_derivative=form))
+    _, result, m = run(s, "torque_feedback")
     assert result.status == "ok"
     assert {e["cause"] for e in m["safety_events"]} == {"current threshold"}
     assert m["safety_events"][0]["time_s"] < 0.01

@@ -34,8 +34,8 @@ def test_rbf_update_is_the_gradient_of_the_stated_cost():
     np.testing.assert_allclose(rbf_gradients(net, theta0, x, s, g), fd, rtol=1e-5, atol=1e-9)
 
 
-def test_torque_feedback_step_equation():
-    p = LegControllerParams(kind="torque_feedback")
+def test_torque_feedback_step_equation_with_the_raw_derivative():
+    p = LegControllerParams(kind="torque_feedback", tf_derivative="raw")
     law = LegControlLaw(p, MODEL)
     x = law.initial_state()
     x[:2] = [0.1, -0.2]
@@ -46,6 +46,35 @@ def test_torque_feedback_step_equation():
                 + 1.5 * TAU_INT + 0.0 * x[:2] + 3.0 * (TAU_INT - x[2:4]) / 1e-3)
     np.testing.assert_allclose(tau, expected)
     np.testing.assert_allclose(x1[:2], x[:2] + 1e-3 * TAU_INT)
+
+
+@pytest.mark.parametrize("n_filter", [100.0, 40.0])
+def test_torque_feedback_filtered_derivative_step_response(n_filter):
+    """A unit step of tau_int at sample 0 after rest: the Backward Euler filter's closed form
+    D_k = Kd N / (1 + N T)^(k + 1) (Kd = 3 s, T = 1 ms; N = 100: 272.727..., 247.934...)."""
+    p = LegControllerParams(kind="torque_feedback", tf_filter_N=n_filter)
+    law = LegControlLaw(p, MODEL)
+    x = law.initial_state()
+    x[8] = 1.0                      # past the first sample, at rest: tau_int_prev = 0
+    step = np.array([1.0, -2.0])
+    ff = inverse_dynamics(MODEL, DESIRED[:2], DESIRED[2:4], DESIRED[4:])
+    for k in range(6):
+        tau, x = law.step(x, Q, V, DESIRED, step)
+        derivative = tau - ff - 1.5 * step           # Ki = 0
+        np.testing.assert_allclose(derivative, 3.0 * n_filter / (1 + n_filter * 1e-3) ** (k + 1)
+                                   * step, rtol=1e-12)
+    if n_filter == 100.0:
+        np.testing.assert_allclose(3.0 * 100 / 1.1 ** np.arange(1, 3), [272.7272727, 247.9338843])
+
+
+def test_the_first_sample_has_no_derivative_kick():
+    """Both derivative forms start as if tau_int had been constant: tau = ID + Kp tau_int."""
+    for form in ("filtered", "raw"):
+        law = LegControlLaw(LegControllerParams(kind="torque_feedback", tf_derivative=form),
+                            MODEL)
+        tau, _ = law.step(law.initial_state(), Q, V, DESIRED, TAU_INT)
+        np.testing.assert_allclose(tau, inverse_dynamics(MODEL, DESIRED[:2], DESIRED[2:4],
+                                                         DESIRED[4:]) + 1.5 * TAU_INT)
 
 
 def test_impedance_step_equations_9_to_12():
@@ -91,6 +120,40 @@ def test_smooth_controllers_convert(kind):
         np.testing.assert_allclose(np.diag(grad[:, :2]), -kp)
 
 
+@pytest.mark.parametrize("form, slope", [("filtered", 1.5 + 3.0 * 100 / 1.1),
+                                         ("raw", 1.5 + 3.0 / 1e-3)])
+def test_torque_feedback_derivative_converts(form, slope):
+    """Past the first sample, d tau / d tau_int = Kp + b Kd in AutoDiff (b = N / (1 + N T) or
+    1 / T) and the symbolic update is the same expression."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+    from pydrake.symbolic import Evaluate, Variable
+
+    ctrl = LegController(LegControllerParams(kind="torque_feedback", tf_derivative=form), MODEL)
+    state = ctrl.CreateDefaultContext().get_discrete_state_vector().CopyToVector()
+    state[2 + 8] = 1.0              # started
+    ad = ctrl.ToAutoDiffXd()
+    ctx = ad.CreateDefaultContext()
+    ctx.SetDiscreteState(state)
+    ad.get_input_port(0).FixValue(ctx, np.concatenate([Q, V]))
+    ad.get_input_port(1).FixValue(ctx, DESIRED)
+    ad.get_input_port(2).FixValue(ctx, InitializeAutoDiff(TAU_INT).reshape(-1))
+    x = ad.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+    np.testing.assert_allclose(ExtractGradient(x[:2]), slope * np.eye(2), rtol=1e-12)
+    sym = ctrl.ToSymbolic()
+    ctx = sym.CreateDefaultContext()
+    ctx.SetDiscreteState(state)
+    f = [Variable("f0"), Variable("f1")]
+    sym.get_input_port(0).FixValue(ctx, np.concatenate([Q, V]))
+    sym.get_input_port(1).FixValue(ctx, DESIRED)
+    sym.get_input_port(2).FixValue(ctx, np.array(f))
+    tau = sym.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()[:2]
+    env = dict(zip(f, TAU_INT))
+    np.testing.assert_allclose([t.Differentiate(f[i]).Evaluate(env) for i, t in enumerate(tau)],
+                               [slope, slope], rtol=1e-12)
+    np.testing.assert_allclose(Evaluate(tau, env).ravel().astype(float),
+                               ctrl.law.step(state[2:], Q, V, DESIRED, TAU_INT)[0], rtol=1e-12)
+
+
 def test_fuzzy_controllers_refuse_conversion_clearly():
     with pytest.raises(ValueError, match="double only"):
         LegController(LegControllerParams(kind="fvi"), MODEL).ToAutoDiffXd()
@@ -99,7 +162,9 @@ def test_fuzzy_controllers_refuse_conversion_clearly():
 @pytest.mark.parametrize("kw, name", [({"kind": "pid"}, "kind"), ({"imp_K": 0.0}, "imp_K"),
                                       ({"momentum": 1.0}, "momentum"),
                                       ({"e_range": (1.0, -1.0)}, "e_range"),
-                                      ({"tf_kp": -1.0}, "tf_kp")])
+                                      ({"tf_kp": -1.0}, "tf_kp"),
+                                      ({"tf_derivative": "euler"}, "tf_derivative"),
+                                      ({"tf_filter_N": 0.0}, "tf_filter_N")])
 def test_bad_parameters(kw, name):
     with pytest.raises(ValueError, match=name):
         LegControllerParams(**kw)

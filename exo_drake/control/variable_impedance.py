@@ -10,10 +10,21 @@ its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of 
 1. Torque feedback (Table II: Kp = 1.5, Ki = 0, Kd = 3), reading: PID on the measured interaction
    torque with desired value 0 (the exoskeleton follows the human), on top of the model's inverse
    dynamics along the desired gait:
-      tau = ID_hat(theta_d, theta_d', theta_d'')
-         + g (Kp tau_int + Ki int(tau_int) + Kd d(tau_int)/dt)
-   so Kp is dimensionless (N m per N m), Ki in 1/s, Kd in s; d/dt is a backward difference.
-   ``tf_gain_scale`` g (1: Table II) is this controller's free gain for the even-handed tuning.
+      tau = ID_hat(theta_d, theta_d', theta_d'') + g (Kp tau_int + Ki int(tau_int) + D_k)
+   so Kp is dimensionless (N m per N m), Ki in 1/s, Kd in s. ``tf_gain_scale`` g (1: Table II) is
+   this controller's free gain for the even-handed tuning. The derivative D_k, reading: the paper
+   built its controllers in Simulink, whose PID Controller block filters the derivative action,
+   Kd N s / (s + N) (filter coefficient N, the block's documented default 100 rad/s:
+   ``tf_filter_N``); its discrete form here is the block's "Backward Euler" filter method
+   (1/s -> T z/(z - 1)), Kd N (z - 1) / ((1 + N T) z - 1), i.e.
+      D_k = a D_(k-1) + b Kd (tau_int_k - tau_int_(k-1)),  a = 1/(1 + N T),  b = N/(1 + N T),
+   one filter state D per joint in the law's state. Why Backward Euler: its pole a lies in (0, 1)
+   for every N T (Forward Euler's 1 - N T is unstable past N T = 2, Trapezoidal's rings towards
+   -1 as N T grows), it passes the current sample with no extra delay, and as N -> inf it becomes
+   the raw difference (a = 0, b = 1/T). That raw backward difference Kd (tau_int_k -
+   tau_int_(k-1)) / T stays as a variant, ``tf_derivative="raw"`` (measured: it diverges within
+   2 ms on the sensor-minus-model estimate at every gain scale tried). The first sample differences
+   against itself (no derivative kick: the filter starts as if tau_int had been constant).
 2. Position-based impedance (eqs (9)-(12), M = 2, B = 0.5, K = 100): the interaction torque drives
    the impedance M theta_ref'' + B theta_ref' + K theta_ref = -tau_int, which corrects the desired
    position theta~_d = theta_d - theta_ref (10); the inner position loop (11)-(12) is
@@ -82,11 +93,12 @@ from exo_drake.robot.plants import (
 from exo_drake.scalar import clip
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
+TF_DERIVATIVES = ("filtered", "raw")
 K_IMP = 17.0
 GAIN_NAMES = ("K", "B", "M", "Kp", "Ki", "Kd", "f")
 N_NODES = 5
 """Nodes per RBF network (Section 4.1)."""
-GAINS_AT = 9
+GAINS_AT = 11
 """Where ``LegControlLaw``'s state records the gains."""
 N_FIXED = GAINS_AT + 2 * len(GAIN_NAMES)
 """``LegControlLaw``'s state entries before the RBF parameters."""
@@ -104,6 +116,11 @@ class LegControllerParams:
     tf_ki: float = 0.0
     tf_kd: float = 3.0
     tf_gain_scale: float = 1.0
+    tf_derivative: str = "filtered"
+    """``filtered``: Simulink's PID block's filtered derivative (module docstring, item 1);
+    ``raw``: the backward difference at the sample rate."""
+    tf_filter_N: float = 100.0
+    """The derivative filter coefficient N (rad/s): Simulink's PID Controller block default."""
     # 2. impedance
     imp_M: float = 2.0
     imp_B: float = 0.5
@@ -131,11 +148,12 @@ class LegControllerParams:
 
     def __post_init__(self):
         check_choice("kind", self.kind, set(CONTROLLERS))
+        check_choice("tf_derivative", self.tf_derivative, set(TF_DERIVATIVES))
         check_positive("period_s", self.period_s)
         check_positive("k_imp", self.k_imp)
         for f in ("tf_kp", "tf_ki", "tf_kd"):
             check_range(f, getattr(self, f), 0.0)
-        for f in ("tf_gain_scale", "imp_M", "imp_B", "imp_K", "inner_bandwidth_hz", "fvi_M0",
+        for f in ("tf_gain_scale", "tf_filter_N", "imp_M", "imp_B", "imp_K", "inner_bandwidth_hz", "fvi_M0",
                   "fvi_B0", "fvi_K0", "dM_max", "dB_max", "dK_max", "fuzzy_error_ref_deg",
                   "rbf_width", "rbf_input_weight", "learning_rate"):
             check_positive(f, getattr(self, f))
@@ -146,6 +164,16 @@ class LegControllerParams:
             if not value[0] < value[1]:
                 raise ValueError(f"{f}={value!r} must be [low, high] with low < high")
         check_size("rbf_centres", self.rbf_centres, RbfNetwork.n_nodes)
+
+
+def derivative_filter(p: LegControllerParams) -> tuple[float, float]:
+    """(a, b) of the torque feedback's derivative D_k = a D_(k-1) + b Kd (tau_int_k -
+    tau_int_(k-1)) (module docstring, item 1): Backward Euler's (1/(1 + N T), N/(1 + N T)), or the
+    raw difference's (0, 1/T)."""
+    if p.tf_derivative == "raw":
+        return 0.0, 1.0 / p.period_s
+    return 1.0 / (1.0 + p.tf_filter_N * p.period_s), p.tf_filter_N / (1.0 + p.tf_filter_N
+                                                                         * p.period_s)
 
 
 def inner_gains(model: TwoLinkParams, bandwidth_hz: float):
@@ -249,8 +277,8 @@ class LegControlLaw:
     """The four controllers' laws: ``step(x, q, v, desired, tau_int) -> (tau, x_next)``.
 
     State x: [int (2), tau_int_prev (2), theta_ref (2), theta_ref' (2), started (1: 0 before the
-    first sample, whose previous interaction torque is then taken equal to the current one),
-    gains (7 x 2, last sample's K, B, M, Kp, Ki, Kd, f per joint), RBF parameters now, RBF
+    first sample, whose previous interaction torque is then taken equal to the current one), the
+    torque feedback's derivative filter state D (2), gains (7 x 2, last sample's K, B, M, Kp, Ki, Kd, f per joint), RBF parameters now, RBF
     parameters before].
     """
 
@@ -315,7 +343,7 @@ class LegControlLaw:
         c = np.array([p.period_s, p.tf_kp, p.tf_ki, p.tf_kd, p.tf_gain_scale, p.imp_M, p.imp_B,
                       p.imp_K, p.fvi_M0, p.fvi_B0, p.fvi_K0, p.dM_max, p.dB_max, p.dK_max,
                       self.k_e, self.k_ec, self.e_ref, self.ec_ref, self.tau_ref, p.k_imp,
-                      p.learning_rate, p.momentum], float)
+                      p.learning_rate, p.momentum, *derivative_filter(p)], float)
         return (CONTROLLERS.index(p.kind), c, np.asarray(self.kp0, float),
                 np.asarray(self.kd0, float), np.asarray(self.lam, float),
                 np.array(two_link_coefficients(self.model)), *self.fuzzy.kernel_arguments,
@@ -334,7 +362,7 @@ def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_l
     1-4): (tau, x_next) from ``LegControlLaw``'s state x, the measured q, v, the desired
     [theta_d, theta_d', theta_d''] and tau_int. ``c``: [T, tf_kp, tf_ki, tf_kd, tf_gain_scale,
     imp_M, imp_B, imp_K, M0, B0, K0, dM_max, dB_max, dK_max, k_e, k_ec, e_ref, ec_ref, tau_ref,
-    k_imp, learning rate, momentum]; kp0, kd0, lam = Kp0 / Kd0 per joint; ``model``:
+    k_imp, learning rate, momentum, a, b (``derivative_filter``)]; kp0, kd0, lam = Kp0 / Kd0 per joint; ``model``:
     ``two_link_coefficients`` of the controller's model; then ``fuzzy_kernel``'s arguments and
     the RBF layer's input weights and bounds (``LegControlLaw.kernel_arguments``). Any scalar
     type for torque feedback and impedance; FVI and RBF-FVI in double only."""
@@ -346,10 +374,12 @@ def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_l
     x_next[8] = 1.0
     a11, a12, a22, b, g1, g2 = model[0], model[1], model[2], model[3], model[4], model[5]
     if kind == 0:                                             # 1. torque feedback
+        d_filter = c[22] * x[9:11] + c[23] * c[3] * (tau_int - tau_prev)
         tau = (two_link_inverse_dynamics_kernel(qd, qd_dot, qd_ddot, a11, a12, a22, b, g1, g2)
-               + c[4] * (c[1] * tau_int + c[2] * integral + c[3] * (tau_int - tau_prev) / T))
+               + c[4] * (c[1] * tau_int + c[2] * integral + d_filter))
         x_next[:2] = integral + T * tau_int
         x_next[2:4] = tau_int
+        x_next[9:11] = d_filter
         return tau, x_next
     theta_ref, theta_ref_dot = x[4:6], x[6:8]
     kp, ki, kd = kp0, 0.0 * kp0, kd0

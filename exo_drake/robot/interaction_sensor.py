@@ -14,11 +14,14 @@ joint friction and the disturbance, and the lag of the backward difference. The 
 is logged beside it (``exo_drake.experiments.lower_limb``). Noise: Gaussian with standard deviation
 ``noise_Nm`` per sample, seeded, drawn once for the run (0: none).
 
-Consequence, measured: a controller that feeds this estimate back with a large gain closes an
-algebraic loop through tau_m whose gain is the model's relative mass error times the feedback
-gain; Table II's torque feedback (Kd = 3 s, differentiated at 1 kHz) makes it about 0.2 x 3000 and
-diverges within milliseconds. ``source="strap"`` (a load cell in the straps) is the alternative
-for such controllers.
+Consequence, measured: a controller that feeds this estimate back with a large gain closes a
+loop through tau_m, one sample late, whose gain is the model's relative inertia error (M_hat
+M^-1 - 1: -0.13 at the hip for the default 20 % light model) times the feedback's gain at the
+Nyquist frequency. Table II's torque feedback (Kp = 1.5, Kd = 3 s) has 1.5 + 2 Kd / T = 6000 with
+the raw 1 kHz difference and 1.5 + 2 Kd N / (2 + N T) = 287 through Simulink's filtered derivative
+(N = 100 rad/s, Backward Euler), so it diverges within milliseconds either way; a gain scale
+below about 1 / (0.13 x 287) = 0.027 (filtered) keeps it bounded. ``source="strap"`` (a load cell
+in the straps) is the alternative for such controllers.
 
 The output is computed from the inputs at the sample (direct feed-through of ``joint_state`` and
 ``motor_torque``) and the velocity of the previous sample (discrete state), so a controller
