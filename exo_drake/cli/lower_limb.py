@@ -73,12 +73,13 @@ def _one(m, key, j) -> str:
 def comparison_table(results: dict) -> str:
     lines = ["# Sections 4-5 with an active human", "",
              "Maximum exoskeleton-human error (deg, the paper's measure), human against its "
-             "intent, RMS torques and mean |interaction torque| (true strap torque), per joint "
-             "(hip / knee); n/a where a run stopped before it could be computed.", "",
+             "intent, RMS torques, the exoskeleton torque's chatter (RMS above 5 Hz) and mean "
+             "|interaction torque| (true strap torque), per joint (hip / knee); n/a where a run "
+             "stopped before it could be computed.", "",
              "| controller | status | max error hip (paper) | max error knee (paper) | "
-             "human vs intent | RMS exo torque (N m) | RMS human torque (N m) | "
-             "mean abs interaction (N m) | stops |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "human vs intent | RMS exo torque (N m) | exo torque chatter (N m) | "
+             "RMS human torque (N m) | mean abs interaction (N m) | stops |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for kind in CONTROLLERS:
         m = results[kind]
         ph, pk = PAPER_MAX_ERROR_DEG[kind]
@@ -88,7 +89,7 @@ def comparison_table(results: dict) -> str:
             f"| {LABELS[kind]} | {m['status']} | {_one(m, 'max_error_deg', 0)} ({_paper(ph)}) | "
             f"{_one(m, 'max_error_deg', 1)} ({_paper(pk)}) | "
             f"{_pair(m, 'max_error_to_intent_deg')} | {_pair(m, 'rms_exo_torque_Nm')} | "
-            f"{_pair(m, 'rms_human_torque_Nm')} | {_pair(m, 'mean_abs_interaction_torque_Nm')} "
+            f"{_pair(m, 'chatter_rms_Nm')} | {_pair(m, 'rms_human_torque_Nm')} | {_pair(m, 'mean_abs_interaction_torque_Nm')} "
             f"| {stops} |")
     lines += ["", f"Paper (hardware, RBF-FVI): mean interaction torque "
               f"{PAPER_MEAN_INTERACTION_NM[0]} / {PAPER_MEAN_INTERACTION_NM[1]} N m.", ""]

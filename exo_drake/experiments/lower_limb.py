@@ -71,11 +71,15 @@ from exo_drake.robot.plants import (
 from exo_drake.robot.safety import SafetyParams, SafetySupervisor, motor_current
 from exo_drake.robot.straps import StrapParams, add_straps
 from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what_was_computed
+from exo_drake.stats import high_frequency_rms
 
 HUMAN_MODELS = ("active", "kinematic", "none")
 SAFE_INTERACTION_TORQUE_NM = 30.0
 """The strap torque a stop must not push the human past (argued: about the peak hip torque of
 normal swing, well under the 200 N m the device may apply, Section 5.2)."""
+CHATTER_CUTOFF_HZ, CHATTER_EDGE_S = 5.0, 0.25
+"""Torque above 5 Hz is chatter (``metrics``: ``stats.high_frequency_rms`` of the log; 3.5 s
+cycle's 15th harmonic: 4.3 Hz), without the run's first and last 0.25 s (the first step rings)."""
 
 
 BYTES_PER_SIMULATED_S = 1e6
@@ -455,7 +459,7 @@ def metrics(built: Built, result) -> dict:
     human leg against its own intent (active human; else the exoskeleton against the gait).
     Torques are RMS over the run; the interaction torque is the true strap torque, its estimate's
     error is reported beside it; ``gain_ranges`` gives [min, max] of each controller gain and of
-    the compensation torque per joint.
+    the compensation torque per joint; ``chatter_rms_Nm`` the exoskeleton torque's above 5 Hz.
     """
     logs = find_logs(built, result.context)
     safety = built.systems["safety"]
@@ -485,6 +489,8 @@ def metrics(built: Built, result) -> dict:
         "mean_abs_interaction_torque_Nm": np.mean(np.abs(tau_int), axis=0),
         "max_abs_interaction_torque_Nm": np.max(np.abs(tau_int), axis=0),
         "interaction_estimate_rms_error_Nm": _rms(tau_meas - tau_int),
+        "chatter_rms_Nm": high_frequency_rms(logs["exo_torque"].data(), 1.0 / np.mean(np.diff(
+            logs["exo_torque"].sample_times())), CHATTER_CUTOFF_HZ, CHATTER_EDGE_S),
         "gain_ranges": {name: [[float(gains[i, j].min()), float(gains[i, j].max())]
                                for j in range(2)] for i, name in enumerate(GAIN_NAMES)},
     }
