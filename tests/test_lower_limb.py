@@ -136,6 +136,22 @@ def test_torque_feedback_on_the_estimate_is_stopped_by_the_current_rule(form):
     assert m["safety_events"][0]["time_s"] < 0.01
 
 
+def test_rbf_fvi_knee_chatter_is_the_learning_momentum():
+    """The knee torque's chatter (RMS above 5 Hz) of RBF-FVI with Section 4.1's eta = 30,
+    alpha = 0.8 is the networks' heavy-ball oscillation: many times FVI's, and several times its
+    own with the momentum off (one cycle; docs/results.md)."""
+    s = LowerLimbScenario(cycles=1)
+    chatter = {}
+    for name, kind, momentum in (("rbf", "rbf_fvi", 0.8), ("fvi", "fvi", 0.8),
+                                 ("no_momentum", "rbf_fvi", 0.0)):
+        c = dataclasses.replace(s.controller, momentum=momentum)
+        built = build_lower_limb(dataclasses.replace(s, controller=c), kind, fast=True)
+        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+        chatter[name] = metrics(built, result)["chatter_rms_Nm"][1]
+    assert chatter["rbf"] > 20 * chatter["fvi"]              # measured 0.50 against 0.010
+    assert chatter["rbf"] > 4 * chatter["no_momentum"]       # and against 0.076
+
+
 def test_assistance_as_needed_exo_torque_falls_as_strength_rises():
     rms = []
     for strength in (0.25, 0.5, 1.0):

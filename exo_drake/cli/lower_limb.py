@@ -89,8 +89,8 @@ def comparison_table(results: dict) -> str:
             f"| {LABELS[kind]} | {m['status']} | {_one(m, 'max_error_deg', 0)} ({_paper(ph)}) | "
             f"{_one(m, 'max_error_deg', 1)} ({_paper(pk)}) | "
             f"{_pair(m, 'max_error_to_intent_deg')} | {_pair(m, 'rms_exo_torque_Nm')} | "
-            f"{_pair(m, 'chatter_rms_Nm')} | {_pair(m, 'rms_human_torque_Nm')} | {_pair(m, 'mean_abs_interaction_torque_Nm')} "
-            f"| {stops} |")
+            f"{_pair(m, 'chatter_rms_Nm')} | {_pair(m, 'rms_human_torque_Nm')} | "
+            f"{_pair(m, 'mean_abs_interaction_torque_Nm')} | {stops} |")
     lines += ["", f"Paper (hardware, RBF-FVI): mean interaction torque "
               f"{PAPER_MEAN_INTERACTION_NM[0]} / {PAPER_MEAN_INTERACTION_NM[1]} N m.", ""]
     finished = [k for k in CONTROLLERS if results[k]["status"] == "ok"]

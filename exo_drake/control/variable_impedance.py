@@ -22,9 +22,12 @@ its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of 
    for every N T (Forward Euler's 1 - N T is unstable past N T = 2, Trapezoidal's rings towards
    -1 as N T grows), it passes the current sample with no extra delay, and as N -> inf it becomes
    the raw difference (a = 0, b = 1/T). That raw backward difference Kd (tau_int_k -
-   tau_int_(k-1)) / T stays as a variant, ``tf_derivative="raw"`` (measured: it diverges within
-   2 ms on the sensor-minus-model estimate at every gain scale tried). The first sample differences
-   against itself (no derivative kick: the filter starts as if tau_int had been constant).
+   tau_int_(k-1)) / T stays as a variant, ``tf_derivative="raw"``. Measured: on the
+   sensor-minus-model estimate both forms diverge within 2 ms at Table II's gains (the loop
+   through the model error, ``exo_drake.robot.interaction_sensor``); on a strap load cell the
+   filtered form finishes the run (max error 10.2 / 2.9 deg) where the raw one stops at 4 ms.
+   The first sample differences against itself (no derivative kick: the filter starts as if
+   tau_int had been constant).
 2. Position-based impedance (eqs (9)-(12), M = 2, B = 0.5, K = 100): the interaction torque drives
    the impedance M theta_ref'' + B theta_ref' + K theta_ref = -tau_int, which corrects the desired
    position theta~_d = theta_d - theta_ref (10); the inner position loop (11)-(12) is
@@ -65,7 +68,10 @@ its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of 
    [0.05, 5], output weights within +-1, i.e. one range unit per node), so the descent stays
    bounded when the loop it learns from is open: without it, a stopped exoskeleton's networks
    kept learning at eta = 30 and diverged (measured: a limp leg, a range stop at 2.8 s, state
-   > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as FVI).
+   > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as FVI). Measured consequence of
+   Section 4.1's eta = 30, alpha = 0.8: the parameters' heavy-ball (momentum) dynamics oscillate
+   at ~25 Hz, chattering the knee torque (0.81 N m RMS above 5 Hz against FVI's 0.07; momentum
+   0: 0.09, Section 3.3.2's constants: 0.08); kept, as the paper's constants.
 
 Every controller records its impedance and PID gains and compensation torque at each sample
 (output ``gains``: K, B, M, Kp, Ki, Kd, f per joint), so a run reports how far they moved.
@@ -153,9 +159,10 @@ class LegControllerParams:
         check_positive("k_imp", self.k_imp)
         for f in ("tf_kp", "tf_ki", "tf_kd"):
             check_range(f, getattr(self, f), 0.0)
-        for f in ("tf_gain_scale", "tf_filter_N", "imp_M", "imp_B", "imp_K", "inner_bandwidth_hz", "fvi_M0",
-                  "fvi_B0", "fvi_K0", "dM_max", "dB_max", "dK_max", "fuzzy_error_ref_deg",
-                  "rbf_width", "rbf_input_weight", "learning_rate"):
+        for f in ("tf_gain_scale", "tf_filter_N", "imp_M", "imp_B", "imp_K",
+                  "inner_bandwidth_hz", "fvi_M0", "fvi_B0", "fvi_K0", "dM_max", "dB_max",
+                  "dK_max", "fuzzy_error_ref_deg", "rbf_width", "rbf_input_weight",
+                  "learning_rate"):
             check_positive(f, getattr(self, f))
         check_range("momentum", self.momentum, 0.0, 1.0, high_open=True)
         for f in ("e_range", "ec_range"):
@@ -278,8 +285,8 @@ class LegControlLaw:
 
     State x: [int (2), tau_int_prev (2), theta_ref (2), theta_ref' (2), started (1: 0 before the
     first sample, whose previous interaction torque is then taken equal to the current one), the
-    torque feedback's derivative filter state D (2), gains (7 x 2, last sample's K, B, M, Kp, Ki, Kd, f per joint), RBF parameters now, RBF
-    parameters before].
+    torque feedback's derivative filter state D (2), gains (7 x 2, last sample's K, B, M, Kp, Ki,
+    Kd, f per joint), RBF parameters now, RBF parameters before].
     """
 
     gains_at = GAINS_AT
@@ -362,10 +369,10 @@ def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_l
     1-4): (tau, x_next) from ``LegControlLaw``'s state x, the measured q, v, the desired
     [theta_d, theta_d', theta_d''] and tau_int. ``c``: [T, tf_kp, tf_ki, tf_kd, tf_gain_scale,
     imp_M, imp_B, imp_K, M0, B0, K0, dM_max, dB_max, dK_max, k_e, k_ec, e_ref, ec_ref, tau_ref,
-    k_imp, learning rate, momentum, a, b (``derivative_filter``)]; kp0, kd0, lam = Kp0 / Kd0 per joint; ``model``:
-    ``two_link_coefficients`` of the controller's model; then ``fuzzy_kernel``'s arguments and
-    the RBF layer's input weights and bounds (``LegControlLaw.kernel_arguments``). Any scalar
-    type for torque feedback and impedance; FVI and RBF-FVI in double only."""
+    k_imp, learning rate, momentum, a, b (``derivative_filter``)]; kp0, kd0, lam = Kp0 / Kd0 per
+    joint; ``model``: ``two_link_coefficients`` of the controller's model; then ``fuzzy_kernel``'s
+    arguments and the RBF layer's input weights and bounds (``LegControlLaw.kernel_arguments``). Any
+    scalar type for torque feedback and impedance; FVI and RBF-FVI in double only."""
     T = c[0]
     qd, qd_dot, qd_ddot = desired[:2], desired[2:4], desired[4:6]
     started = x[8]

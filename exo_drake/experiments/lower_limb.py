@@ -78,8 +78,7 @@ SAFE_INTERACTION_TORQUE_NM = 30.0
 """The strap torque a stop must not push the human past (argued: about the peak hip torque of
 normal swing, well under the 200 N m the device may apply, Section 5.2)."""
 CHATTER_CUTOFF_HZ, CHATTER_EDGE_S = 5.0, 0.25
-"""Torque above 5 Hz is chatter (``metrics``: ``stats.high_frequency_rms`` of the log; 3.5 s
-cycle's 15th harmonic: 4.3 Hz), without the run's first and last 0.25 s (the first step rings)."""
+"""Chatter: torque above 5 Hz (a 3.5 s cycle's 15th harmonic: 4.3 Hz), the run's ends left out."""
 
 
 BYTES_PER_SIMULATED_S = 1e6
