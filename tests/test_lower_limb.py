@@ -123,13 +123,33 @@ def test_impedance_family_walks_with_the_active_human(kind):
     assert np.all(np.asarray(m["interaction_estimate_rms_error_Nm"]) < 1.5)
 
 
-def test_torque_feedback_on_the_estimate_is_stopped_by_the_current_rule():
-    """Table II's Kd = 3 s on the 1 kHz difference of 'sensor minus model' diverges (module
-    docstring of exo_drake.robot.interaction_sensor); Section 5's current rule stops it."""
-    _, result, m = run(LowerLimbScenario(cycles=1), "torque_feedback")
+@pytest.mark.parametrize("form", ["filtered", "raw"])
+def test_torque_feedback_on_the_estimate_is_stopped_by_the_current_rule(form):
+    """Table II's Kd = 3 s on 'sensor minus model', differentiated raw at 1 kHz or through
+    Simulink's filter (N = 100 rad/s), diverges (module docstring of
+    exo_drake.robot.interaction_sensor); Section 5's current rule stops it."""
+    s = LowerLimbScenario(cycles=1)
+    s = dataclasses.replace(s, controller=dataclasses.replace(s.controller, tf_derivative=form))
+    _, result, m = run(s, "torque_feedback")
     assert result.status == "ok"
     assert {e["cause"] for e in m["safety_events"]} == {"current threshold"}
     assert m["safety_events"][0]["time_s"] < 0.01
+
+
+def test_rbf_fvi_knee_chatter_is_the_learning_momentum():
+    """The knee torque's chatter (RMS above 5 Hz) of RBF-FVI with Section 4.1's eta = 30,
+    alpha = 0.8 is the networks' heavy-ball oscillation: many times FVI's, and several times its
+    own with the momentum off (one cycle; docs/results.md)."""
+    s = LowerLimbScenario(cycles=1)
+    chatter = {}
+    for name, kind, momentum in (("rbf", "rbf_fvi", 0.8), ("fvi", "fvi", 0.8),
+                                 ("no_momentum", "rbf_fvi", 0.0)):
+        c = dataclasses.replace(s.controller, momentum=momentum)
+        built = build_lower_limb(dataclasses.replace(s, controller=c), kind, fast=True)
+        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+        chatter[name] = metrics(built, result)["chatter_rms_Nm"][1]
+    assert chatter["rbf"] > 20 * chatter["fvi"]              # measured 0.50 against 0.010
+    assert chatter["rbf"] > 4 * chatter["no_momentum"]       # and against 0.076
 
 
 def test_assistance_as_needed_exo_torque_falls_as_strength_rises():
