@@ -26,7 +26,7 @@ def test_notebook_runs(path, tmp_path):
 
 
 def test_there_are_the_three_notebooks():
-    assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02"]
+    assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03"]
 
 
 @pytest.mark.slow
