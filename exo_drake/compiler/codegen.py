@@ -138,8 +138,10 @@ def generate(program: Program) -> tuple[str, dict]:
 
 
 def _cache_root() -> Path:
+    """Where generated diagram code is written: beside the kernels' cache
+    (``kernels.kernel_cache_dir``), never the working folder."""
     if kernels.numba is not None:
-        return Path(kernels.numba.config.CACHE_DIR) / "compiled_diagrams"
+        return kernels.kernel_cache_dir() / "compiled_diagrams"
     return Path(tempfile.gettempdir()) / "exo_drake_compiled_diagrams"
 
 
