@@ -36,6 +36,12 @@ The system keeps ``params`` and ``block`` (the declaration), which is all
                      outputs=(OutputPort("y", n, slice_of=(STATE, 0, n)),))
 
     FirstOrderLag = FirstOrderLag_[None]
+
+A Drake system that is not made this way may still have a closed form: ``ClosedForm`` maps
+it to a ``Block`` (which of its ports are the block's), and ``register_closed_form(matches,
+make)`` tells the compiler so (``exo_drake.robot.plants`` registers the two-link limbs of
+``add_plant``: the core does not know them). ``closed_form(system)`` is the registered
+``ClosedForm`` of a system, or None.
 """
 
 from __future__ import annotations
@@ -143,6 +149,33 @@ class Block:
 
     def output_index(self, name: str) -> int:
         return [o.name for o in self.outputs].index(name)
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosedForm:
+    """A Drake system as a contract ``block``: ``inputs`` holds the system's input port index
+    of each block input, ``outputs`` {system output port index: block output index} (several
+    ports may serve one output). Any other port of the system must stay unconnected."""
+
+    block: Block
+    inputs: tuple
+    outputs: dict
+
+
+_CLOSED_FORMS: list = []
+
+
+def register_closed_form(matches, make) -> None:
+    """Registers ``make(system) -> ClosedForm`` for the systems where ``matches(system)``."""
+    _CLOSED_FORMS.append((matches, make))
+
+
+def closed_form(system) -> ClosedForm | None:
+    """The ``ClosedForm`` of the first registration that matches ``system``, else None."""
+    for matches, make in _CLOSED_FORMS:
+        if matches(system):
+            return make(system)
+    return None
 
 
 class _Derivatives:

@@ -1,21 +1,26 @@
 """The diagram compiler on a loop a user would wire: library blocks, Drake primitives, a block of
-their own on the contract, the continuous arm. ``python tests/test_compiler.py [seconds]``
-prints the real-time factors of the modular and compiled forms (not a test)."""
+their own on the contract, the continuous arm. ``python tests/test_compiler.py [seconds]
+[rounds]`` prints the real-time factors of the modular and compiled forms, alternated (not a
+test)."""
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 import time
 
 import numpy as np
 import pytest
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
     Demultiplexer,
     Gain,
+    LinearSystem,
     LogVectorOutput,
     MatrixGain,
     Multiplexer,
@@ -39,8 +44,8 @@ from exo_drake.control.adaptive import AdaptiveNeuralController
 from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
 from exo_drake.kernels import kernel
 from exo_drake.robot.actuators import Deadzone
-from exo_drake.robot.observers import HighGainObserver
-from exo_drake.robot.plants import add_plant, upper_limb_params
+from exo_drake.robot.observers import HighGainObserver, HighGainObserverParams
+from exo_drake.robot.plants import GRAVITY, add_plant, model_path, upper_limb_params
 from exo_drake.simulation import simulate
 
 
@@ -90,15 +95,26 @@ def _difference(builder, name, plus, minus, gain=1.0):
     return scaled.get_output_port()
 
 
-def user_loop(with_zoh: bool = False):
+def _parsed_plant(builder):
+    """The arm's URDF through Drake's ``Parser``: the same plant, without its closed form."""
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    Parser(plant).AddModels(str(model_path(upper_limb_params())))
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY])
+    plant.Finalize()
+    return plant
+
+
+def user_loop(with_zoh: bool = False, parsed_plant: bool = False,
+              observer_params: HighGainObserverParams = HighGainObserverParams()):
     """The arm tracking a sine with the adaptive controller plus the user's PD, through the
     deadzone; the observer estimates the velocity. Returns (diagram, logger names)."""
     builder = DiagramBuilder()
-    plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
+    plant = (_parsed_plant(builder) if parsed_plant
+             else add_plant(builder, upper_limb_params(), with_scene_graph=False)[0])
     state = builder.AddNamedSystem("state_split", Demultiplexer([2, 2]))
     builder.Connect(plant.get_state_output_port(), state.get_input_port())
     q = state.get_output_port(0)
-    observer = builder.AddNamedSystem("observer", HighGainObserver())
+    observer = builder.AddNamedSystem("observer", HighGainObserver(observer_params))
     builder.Connect(q, observer.get_input_port())
     v_hat = observer.get_output_port()
     desired = builder.AddNamedSystem("desired", Sine([0.4, 0.3], [2.0, 3.0], [0.0, 0.5], 2))
@@ -154,27 +170,94 @@ def _run(diagram, find, names, duration_s):
     return result, {n: find(n).FindLog(result.context).data() for n in names}
 
 
-def test_compiled_user_loop_equals_modular():
+def _dispositions(compiled) -> dict:
+    return {e.system.rsplit("::", 1)[-1]: e.disposition for e in compiled.report.entries}
+
+
+def test_user_loop_compiles_whole_with_the_arm_inside():
+    """The plant of ``add_plant`` (its registered closed form) and the observer's
+    ``LinearSystem`` are integrated inside the compiled step: no continuous state is left to
+    Drake, only the sine and the loggers stay, and every log equals the modular one."""
     diagram, names = user_loop()
     compiled = compile_diagram(diagram)
-    dispositions = {e.system.rsplit("::", 1)[-1]: e.disposition for e in compiled.report.entries}
+    dispositions = _dispositions(compiled)
+    assert {n for n, d in dispositions.items() if d == "kept"} == {"desired", *names}
+    assert compiled.report.integrates
+    assert compiled.diagram.CreateDefaultContext().num_continuous_states() == 0
+    _, modular = _run(diagram, _finder(diagram), names, 3.0)
+    _, fast = _run(compiled.diagram, compiled.system, names, 3.0)
+    for name in names:
+        assert modular[name].shape == fast[name].shape == (2, 301)
+        np.testing.assert_allclose(fast[name], modular[name], rtol=1e-9, atol=1e-9,
+                                   err_msg=name)
+    assert np.ptp(modular["log_q"][0]) > 0.3            # the arm moved
+
+
+def test_unregistered_plant_stays_and_the_discrete_chain_compiles():
+    """The same arm parsed from its URDF has no registered closed form: it stays a Drake
+    system (and so does the observer that reads it), named with why; the discrete chain
+    compiles as in phase 1, the plant reading the deadzone's torque from state."""
+    diagram, names = user_loop(parsed_plant=True)
+    compiled = compile_diagram(diagram)
+    assert not compiled.report.integrates
+    plant, = [e for e in compiled.report.entries if e.type == "MultibodyPlant"]
+    assert plant.disposition == "kept" and "no closed form is registered" in plant.reason
+    dispositions = _dispositions(compiled)
     for name in ("controller", "user_pd", "deadzone", "command", "z1", "z1_negate", "e_dot",
                  "lambda_z1", "qr_dot", "qr_ddot", "lambda_e_dot"):
         assert dispositions[name] == "fused", name
-    for name in ("upper_limb_exo", "state_split", "high_gain_observer_dynamics", "desired",
-                 "log_q"):
+    for name in ("state_split", "high_gain_observer_dynamics", "desired", "log_q"):
         assert dispositions[name] == "kept", name
     assert not compiled.report.not_compilable
-    # the plant reads the deadzone's output from state: no Python between samples
     assert "deadzone.applied_torque" in [o.name for o in compiled.group.program.state_outputs]
-    _, modular = _run(diagram, _finder(diagram), names, 2.0)
-    _, fast = _run(compiled.diagram, compiled.system, names, 2.0)
+    _, modular = _run(diagram, _finder(diagram), names, 1.0)
+    _, fast = _run(compiled.diagram, compiled.system, names, 1.0)
     for name in names:
-        assert modular[name].shape == fast[name].shape
-    np.testing.assert_allclose(fast["log_q"], modular["log_q"], rtol=0, atol=1e-9)
-    assert np.ptp(modular["log_q"][0]) > 0.3            # the arm moved
-    for name in names[1:]:
-        np.testing.assert_allclose(fast[name], modular[name], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(fast[name], modular[name], rtol=1e-9, atol=1e-9,
+                                   err_msg=name)
+
+
+def test_step_the_error_control_rejects_is_refused():
+    """A 40 times faster observer: Drake's error control would take smaller steps than one
+    per millisecond, and the compiled run stops naming the fix."""
+    diagram, _ = user_loop(observer_params=HighGainObserverParams(epsilon=0.015 / 40))
+    compiled = compile_diagram(diagram)
+    assert compiled.report.integrates
+    result = simulate(compiled.diagram, 0.2)
+    assert result.status == "error" and "use the uncompiled diagram" in result.message
+    assert simulate(diagram, 0.2).ok
+
+
+def _lag_loop(log_period_s: float):
+    """The user's PD closing a loop around a continuous first-order lag (a LinearSystem)."""
+    builder = DiagramBuilder()
+    lag = builder.AddNamedSystem("lag", LinearSystem(-3.0 * np.eye(2), np.eye(2),
+                                                     np.eye(2), np.zeros((2, 2))))
+    pd = builder.AddNamedSystem("pd", DiscretePD())
+    offset = builder.AddNamedSystem("offset", Sine([1.0, 0.5], [3.0, 7.0], [0.3, 0.0], 2))
+    error = builder.AddNamedSystem("error", Adder(2, 2))
+    builder.Connect(lag.get_output_port(), error.get_input_port(0))
+    builder.Connect(offset.get_output_port(0), error.get_input_port(1))
+    builder.Connect(error.get_output_port(), pd.GetInputPort("error"))
+    builder.Connect(lag.get_output_port(), pd.GetInputPort("error_rate"))
+    builder.Connect(pd.GetOutputPort("torque"), lag.get_input_port())
+    LogVectorOutput(lag.get_output_port(), builder, log_period_s).set_name("log_y")
+    return builder.Build()
+
+
+def test_linear_system_integrated_and_reads_between_events_refused():
+    """A continuous LinearSystem inside the group gives Drake's numbers at the group's
+    events; a logger between them would read states the group does not hold: refused."""
+    diagram = _lag_loop(2e-3)
+    compiled = compile_diagram(diagram)
+    assert compiled.report.integrates
+    _, modular = _run(diagram, _finder(diagram), ["log_y"], 0.5)
+    _, fast = _run(compiled.diagram, compiled.system, ["log_y"], 0.5)
+    np.testing.assert_allclose(fast["log_y"], modular["log_y"], rtol=0, atol=1e-12)
+    assert np.ptp(modular["log_y"]) > 0.1
+    off_events = compile_diagram(_lag_loop(1.5e-3))
+    result = simulate(off_events.diagram, 0.01)
+    assert result.status == "error" and "read at t=0.001500000 s" in result.message
 
 
 def test_not_compilable_is_named_and_strict_refuses():
@@ -183,6 +266,8 @@ def test_not_compilable_is_named_and_strict_refuses():
     (entry,) = compiled.report.not_compilable
     assert entry.system.endswith("pd_hold") and entry.type == "ZeroOrderHold"
     assert "not on the block contract" in entry.reason
+    plant, = [e for e in compiled.report.entries if e.type == "MultibodyPlant"]
+    assert plant.disposition == "kept" and "pd_hold stay outside the group" in plant.reason
     assert compiled.system("pd_hold") is not compiled.group       # kept as a Drake system
     _, modular = _run(diagram, _finder(diagram), ["log_q"], 0.3)
     _, fast = _run(compiled.diagram, compiled.system, ["log_q"], 0.3)
@@ -343,20 +428,28 @@ def test_library_eq19_loop_compiles_to_the_same_logs():
                                    err_msg=name)
 
 
-def _speed(duration_s: float):
+def _speed(duration_s: float, rounds: int):
+    """The real-time factors of the modular and compiled user loops, alternated ``rounds``
+    times, with the load average before each round."""
     diagram, names = user_loop()
     start = time.perf_counter()
     compiled = compile_diagram(diagram)
     print(f"compile: {time.perf_counter() - start:.2f} s (first time includes numba)")
-    logs = []
-    for label, d, find in (("modular", diagram, _finder(diagram)),
-                           ("compiled", compiled.diagram, compiled.system)):
+    forms = (("modular", diagram, _finder(diagram)),
+             ("compiled", compiled.diagram, compiled.system))
+    for _, d, _ in forms:
         simulate(d, 0.05)                                     # warm: kernels loaded
-        result, log = _run(d, find, names, duration_s)
-        logs.append(log["log_q"])
-        print(f"{label:>9}: {result.realtime_factor:.2f} x real time over {duration_s} s")
-    print(f"max |q compiled - q modular| = {np.max(np.abs(logs[1] - logs[0])):.3g} rad")
+    for _ in range(rounds):
+        logs = []
+        for label, d, find in forms:
+            load = os.getloadavg()[0]
+            result, log = _run(d, find, names, duration_s)
+            logs.append(log["log_q"])
+            print(f"{label:>9}: {result.realtime_factor:6.2f} x real time over {duration_s} s "
+                  f"(load average {load:.2f})")
+        print(f"max |q compiled - q modular| = {np.max(np.abs(logs[1] - logs[0])):.3g} rad")
 
 
 if __name__ == "__main__":
-    _speed(float(sys.argv[1]) if len(sys.argv) > 1 else 5.0)
+    _speed(float(sys.argv[1]) if len(sys.argv) > 1 else 5.0,
+           int(sys.argv[2]) if len(sys.argv) > 2 else 3)

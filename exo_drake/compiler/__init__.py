@@ -16,10 +16,11 @@ A system that must stay but cannot be copied (``Clone()``) into the new diagram 
 either way, with its name.
 ``docs/compiler.md`` describes what is supported.
 
-Phase 2 (not built): a closed-form plant integrated inside the step with Drake's
-error-controlled RK3 (``exo_drake.rk3``). It would enter as a contract block with a
-``ContinuousState`` (today kept as a Drake system), and the update would integrate the
-continuous states of the group between the events it already knows (``docs/compiler.md``).
+Continuous members (a plant with a registered closed form, a continuous ``LinearSystem``, a
+contract block with a ``ContinuousState``) are integrated inside the compiled step with Drake's
+error-controlled RK3 (``exo_drake.rk3``) when the group is the whole loop but its loggers and
+sources (``plan``): the compiled diagram then has no continuous state, and Drake steps it from
+event to event.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from __future__ import annotations
 import dataclasses
 
 from pydrake.systems.framework import Diagram
+
+from exo_drake.simulation import DEFAULT_ACCURACY, DEFAULT_MAX_STEP_S
 
 from exo_drake.compiler.assemble import assemble
 from exo_drake.compiler.codegen import generate, load
@@ -62,15 +65,25 @@ class CompiledDiagram:
         return found[0]
 
 
-def compile_diagram(diagram: Diagram, *, strict: bool = False,
-                    period_s: float | None = None) -> CompiledDiagram:
+def compile_diagram(diagram: Diagram, *, strict: bool = False, period_s: float | None = None,
+                    max_step_s: float = DEFAULT_MAX_STEP_S,
+                    accuracy: float = DEFAULT_ACCURACY) -> CompiledDiagram:
     """Compiles a built float ``diagram`` (module docstring). ``strict``: raise
     ``NotCompilable`` naming every system that cannot be fused instead of keeping it;
-    ``period_s``: the group's period when the contract blocks run at several."""
+    ``period_s``: the group's period when the contract blocks run at several; ``max_step_s``,
+    ``accuracy``: those of the simulation (``simulate``'s) that integrated continuous members
+    must equal."""
     if not isinstance(diagram, Diagram):
         raise TypeError(f"compile_diagram takes a built float Diagram, got {type(diagram)}")
     flat = flatten(diagram)
-    chosen = plan(flat, period_s)
+    step = (max_step_s, accuracy)
+    chosen = plan(flat, period_s, step)
+    if chosen.report.integrates:
+        program = build_program(flat, chosen)
+        read = [program.inputs[m][0] for m in program.derivative_inputs()]
+        if read:
+            chosen = plan(flat, period_s, step, refused=f"the derivatives read {read} from "
+                                                        f"outside it, between its events")
     report = chosen.report
     if strict and report.not_compilable:
         raise NotCompilable("cannot compile: " + "; ".join(
@@ -80,6 +93,6 @@ def compile_diagram(diagram: Diagram, *, strict: bool = False,
                                                        for leaf in flat.leaves})
     program = build_program(flat, chosen)
     source, called = generate(program)
-    group = CompiledGroup(program, load(source, called))
+    group = CompiledGroup(program, load(source, called), step)
     compiled, systems = assemble(flat, program, group)
     return CompiledDiagram(compiled, report, group, systems, source)

@@ -2,8 +2,15 @@
 
 The compiled group is built around its *members*: the discrete blocks on the block contract
 (``exo_drake.block``) that update at one period and offset (the caller's, or the one most such
-blocks share). Stateless nodes (contract blocks without state and the primitives of
-``exo_drake.compiler.primitives``) join it, until nothing changes, when
+blocks share). Continuous members (contract blocks with a ``ContinuousState``, a continuous
+``LinearSystem``, a plant with a registered ``ClosedForm``) join when the group can be the
+whole loop (``integrates``): every leaf but the loggers and the sources is a member or fused,
+the group runs from t = 0, and Drake's error-controlled RK3 would take one step per period
+(``rk3_attempt`` of the period from ``initial_step_target``). Then nothing outside reads the
+continuous states between the group's events, and the group integrates them there itself.
+Otherwise they stay Drake systems, and the report says why. Stateless nodes (contract blocks
+without state and the primitives of ``exo_drake.compiler.primitives``) join it, until nothing
+changes, when
 
   - every input comes from the group (downstream of it: a deadzone after a controller, a
     demultiplexer of a fused output), or
@@ -16,11 +23,11 @@ a disturbance before the plant), where fusing it would turn a C++ output read at
 integration stage into a Python one. So do sources (``Sine``, constants): the compiled system
 reads them as inputs.
 
-Every leaf gets a ``ReportEntry``: ``fused``; ``kept`` (continuous systems, which Drake
-integrates; loggers, rewired to the compiled outputs; sources and stateless nodes outside the
-group; the ``SceneGraph``), each with the reason; or ``not compilable`` (discrete systems off the contract or at
-another period, unsupported systems, blocks with an unconnected input), which the caller may
-accept (they stay Drake systems, results unchanged) or refuse (``strict``).
+Every leaf gets a ``ReportEntry``: ``fused``; ``kept`` (continuous systems Drake integrates;
+loggers, rewired to the compiled outputs; sources and stateless nodes outside the group; the
+``SceneGraph``), each with the reason; or ``not compilable`` (discrete systems off the contract
+or at another period, unsupported systems, blocks with an unconnected input), which the caller
+may accept (they stay Drake systems, results unchanged) or refuse (``strict``).
 """
 
 from __future__ import annotations
@@ -31,9 +38,11 @@ import dataclasses
 from pydrake.geometry import SceneGraph
 from pydrake.systems.primitives import VectorLogSink
 
-from exo_drake.block import Block, DiscreteState
+from exo_drake.block import Block, ClosedForm, ContinuousState, DiscreteState, closed_form
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
-from exo_drake.compiler.primitives import SUPPORTED, describe
+from exo_drake.compiler.primitives import SUPPORTED, describe, linear_system_block
+from exo_drake.rk3 import rk3_attempt
+from exo_drake.simulation import initial_step_target
 
 FUSED, KEPT, NOT_COMPILABLE = "fused", "kept", "not compilable"
 
@@ -57,6 +66,8 @@ class CompileReport:
     entries: tuple
     period_s: float | None
     offset_s: float | None
+    integrates: bool = False
+    """Whether the group integrates continuous members (module docstring)."""
 
     def with_disposition(self, disposition: str) -> list:
         return [e for e in self.entries if e.disposition == disposition]
@@ -66,7 +77,8 @@ class CompileReport:
         return self.with_disposition(NOT_COMPILABLE)
 
     def __str__(self) -> str:
-        lines = [f"compiled group: period {self.period_s} s, offset {self.offset_s} s"]
+        lines = [f"compiled group: period {self.period_s} s, offset {self.offset_s} s"
+                 + (", continuous states integrated inside" if self.integrates else "")]
         lines += [f"  {e.disposition:>14}  {e.system} ({e.type}): {e.reason}"
                   for e in self.entries]
         return "\n".join(lines)
@@ -82,16 +94,37 @@ def contract_block(system) -> Block | None:
     return block if isinstance(block, Block) else None
 
 
-def _unconnected(flat: FlatDiagram, system) -> list:
-    return [system.get_input_port(i).get_name() for i in range(system.num_input_ports())
-            if (system, i) not in flat.sources]
+def member_form(system) -> ClosedForm | None:
+    """``system`` as a contract block: its own declaration, a continuous ``LinearSystem``'s
+    translation, or a registered closed form; else None."""
+    block = contract_block(system)
+    if block is not None:
+        return ClosedForm(block, tuple(range(len(block.inputs))),
+                          {k: k for k in range(len(block.outputs))})
+    return linear_system_block(system) or closed_form(system)
+
+
+def _unconnected(flat: FlatDiagram, system, form: ClosedForm | None = None) -> list:
+    ports = form.inputs if form is not None else range(system.num_input_ports())
+    return [system.get_input_port(i).get_name() for i in ports if (system, i) not in flat.sources]
+
+
+def _off_form(flat: FlatDiagram, system, form: ClosedForm) -> list:
+    """The ports of ``system`` that are connected or exported but not in its closed form."""
+    inputs = {i for (s, i) in flat.sources if s is system} - set(form.inputs)
+    outputs = ({dst_src[1] for dst_src in (flat.sources[d] for d in flat.consumers(system))}
+               | {k for _, k in flat.exported_outputs_of(system)}) - set(form.outputs)
+    return ([system.get_input_port(i).get_name() for i in sorted(inputs)]
+            + [system.get_output_port(k).get_name() for k in sorted(outputs)])
 
 
 @dataclasses.dataclass
 class Plan:
-    """The fused leaves in the diagram's order, with the report."""
+    """The fused leaves in the diagram's order, each with its ``ClosedForm`` (None for a
+    primitive), with the report."""
 
     fused: list
+    forms: dict
     report: CompileReport
 
 
@@ -106,18 +139,9 @@ def _choose_period(discrete: list, period_s: float | None):
     return min(counts, key=lambda t: (-counts[t], t))
 
 
-def plan(flat: FlatDiagram, period_s: float | None = None) -> Plan:
-    """The compiled group of ``flat`` and the report (module docstring); ``period_s`` picks
-    the group's period when several are present."""
-    blocks = {s: contract_block(s) for s in flat.leaves}
-    discrete = [(s, b) for s, b in blocks.items() 
-                if b is not None and isinstance(b.state, DiscreteState)]
-    period, offset = _choose_period(discrete, period_s)
-    fused = {s for s, b in discrete if (b.state.period_s, b.state.offset_s) == (period, offset)
-             and not _unconnected(flat, s)}
-    stateless = [s for s in flat.leaves if s.num_input_ports() and not _unconnected(flat, s)
-                 and ((blocks[s] is not None and blocks[s].state is None)
-                      or (blocks[s] is None and describe(s) is not None))]
+def _grow(flat: FlatDiagram, members: set, stateless: list) -> set:
+    """``members`` and the stateless nodes that join them (module docstring)."""
+    fused = set(members)
     changed = True
     while changed:
         changed = False
@@ -133,23 +157,83 @@ def plan(flat: FlatDiagram, period_s: float | None = None) -> Plan:
             if downstream or upstream:
                 fused.add(s)
                 changed = True
-    entries = tuple(_entry(flat, s, blocks[s], s in fused, (period, offset))
+    return fused
+
+
+def _source(system) -> bool:
+    return system.num_input_ports() == 0 and not system.num_continuous_states() \
+        and not _has_state(system)
+
+
+def _whole_loop_blockers(flat, whole, timing, step) -> list:
+    """Why the group ``whole`` cannot integrate its continuous members (module docstring)."""
+    period, offset = timing
+    if period is None:
+        return ["no discrete member gives the group its events"]
+    outside = [s.get_name() for s in flat.leaves if s not in whole
+               and not isinstance(s, VectorLogSink) and not _source(s)]
+    blockers = [f"{', '.join(outside)} stay outside the group"] if outside else []
+    if offset != 0.0:
+        blockers.append(f"the group's offset is {offset} s, not 0")
+    max_step_s, accuracy = step
+    first, _ = rk3_attempt(period, initial_step_target(max_step_s, accuracy), max_step_s)
+    if first != period:
+        blockers.append(f"Drake's RK3 (max step {max_step_s} s, accuracy {accuracy}) would "
+                        f"first step {first} s, not the period {period} s")
+    return blockers
+
+
+def plan(flat: FlatDiagram, period_s: float | None, step: tuple,
+         refused: str | None = None) -> Plan:
+    """The compiled group of ``flat`` and the report (module docstring); ``period_s`` picks
+    the group's period when several are present; ``step``: (max step, accuracy) of the
+    simulation the group's integration must equal; ``refused``: a reason not to integrate."""
+    forms = {s: member_form(s) for s in flat.leaves}
+    discrete = [(s, f.block) for s, f in forms.items()
+                if f is not None and isinstance(f.block.state, DiscreteState)]
+    timing = _choose_period(discrete, period_s)
+    members = {s for s, b in discrete if (b.state.period_s, b.state.offset_s) == timing
+               and not _unconnected(flat, s)}
+    continuous = {s for s, f in forms.items() if f is not None
+                  and isinstance(f.block.state, ContinuousState)
+                  and not _unconnected(flat, s, f) and not _off_form(flat, s, f)}
+    stateless = [s for s in flat.leaves if s.num_input_ports() and not _unconnected(flat, s)
+                 and ((forms[s] is not None and forms[s].block.state is None)
+                      or (forms[s] is None and describe(s) is not None))]
+    fused = _grow(flat, members | continuous, stateless) if continuous else set()
+    blockers = [refused] if refused else (
+        _whole_loop_blockers(flat, fused, timing, step) if continuous else [])
+    integrates = bool(continuous) and not blockers
+    if not integrates:
+        fused = _grow(flat, members, stateless)
+    entries = tuple(_entry(flat, s, forms[s], s in fused, timing, blockers)
                     for s in flat.leaves)
-    return Plan([s for s in flat.leaves if s in fused], CompileReport(entries, period, offset))
+    chosen = [s for s in flat.leaves if s in fused]
+    return Plan(chosen, {s: forms[s] for s in chosen},
+                CompileReport(entries, *timing, integrates=integrates))
 
 
-def _entry(flat: FlatDiagram, system, block, fused: bool, timing) -> ReportEntry:
+def _entry(flat: FlatDiagram, system, form, fused: bool, timing, blockers) -> ReportEntry:
     name, kind = system.GetSystemPathname(), type(system).__name__
+    block = form.block if form is not None else None
 
     def entry(disposition, reason):
         return ReportEntry(name, kind, disposition, reason)
 
+    if fused and isinstance(block.state if block else None, ContinuousState):
+        return entry(FUSED, "continuous state, integrated inside the compiled step (Drake's "
+                            "RK3, one step per period)")
     if fused:
         return entry(FUSED, "discrete block of the group" if block is not None and block.state
                      else "stateless, between fused blocks")
     if system.num_continuous_states():
-        return entry(KEPT, "continuous state, integrated by Drake (a closed-form plant inside "
-                           "the compiled step is phase 2)")
+        if form is None:
+            why = "no closed form is registered for it (exo_drake.block.register_closed_form)"
+        elif _off_form(flat, system, form):
+            why = f"ports {_off_form(flat, system, form)} are wired but not in its closed form"
+        else:
+            why = "the group integrates only as the whole loop: " + "; ".join(blockers)
+        return entry(KEPT, f"continuous state, integrated by Drake ({why})")
     missing = _unconnected(flat, system)
     if block is not None and missing:
         return entry(NOT_COMPILABLE, f"input ports {missing} are not connected (a value fixed "
@@ -162,7 +246,7 @@ def _entry(flat: FlatDiagram, system, block, fused: bool, timing) -> ReportEntry
         return entry(KEPT, "logger, rewired to the compiled outputs")
     if isinstance(system, SceneGraph):
         return entry(KEPT, "geometry, wired as before")
-    if system.num_input_ports() == 0 and not _has_state(system):
+    if _source(system):
         return entry(KEPT, "source, read by the compiled system as an input")
     if block is not None or describe(system) is not None:
         return entry(KEPT, "stateless, reads a signal from outside the compiled group and feeds "

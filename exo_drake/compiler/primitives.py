@@ -16,8 +16,15 @@ primitive's equation (Drake's C++ is the other):
   Saturation (constant limits)
                        y = min(max(u, low), high)  (limits read at u = -inf, +inf)
 
+A continuous ``LinearSystem`` (x' = A x + B u, y = C x + D u) becomes a contract block
+(``linear_system_block``) whose derivative and output are the kernels ``linear_derivative``
+and ``linear_output`` (``linear_state_output`` when D = 0, as Drake then declares no
+feedthrough; ``scalar.matvec``) on its matrices, so the compiler integrates it as it
+integrates any block with a ``ContinuousState``.
+
 Sources (``Sine``, ``ConstantVectorSource``, trajectories) are not fused: they stay Drake
-systems and the compiled system reads them as inputs, so their formulas are not written again.
+systems and the compiled system reads them as inputs, so their formulas are not written again
+(pydrake does not expose a ``Sine``'s parameters).
 """
 
 from __future__ import annotations
@@ -26,6 +33,18 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import PortDataType
+
+from exo_drake.block import (
+    STATE,
+    Block,
+    ClosedForm,
+    ContinuousState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+)
+from exo_drake.kernels import kernel
+from exo_drake.scalar import matvec
 from pydrake.systems.primitives import (
     Adder,
     Demultiplexer,
@@ -48,6 +67,42 @@ class Primitive:
 
     outputs: tuple
     constants: tuple = ()
+
+
+@kernel
+def linear_derivative(u, x, A, B):
+    """x' = A x + B u of a continuous ``LinearSystem``."""
+    return matvec(A, x) + matvec(B, u)
+
+
+@kernel
+def linear_output(u, x, C, D):
+    """y = C x + D u of a ``LinearSystem``."""
+    return matvec(C, x) + matvec(D, u)
+
+
+@kernel
+def linear_state_output(x, C):
+    """y = C x of a ``LinearSystem`` without feedthrough (D = 0: y reads no input)."""
+    return matvec(C, x)
+
+
+def linear_system_block(system) -> ClosedForm | None:
+    """A continuous ``LinearSystem`` with state as a contract block (module docstring), or
+    None for any other system."""
+    if not (isinstance(system, LinearSystem) and system.num_continuous_states()
+            and system.time_period() == 0.0):
+        return None
+    A, B, C, D = (np.array(m, dtype=float) for m in (system.A(), system.B(), system.C(),
+                                                     system.D()))
+    initial = system.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
+    output = (KernelCall(linear_output, ("u", STATE), (C, D)) if np.any(D)
+              else KernelCall(linear_state_output, (STATE,), (C,)))
+    block = Block(inputs=(InputPort("u", B.shape[1]),),
+                  state=ContinuousState(initial, KernelCall(linear_derivative, ("u", STATE),
+                                                            (A, B))),
+                  outputs=(OutputPort("y", C.shape[0], call=output),))
+    return ClosedForm(block, (0,), {0: 0})
 
 
 def _probe(system, value: float) -> np.ndarray:

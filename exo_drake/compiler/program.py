@@ -3,8 +3,9 @@
 A ``Program`` is the fused group of a plan as data the code generator and the Drake system read:
 
   - ``nodes``: the fused leaves in the diagram's order, each with its block declaration (a
-    contract block) or its ``Primitive``, the constants of each of its kernel calls, and its
-    slice of the compiled state X (the members' discrete states, one after the other);
+    contract block, or a system's ``ClosedForm``) or its ``Primitive``, the constants of each
+    of its kernel calls, and its slice of the compiled state X (the members' discrete states,
+    one after the other, then the continuous members' states when the group integrates);
   - ``inputs``: one input port per distinct signal the group reads from outside (a leaf output
     or an input of the top diagram), named ``"<system>.<port>"`` or by the diagram input;
   - ``outputs``: one output port per fused signal read outside the group (by a kept system or
@@ -23,9 +24,9 @@ import dataclasses
 
 import numpy as np
 
-from exo_drake.block import STATE
+from exo_drake.block import STATE, ContinuousState
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
-from exo_drake.compiler.plan import Plan, contract_block
+from exo_drake.compiler.plan import Plan
 from exo_drake.compiler.primitives import describe
 
 
@@ -42,7 +43,8 @@ class Node:
     calls: tuple = ()
     state: tuple | None = None
     sources: tuple = ()
-    """The signal each input port reads."""
+    """The signal each input of the block (or of the primitive) reads."""
+    continuous: bool = False
 
     @property
     def constants(self) -> tuple:
@@ -92,6 +94,9 @@ class Program:
     x0: np.ndarray
     port_of: dict
     """{(original leaf, output index): output port name}."""
+    integrates: bool = False
+    nd: int = 0
+    """The size of X's discrete part: the continuous states are X[nd:]."""
 
     @property
     def constants(self) -> tuple:
@@ -99,21 +104,28 @@ class Program:
 
     @property
     def state_outputs(self) -> list:
-        return [o for o in self.outputs if not o.inputs]
+        return [] if self.integrates else [o for o in self.outputs if not o.inputs]
 
     @property
     def read_outputs(self) -> list:
         """The outputs computed when read."""
-        return [o for o in self.outputs if o.inputs]
+        return self.outputs if self.integrates else [o for o in self.outputs if o.inputs]
 
-    def update_inputs(self) -> tuple:
-        """The inputs the update reads (indices, sorted)."""
+    def _inputs_of(self, continuous: bool) -> tuple:
         found = set()
         for node in self.nodes:
-            if node.state is not None:
-                for r in node.block.state.update.reads:
+            if node.state is not None and node.continuous == continuous:
+                for r in node.block.state_call.reads:
                     found |= self.depends(node.read(r))[0]
         return tuple(sorted(found))
+
+    def update_inputs(self) -> tuple:
+        """The inputs the discrete updates read (indices, sorted)."""
+        return self._inputs_of(False)
+
+    def derivative_inputs(self) -> tuple:
+        """The inputs the continuous members' derivatives read (indices, sorted)."""
+        return self._inputs_of(True)
 
     def output_size(self, signal) -> int:
         if signal[0] == "in":
@@ -149,25 +161,23 @@ def _port_name(system, index: int, taken: set) -> str:
 def build_program(flat: FlatDiagram, plan: Plan) -> Program:
     """The ``Program`` of ``plan``'s group in ``flat`` (module docstring)."""
     index = {s: i for i, s in enumerate(plan.fused)}
-    inputs, input_index, nodes, x0, start = [], {}, [], [], 0
+    inputs, input_index, nodes = [], {}, []
     taken = set(flat.exported_inputs)
     for system in plan.fused:
-        block = contract_block(system)
-        node = Node(system, len(nodes), block=block,
-                    primitive=None if block else describe(system))
-        if block is not None:
-            calls = [o.call for o in block.outputs if o.call is not None]
-            if block.state is not None:
-                calls.append(block.state.update)
-                size = len(block.state.initial)
-                node.state, start = (start, start + size), start + size
-                x0.append(np.asarray(block.state.initial, dtype=float))
+        form = plan.forms[system]
+        node = Node(system, len(nodes), block=form.block if form else None,
+                    primitive=None if form else describe(system))
+        if form is not None:
+            calls = [o.call for o in form.block.outputs if o.call is not None]
+            if form.block.state is not None:
+                calls.append(form.block.state_call)
+                node.continuous = isinstance(form.block.state, ContinuousState)
             node.calls = tuple(calls)
         sources = []
-        for i in range(system.num_input_ports()):
+        for i in (form.inputs if form else range(system.num_input_ports())):
             src = flat.sources[(system, i)]
             if not isinstance(src, DiagramInput) and src[0] in index:
-                sources.append(("out", index[src[0]], src[1]))
+                sources.append(("out", index[src[0]], _block_output(plan, *src)))
                 continue
             if src not in input_index:
                 input_index[src] = len(inputs)
@@ -176,19 +186,35 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
             sources.append(("in", input_index[src]))
         node.sources = tuple(sources)
         nodes.append(node)
+    x0, start = [], 0
+    stateful = [n for n in nodes if n.block is not None and n.block.state is not None]
+    for node in sorted(stateful, key=lambda n: n.continuous):   # X = [discrete, continuous]
+        size = len(node.block.state.initial)
+        node.state, start = (start, start + size), start + size
+        x0.append(np.asarray(node.block.state.initial, dtype=float))
+    nd = sum(n.state[1] - n.state[0] for n in stateful if not n.continuous)
     program = Program(flat.name, plan.report.period_s, plan.report.offset_s, nodes, inputs, [],
-                      np.concatenate(x0) if x0 else np.zeros(0), {})
+                      np.concatenate(x0) if x0 else np.zeros(0), {},
+                      plan.report.integrates, nd)
     outputs_taken = set()
     for i, system in enumerate(plan.fused):
         outside = {src[1] for (dst, _), src in flat.sources.items()
                    if not isinstance(src, DiagramInput) and src[0] is system
                    and dst not in index}
         exported = {k for _, k in flat.exported_outputs_of(system)}
+        served = {}
         for k in sorted(outside | exported):
-            signal = ("out", i, k)
-            deps, reads_state = program.depends(signal)
-            name = _port_name(system, k, outputs_taken)
-            program.outputs.append(Output(name, program.output_size(signal), signal,
-                                          tuple(sorted(deps)), reads_state))
-            program.port_of[(system, k)] = name
+            signal = ("out", i, _block_output(plan, system, k))
+            if signal not in served:
+                deps, reads_state = program.depends(signal)
+                served[signal] = _port_name(system, k, outputs_taken)
+                program.outputs.append(Output(served[signal], program.output_size(signal),
+                                              signal, tuple(sorted(deps)), reads_state))
+            program.port_of[(system, k)] = served[signal]
     return program
+
+
+def _block_output(plan: Plan, system, k: int) -> int:
+    """The block output (or primitive output) that the system's output port k serves."""
+    form = plan.forms[system]
+    return form.outputs[k] if form is not None else k

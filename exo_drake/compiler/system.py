@@ -9,29 +9,49 @@ as prerequisites, so Drake sees the same feedthrough as in the original diagram.
 
 A default context holds each block's initial state and the Y of it. Set a member's state with
 ``set_member_state``, which recomputes Y (setting X alone would leave Y stale).
+
+A group that integrates (``Program.integrates``) holds the continuous members' states at the
+end of X. Its update at an event t does the discrete updates at t and one RK3 step of the
+continuous states to the next event t + h, so X then holds what Drake's modular diagram holds
+at t + h before the updates there, where the loggers read it (Drake publishes before it
+updates). A second group holds that time (NaN before the first update: X is the initial
+state); every output is computed when read, and a read at any other time is refused with the
+fix named (the states are not known between events). So is a step whose error estimate Drake's
+error control would reject (``rk3_adjust``): Drake would then take smaller steps.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from exo_drake.compiler.program import Program
+from exo_drake.rk3 import rk3_adjust
+
+FIX = "use the uncompiled diagram"
+"""In the errors of a group that integrates."""
 
 
 class CompiledGroup(LeafSystem):
     """The fused group of a diagram (module docstring); ``program`` describes it and
     ``module`` is its generated code (``exo_drake.compiler.codegen``)."""
 
-    def __init__(self, program: Program, module):
+    def __init__(self, program: Program, module, step: tuple):
+        """``step``: (max step, accuracy) of the simulation the integration must equal."""
         LeafSystem.__init__(self)
         self.program, self.module = program, module
+        self._max_step, self._accuracy = step
         self._constants = program.constants
         self._step = module.update
         self._inputs = [self.DeclareVectorInputPort(name, size)
                         for name, size, _ in program.inputs]
         self._x = self.DeclareDiscreteState(program.x0)
-        y0 = module.state_outputs(program.x0, self._constants)
+        if program.integrates:
+            self._valid = self.DeclareDiscreteState(np.full(1, np.nan))
+        y0 = (np.zeros(0) if program.integrates
+              else module.state_outputs(program.x0, self._constants))
         self._nx, self._y, start = len(program.x0), [], 0
         for out in program.state_outputs:
             group = self.DeclareDiscreteState(y0[start:start + out.size])
@@ -41,20 +61,25 @@ class CompiledGroup(LeafSystem):
         for k, out in enumerate(program.read_outputs):
             self._declare_read_output(out, getattr(module, f"output_{k}"))
         self._update_ports = [self._inputs[m] for m in program.update_inputs()]
-        self.DeclarePeriodicDiscreteUpdateEvent(program.period_s, program.offset_s,
-                                                self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            program.period_s, program.offset_s,
+            self._integrate if program.integrates else self._update)
 
     def _declare_read_output(self, out, function):
         ports = [self._inputs[m] for m in out.inputs]
         constants, x = self._constants, self._x
 
         def calc(context, output):
+            if self.program.integrates:
+                self._check_time(context, out.name)
             output.SetFromVector(function(
                 context.get_discrete_state(x).CopyToVector(),
                 tuple(port.Eval(context) for port in ports), constants))
         tickets = {port.ticket() for port in ports}
         if out.reads_state:
             tickets.add(self.discrete_state_ticket(x))
+        if self.program.integrates:
+            tickets |= {self.discrete_state_ticket(self._valid), self.time_ticket()}
         self.DeclareVectorOutputPort(out.name, out.size, calc, prerequisites_of_calc=tickets)
 
     def _update(self, context, discrete_state):
@@ -65,6 +90,40 @@ class CompiledGroup(LeafSystem):
         discrete_state.set_value(self._x, out[:nx])
         for group, lo, hi in self._y:
             discrete_state.set_value(group, out[nx + lo:nx + hi])
+
+    def _next_event(self, t: float) -> float:
+        """The group's next event after t, as Drake computes it."""
+        period, offset = self.program.period_s, self.program.offset_s
+        k = math.ceil((t - offset) / period)
+        after = offset + k * period
+        return after if after > t else offset + (k + 1) * period
+
+    def _integrate(self, context, discrete_state):
+        t = context.get_time()
+        after = self._next_event(t)
+        x, error = self._step(t, after - t, context.get_discrete_state(self._x).CopyToVector(),
+                              tuple(port.Eval(context) for port in self._update_ports),
+                              self._constants)
+        accepted, _ = rk3_adjust(error, after - t, self._accuracy, self._max_step)
+        if not accepted:
+            raise RuntimeError(
+                f"{self.get_name()}: the RK3 step from t={t:.6f} s to {after:.6f} s has an error "
+                f"estimate of {error:.3g}, above the accuracy {self._accuracy:g}: Drake's "
+                f"simulator would take smaller steps than the compiled group's one per period; "
+                f"{FIX} (or compile_diagram with another accuracy)")
+        discrete_state.set_value(self._x, x)
+        discrete_state.set_value(self._valid, np.full(1, after))
+
+    def _check_time(self, context, name: str):
+        """Refuses a read of output ``name`` at a time where X is not known (module
+        docstring)."""
+        t, valid = context.get_time(), context.get_discrete_state(self._valid).GetAtIndex(0)
+        if not math.isnan(valid) and abs(t - valid) > 1e-9 * self.program.period_s:
+            raise RuntimeError(
+                f"{self.get_name()}: output {name!r} read at t={t:.9f} s, but the continuous "
+                f"states it holds are those of t={valid:.9f} s (the group integrates between "
+                f"its events, every {self.program.period_s} s from 0): read it at those events "
+                f"(a logger's period a multiple of the group's), or {FIX}")
 
     def set_member_state(self, context, name: str, value):
         """Sets the state of the member system ``name`` (its name in the original diagram) in

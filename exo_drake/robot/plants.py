@@ -49,9 +49,12 @@ from exo_drake.human.anthropometry import (
     Segment,
     segment_properties,
 )
+from exo_drake.block import (STATE, Block, ClosedForm, ContinuousState, InputPort, KernelCall,
+                             OutputPort, register_closed_form)
 from exo_drake.kernels import kernel
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import check_choice, check_positive, check_range, check_size
+from exo_drake.scalar import clip
 
 GRAVITY = 9.81
 
@@ -306,6 +309,7 @@ def add_plant(builder, p: TwoLinkParams, *, with_scene_graph: bool = True):
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY])
     plant.Finalize()
     plant.set_name(p.name)
+    plant._two_link_params = p         # its closed form, for exo_drake.compiler
     return plant, scene_graph
 
 
@@ -422,6 +426,47 @@ def two_link_acceleration_kernel(q, v, tau, a11, a12, a22, b, g1, g2):
     r2 = tau[1] - h * v[0] * v[0] - g2 * s12
     det = m11 * a22 - m12 * m12
     return np.array([(a22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+
+
+@kernel
+def two_link_state_derivative_kernel(tau, x, limit, a11, a12, a22, b, g1, g2):
+    """d/dt [q, v] of the limb in closed form with the actuation ``tau`` clamped to
+    [-limit, limit], as the continuous MultibodyPlant clamps it to its effort limits."""
+    return np.concatenate((x[2:4], two_link_acceleration_kernel(
+        x[:2], x[2:4], clip(tau, -limit, limit), a11, a12, a22, b, g1, g2)))
+
+
+def _is_add_plant_limb(system) -> bool:
+    """A plant of ``add_plant`` as it made it: continuous, gravity as set, no joint damping
+    (what ``two_link_state_derivative_kernel`` computes)."""
+    if not isinstance(system, MultibodyPlant) or not hasattr(system, "_two_link_params"):
+        return False
+    joints = [system.GetJointByName(name) for name in system._two_link_params.joint_names]
+    return (system.time_step() == 0.0 and system.num_velocities() == 2
+            and np.array_equal(system.gravity_field().gravity_vector(), [0.0, 0.0, -GRAVITY])
+            and all(not np.any(joint.default_damping_vector()) for joint in joints))
+
+
+def _two_link_closed_form(plant) -> ClosedForm:
+    """The plant of ``add_plant`` as a contract block: input ``actuation``, output ``state``
+    [q, v] (its ``state`` port and its model instance's), its default state, the closed form
+    with the plant's own effort limits."""
+    p = plant._two_link_params
+    limit = np.array([plant.get_joint_actuator(index).effort_limit()
+                      for index in plant.GetJointActuatorIndices()])
+    initial = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+    derivative = KernelCall(two_link_state_derivative_kernel, ("actuation", STATE),
+                            (limit, *two_link_coefficients(p)))
+    block = Block(inputs=(InputPort("actuation", 2),),
+                  state=ContinuousState(initial, derivative),
+                  outputs=(OutputPort("state", 4, slice_of=(STATE, 0, 4)),))
+    instance = plant.GetModelInstanceByName(p.name)
+    outputs = {int(plant.get_state_output_port().get_index()): 0,
+               int(plant.get_state_output_port(instance).get_index()): 0}
+    return ClosedForm(block, (int(plant.get_actuation_input_port().get_index()),), outputs)
+
+
+register_closed_form(_is_add_plant_limb, _two_link_closed_form)
 
 
 def add_coupled_geometry(builder, scene_graph, exo: TwoLinkParams, human: TwoLinkParams,
