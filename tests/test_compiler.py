@@ -177,9 +177,10 @@ def _dispositions(compiled) -> dict:
 def test_user_loop_compiles_whole_with_the_arm_inside():
     """The plant of ``add_plant`` (its registered closed form) and the observer's
     ``LinearSystem`` are integrated inside the compiled step: no continuous state is left to
-    Drake, only the sine and the loggers stay, and every log equals the modular one."""
+    Drake, only the sine and the loggers stay, and every log equals the modular one (the
+    group advancing one logging period per update)."""
     diagram, names = user_loop()
-    compiled = compile_diagram(diagram)
+    compiled = compile_diagram(diagram, block_s=0.01)
     dispositions = _dispositions(compiled)
     assert {n for n, d in dispositions.items() if d == "kept"} == {"desired", *names}
     assert compiled.report.integrates
@@ -433,7 +434,7 @@ def _speed(duration_s: float, rounds: int):
     times, with the load average before each round."""
     diagram, names = user_loop()
     start = time.perf_counter()
-    compiled = compile_diagram(diagram)
+    compiled = compile_diagram(diagram, block_s=0.01)          # the loggers' period
     print(f"compile: {time.perf_counter() - start:.2f} s (first time includes numba)")
     forms = (("modular", diagram, _finder(diagram)),
              ("compiled", compiled.diagram, compiled.system))

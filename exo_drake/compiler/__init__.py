@@ -66,13 +66,15 @@ class CompiledDiagram:
 
 
 def compile_diagram(diagram: Diagram, *, strict: bool = False, period_s: float | None = None,
-                    max_step_s: float = DEFAULT_MAX_STEP_S,
-                    accuracy: float = DEFAULT_ACCURACY) -> CompiledDiagram:
+                    max_step_s: float = DEFAULT_MAX_STEP_S, accuracy: float = DEFAULT_ACCURACY,
+                    block_s: float | None = None) -> CompiledDiagram:
     """Compiles a built float ``diagram`` (module docstring). ``strict``: raise
     ``NotCompilable`` naming every system that cannot be fused instead of keeping it;
     ``period_s``: the group's period when the contract blocks run at several; ``max_step_s``,
     ``accuracy``: those of the simulation (``simulate``'s) that integrated continuous members
-    must equal."""
+    must equal; ``block_s``: how far a group that integrates advances per update, a whole
+    number of its periods (the loggers' period: then outputs may be read only at its
+    multiples; by default one period)."""
     if not isinstance(diagram, Diagram):
         raise TypeError(f"compile_diagram takes a built float Diagram, got {type(diagram)}")
     flat = flatten(diagram)
@@ -93,6 +95,6 @@ def compile_diagram(diagram: Diagram, *, strict: bool = False, period_s: float |
                                                        for leaf in flat.leaves})
     program = build_program(flat, chosen)
     source, called = generate(program)
-    group = CompiledGroup(program, load(source, called), step)
+    group = CompiledGroup(program, load(source, called), step, block_s)
     compiled, systems = assemble(flat, program, group)
     return CompiledDiagram(compiled, report, group, systems, source)

@@ -14,10 +14,12 @@ A group that integrates (``Program.integrates``) has instead
 
   derivative(xd, xc, c)   d/dt of the continuous states xc with the discrete states xd held:
                           each continuous member's own derivative kernel
-  update(t, h, x, u, c)   (X at t + h, the RK3 error estimate): the discrete updates at t as
-                          above, then one step of Drake's RK3 of X[nd:] over h with the new
-                          discrete states held (``rk3_stage`` / ``rk3_combine`` around
-                          ``derivative``: what Drake's simulator does between the events)
+  update(t, h, x, u, c)   X after the periods t[i] -> t[i] + h[i] (i < len(h)) from X, and
+                          the largest RK3 error estimate: in each, the discrete updates at t[i]
+                          as above (u[j][i]: input j at t[i]), then one step of Drake's RK3 of
+                          X[nd:] over h[i] with the new discrete states held (``rk3_stage`` /
+                          ``rk3_combine`` around ``derivative``: what Drake's simulator does
+                          between the events)
 
 ``c`` holds the constants, one tuple per node and per kernel call, passed as arguments (not
 frozen into the code): the source depends only on the diagram's structure, so a diagram with
@@ -181,15 +183,20 @@ def _integrated(program: Program, names: dict) -> list:
                         f"{derivative.call(i, len(node.calls) - 1)}")
     code = _function("derivative", "xd, xc, c", derivative, [*body, "    return dx"])
     reads = program.update_inputs()
-    update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
+    update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)})
     body = _discrete_updates(program, update)
     body += [f"    y = x[{nd}:]", f"    k = np.empty((3, {nc}))",
              "    for stage in range(3):",
-             "        t_s, y_s = rk3_stage(stage, t, h, y, k)",
+             "        t_s, y_s = rk3_stage(stage, t[i], h[i], y, k)",
              f"        k[stage] = derivative(out[:{nd}], y_s, c)",
-             "    y_1, error = rk3_combine(y, h, k)",
-             f"    out[{nd}:] = y_1", "    return out, error"]
-    return code + _function("update", "t, h, x, u, c", update, body)
+             "    y_1, error = rk3_combine(y, h[i], k)",
+             f"    out[{nd}:] = y_1", "    x = out",
+             "    if error != error or error > worst:   # NaN sticks",
+             "        worst = error"]
+    loop = ["    worst = 0.0", "    for i in range(h.shape[0]):",
+            *["    " + line for line in update.lines + body], "    return x, worst"]
+    update.lines = []
+    return code + _function("update", "t, h, x, u, c", update, loop)
 
 
 def _cache_root() -> Path:

@@ -11,13 +11,15 @@ A default context holds each block's initial state and the Y of it. Set a member
 ``set_member_state``, which recomputes Y (setting X alone would leave Y stale).
 
 A group that integrates (``Program.integrates``) holds the continuous members' states at the
-end of X. Its update at an event t does the discrete updates at t and one RK3 step of the
-continuous states to the next event t + h, so X then holds what Drake's modular diagram holds
-at t + h before the updates there, where the loggers read it (Drake publishes before it
-updates). A second group holds that time (NaN before the first update: X is the initial
-state); every output is computed when read, and a read at any other time is refused with the
-fix named (the states are not known between events). So is a step whose error estimate Drake's
-error control would reject (``rk3_adjust``): Drake would then take smaller steps.
+end of X. Its update at t advances X over ``block_s`` (a whole number of periods; one period
+by default): in each period t_i -> t_i+1, the discrete updates at t_i and one RK3 step of the
+continuous states to t_i+1, the sources it reads evaluated at t_i by Drake (each through a
+context of its own: a source reads only the time). So X then holds what Drake's modular
+diagram holds at t + block_s before the updates there, where the loggers read it (Drake
+publishes before it updates). A second group holds that time (NaN before the first update: X
+is the initial state); every output is computed when read, and a read at any other time is
+refused with the fix named (the states are not known between). So is a step whose error
+estimate Drake's error control would reject (``rk3_adjust``): Drake would take smaller steps.
 """
 
 from __future__ import annotations
@@ -38,11 +40,19 @@ class CompiledGroup(LeafSystem):
     """The fused group of a diagram (module docstring); ``program`` describes it and
     ``module`` is its generated code (``exo_drake.compiler.codegen``)."""
 
-    def __init__(self, program: Program, module, step: tuple):
-        """``step``: (max step, accuracy) of the simulation the integration must equal."""
+    def __init__(self, program: Program, module, step: tuple, block_s: float | None = None):
+        """``step``: (max step, accuracy) of the simulation the integration must equal;
+        ``block_s``: the time a group that integrates advances per update (module
+        docstring)."""
         LeafSystem.__init__(self)
         self.program, self.module = program, module
         self._max_step, self._accuracy = step
+        ticks = (block_s or program.period_s) / program.period_s
+        if abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1 or (
+                block_s is not None and not program.integrates):
+            raise ValueError(f"block_s={block_s!r} must be a whole number of the period "
+                             f"{program.period_s} s of a group that integrates")
+        self._ticks = int(round(ticks))
         self._constants = program.constants
         self._step = module.update
         self._inputs = [self.DeclareVectorInputPort(name, size)
@@ -61,8 +71,12 @@ class CompiledGroup(LeafSystem):
         for k, out in enumerate(program.read_outputs):
             self._declare_read_output(out, getattr(module, f"output_{k}"))
         self._update_ports = [self._inputs[m] for m in program.update_inputs()]
+        if program.integrates:
+            self._sources = [(src[0].get_output_port(src[1]), src[0].CreateDefaultContext())
+                             for _, _, src in (program.inputs[m]
+                                               for m in program.update_inputs())]
         self.DeclarePeriodicDiscreteUpdateEvent(
-            program.period_s, program.offset_s,
+            self._ticks * program.period_s, program.offset_s,
             self._integrate if program.integrates else self._update)
 
     def _declare_read_output(self, out, function):
@@ -99,20 +113,30 @@ class CompiledGroup(LeafSystem):
         return after if after > t else offset + (k + 1) * period
 
     def _integrate(self, context, discrete_state):
-        t = context.get_time()
-        after = self._next_event(t)
-        x, error = self._step(t, after - t, context.get_discrete_state(self._x).CopyToVector(),
-                              tuple(port.Eval(context) for port in self._update_ports),
-                              self._constants)
-        accepted, _ = rk3_adjust(error, after - t, self._accuracy, self._max_step)
+        times = [context.get_time()]
+        for _ in range(self._ticks):
+            times.append(self._next_event(times[-1]))
+        t = np.array(times)
+        inputs = []
+        for port, source_context in self._sources:
+            values = []
+            for t_i in times[:-1]:
+                source_context.SetTime(t_i)
+                values.append(port.Eval(source_context))
+            inputs.append(np.array(values))
+        x, error = self._step(t[:-1], np.diff(t),
+                              context.get_discrete_state(self._x).CopyToVector(),
+                              tuple(inputs), self._constants)
+        accepted, _ = rk3_adjust(error, self.program.period_s, self._accuracy, self._max_step)
         if not accepted:
             raise RuntimeError(
-                f"{self.get_name()}: the RK3 step from t={t:.6f} s to {after:.6f} s has an error "
-                f"estimate of {error:.3g}, above the accuracy {self._accuracy:g}: Drake's "
-                f"simulator would take smaller steps than the compiled group's one per period; "
-                f"{FIX} (or compile_diagram with another accuracy)")
+                f"{self.get_name()}: an RK3 step between t={times[0]:.6f} s and "
+                f"{times[-1]:.6f} s has an error estimate of {error:.3g}, above the accuracy "
+                f"{self._accuracy:g}: Drake's simulator would take smaller steps than the "
+                f"compiled group's one per period; {FIX} (or compile_diagram with another "
+                f"accuracy)")
         discrete_state.set_value(self._x, x)
-        discrete_state.set_value(self._valid, np.full(1, after))
+        discrete_state.set_value(self._valid, np.full(1, times[-1]))
 
     def _check_time(self, context, name: str):
         """Refuses a read of output ``name`` at a time where X is not known (module
@@ -122,8 +146,8 @@ class CompiledGroup(LeafSystem):
             raise RuntimeError(
                 f"{self.get_name()}: output {name!r} read at t={t:.9f} s, but the continuous "
                 f"states it holds are those of t={valid:.9f} s (the group integrates between "
-                f"its events, every {self.program.period_s} s from 0): read it at those events "
-                f"(a logger's period a multiple of the group's), or {FIX}")
+                f"its updates, every {self._ticks * self.program.period_s} s from 0): read it "
+                f"then (a logger's period a multiple of that), or {FIX}")
 
     def set_member_state(self, context, name: str, value):
         """Sets the state of the member system ``name`` (its name in the original diagram) in
