@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 from pydrake.multibody.parsing import Parser
+from pydrake.trajectories import PiecewisePolynomial
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -27,6 +28,7 @@ from pydrake.systems.primitives import (
     PassThrough,
     Saturation,
     Sine,
+    TrajectorySource,
     ZeroOrderHold,
 )
 
@@ -176,14 +178,14 @@ def _dispositions(compiled) -> dict:
 
 def test_user_loop_compiles_whole_with_the_arm_inside():
     """The plant of ``add_plant`` (its registered closed form) and the observer's
-    ``LinearSystem`` are integrated inside the compiled step: no continuous state is left to
-    Drake, only the sine and the loggers stay, and every log equals the modular one (the
-    group advancing one logging period per update)."""
+    ``LinearSystem`` are integrated inside the compiled step, the sine evaluated there: no
+    continuous state is left to Drake, only the loggers stay, and every log equals the modular
+    one (the group advancing one logging period per update)."""
     diagram, names = user_loop()
     compiled = compile_diagram(diagram, block_s=0.01)
     dispositions = _dispositions(compiled)
-    assert {n for n, d in dispositions.items() if d == "kept"} == {"desired", *names}
-    assert compiled.report.integrates
+    assert {n for n, d in dispositions.items() if d == "kept"} == set(names)
+    assert compiled.report.integrates and not compiled.group.program.inputs
     assert compiled.diagram.CreateDefaultContext().num_continuous_states() == 0
     _, modular = _run(diagram, _finder(diagram), names, 3.0)
     _, fast = _run(compiled.diagram, compiled.system, names, 3.0)
@@ -229,13 +231,16 @@ def test_step_the_error_control_rejects_is_refused():
     assert simulate(diagram, 0.2).ok
 
 
-def _lag_loop(log_period_s: float):
-    """The user's PD closing a loop around a continuous first-order lag (a LinearSystem)."""
+def _lag_loop(log_period_s: float, trajectory: bool = False):
+    """The user's PD closing a loop around a continuous first-order lag (a LinearSystem),
+    its error offset by a sine (or a trajectory)."""
     builder = DiagramBuilder()
     lag = builder.AddNamedSystem("lag", LinearSystem(-3.0 * np.eye(2), np.eye(2),
                                                      np.eye(2), np.zeros((2, 2))))
     pd = builder.AddNamedSystem("pd", DiscretePD())
-    offset = builder.AddNamedSystem("offset", Sine([1.0, 0.5], [3.0, 7.0], [0.3, 0.0], 2))
+    offset = builder.AddNamedSystem("offset", TrajectorySource(
+        PiecewisePolynomial.FirstOrderHold([0.0, 0.2, 0.5], [[1.0, -1.0, 0.5], [0.0, 2.0, 1.0]]))
+        if trajectory else Sine([1.0, 0.5], [3.0, 7.0], [0.3, 0.0], 2))
     error = builder.AddNamedSystem("error", Adder(2, 2))
     builder.Connect(lag.get_output_port(), error.get_input_port(0))
     builder.Connect(offset.get_output_port(0), error.get_input_port(1))
@@ -259,6 +264,18 @@ def test_linear_system_integrated_and_reads_between_events_refused():
     off_events = compile_diagram(_lag_loop(1.5e-3))
     result = simulate(off_events.diagram, 0.01)
     assert result.status == "error" and "read at t=0.001500000 s" in result.message
+
+
+def test_source_without_symbolic_form_read_at_every_period():
+    """A trajectory source has no symbolic form: it stays, and a group advancing four periods
+    per update has Drake evaluate it at each of them."""
+    diagram = _lag_loop(4e-3, trajectory=True)
+    compiled = compile_diagram(diagram, block_s=4e-3)
+    assert compiled.report.integrates and _dispositions(compiled)["offset"] == "kept"
+    _, modular = _run(diagram, _finder(diagram), ["log_y"], 0.5)
+    _, fast = _run(compiled.diagram, compiled.system, ["log_y"], 0.5)
+    np.testing.assert_allclose(fast["log_y"], modular["log_y"], rtol=0, atol=1e-12)
+    assert modular["log_y"].shape == (2, 126)
 
 
 def test_not_compilable_is_named_and_strict_refuses():

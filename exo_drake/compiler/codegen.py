@@ -8,11 +8,13 @@ The module has three kinds of functions, each ``numba.njit(cache=True)``:
                           semantics: all updates of an instant read the same state and the
                           inputs at that instant), then Y = state_outputs(X_next, c)
   state_outputs(x, c)     the state outputs (``Program.state_outputs``) of X, one vector Y
-  output_<k>(x, u, c)     output k of ``Program.read_outputs`` from X and the inputs it reads
+  output_<k>(t, x, u, c)  output k of ``Program.read_outputs`` from X and the inputs it reads
+                          (and the time t, for the sources a group that integrates holds)
 
 A group that integrates (``Program.integrates``) has instead
 
-  derivative(xd, xc, c)   d/dt of the continuous states xc with the discrete states xd held:
+  derivative(t, xd, xc, c)
+                          d/dt of the continuous states xc with the discrete states xd held:
                           each continuous member's own derivative kernel
   update(t, h, x, u, c)   X after the periods t[i] -> t[i] + h[i] (i < len(h)) from X, and
                           the largest RK3 error estimate: in each, the discrete updates at t[i]
@@ -57,11 +59,13 @@ STEPPERS = {"rk3_stage": rk3_stage, "rk3_combine": rk3_combine}
 class _Emitter:
     """Lines of code computing signals, each once, in topological order."""
 
-    def __init__(self, program: Program, names: dict, inputs: dict, split: bool = False):
+    def __init__(self, program: Program, names: dict, inputs: dict, split: bool = False,
+                 time: str = "t"):
         self.program, self.names, self.inputs = program, names, inputs
         self.lines, self.done, self.active = [], {}, set()
-        self.split = split
-        """States as ``xd`` (discrete) and ``xc`` (continuous) instead of one ``x``."""
+        self.split, self.time = split, time
+        """States as ``xd`` (discrete) and ``xc`` (continuous) instead of one ``x``; the
+        expression of the time (sources of the time only)."""
 
     def state(self, node) -> str:
         lo, hi = node.state
@@ -94,6 +98,7 @@ class _Emitter:
             template = node.primitive.outputs[k][1]
             values = {f"u{j}": self.value(s) for j, s in enumerate(node.sources)}
             values |= {f"c{j}": f"c[{i}][0][{j}]" for j in range(len(node.primitive.constants))}
+            values["t"] = self.time
             return template.format(**values)
         out = node.block.outputs[k]
         if out.call is not None:
@@ -139,7 +144,7 @@ def generate(program: Program) -> tuple[str, dict]:
     for k, out in enumerate(program.read_outputs):
         emitter = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(out.inputs)})
         value = emitter.value(out.signal)
-        code += _function(f"output_{k}", "x, u, c", emitter, [f"    return {value}"])
+        code += _function(f"output_{k}", "t, x, u, c", emitter, [f"    return {value}"])
     called = {names[id(call.kernel)]: call.kernel for node in program.nodes
               for call in node.calls}
     return "\n".join(code) + "\n", called | (STEPPERS if program.integrates else {})
@@ -181,14 +186,15 @@ def _integrated(program: Program, names: dict) -> list:
         if node.continuous:
             body.append(f"    dx[{node.state[0] - nd}:{node.state[1] - nd}] = "
                         f"{derivative.call(i, len(node.calls) - 1)}")
-    code = _function("derivative", "xd, xc, c", derivative, [*body, "    return dx"])
+    code = _function("derivative", "t, xd, xc, c", derivative, [*body, "    return dx"])
     reads = program.update_inputs()
-    update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)})
+    update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)},
+                      time="t[i]")
     body = _discrete_updates(program, update)
     body += [f"    y = x[{nd}:]", f"    k = np.empty((3, {nc}))",
              "    for stage in range(3):",
              "        t_s, y_s = rk3_stage(stage, t[i], h[i], y, k)",
-             f"        k[stage] = derivative(out[:{nd}], y_s, c)",
+             f"        k[stage] = derivative(t_s, out[:{nd}], y_s, c)",
              "    y_1, error = rk3_combine(y, h[i], k)",
              f"    out[{nd}:] = y_1", "    x = out",
              "    if error != error or error > worst:   # NaN sticks",

@@ -21,7 +21,8 @@ Any other stateless node stays a Drake system: it reads a signal from outside an
 system outside (the demultiplexer of the plant state that the observer reads too, an adder of
 a disturbance before the plant), where fusing it would turn a C++ output read at every
 integration stage into a Python one. So do sources (``Sine``, constants): the compiled system
-reads them as inputs.
+reads them as inputs, but for a group that integrates, which evaluates those that read only
+the time inside (``primitives.time_source``) when only the group and loggers read them.
 
 Every leaf gets a ``ReportEntry``: ``fused``; ``kept`` (continuous systems Drake integrates;
 loggers, rewired to the compiled outputs; sources and stateless nodes outside the group; the
@@ -40,7 +41,7 @@ from pydrake.systems.primitives import VectorLogSink
 
 from exo_drake.block import Block, ClosedForm, ContinuousState, DiscreteState, closed_form
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
-from exo_drake.compiler.primitives import SUPPORTED, describe, linear_system_block
+from exo_drake.compiler.primitives import SUPPORTED, describe, linear_system_block, time_source
 from exo_drake.rk3 import rk3_attempt
 from exo_drake.simulation import initial_step_target
 
@@ -149,8 +150,8 @@ def _grow(flat: FlatDiagram, members: set, stateless: list) -> set:
             if s in fused:
                 continue
             sources = [flat.sources[(s, i)] for i in range(s.num_input_ports())]
-            downstream = all(not isinstance(src, DiagramInput) and src[0] in fused
-                             for src in sources)
+            downstream = bool(sources) and all(not isinstance(src, DiagramInput)
+                                               and src[0] in fused for src in sources)
             consumers = {dst[0] for dst in flat.consumers(s)}
             upstream = (any(c in fused for c in consumers) and not flat.exported_outputs_of(s)
                         and all(c in fused or isinstance(c, VectorLogSink) for c in consumers))
@@ -200,7 +201,8 @@ def plan(flat: FlatDiagram, period_s: float | None, step: tuple,
     stateless = [s for s in flat.leaves if s.num_input_ports() and not _unconnected(flat, s)
                  and ((forms[s] is not None and forms[s].block.state is None)
                       or (forms[s] is None and describe(s) is not None))]
-    fused = _grow(flat, members | continuous, stateless) if continuous else set()
+    timed = [s for s in flat.leaves if _source(s) and time_source(s) is not None]
+    fused = _grow(flat, members | continuous, stateless + timed) if continuous else set()
     blockers = [refused] if refused else (
         _whole_loop_blockers(flat, fused, timing, step) if continuous else [])
     integrates = bool(continuous) and not blockers
@@ -223,6 +225,9 @@ def _entry(flat: FlatDiagram, system, form, fused: bool, timing, blockers) -> Re
     if fused and isinstance(block.state if block else None, ContinuousState):
         return entry(FUSED, "continuous state, integrated inside the compiled step (Drake's "
                             "RK3, one step per period)")
+    if fused and not system.num_input_ports():
+        return entry(FUSED, "source of the time only, its symbolic form evaluated inside the "
+                            "compiled step")
     if fused:
         return entry(FUSED, "discrete block of the group" if block is not None and block.state
                      else "stateless, between fused blocks")

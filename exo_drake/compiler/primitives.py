@@ -22,9 +22,12 @@ and ``linear_output`` (``linear_state_output`` when D = 0, as Drake then declare
 feedthrough; ``scalar.matvec``) on its matrices, so the compiler integrates it as it
 integrates any block with a ``ContinuousState``.
 
-Sources (``Sine``, ``ConstantVectorSource``, trajectories) are not fused: they stay Drake
-systems and the compiled system reads them as inputs, so their formulas are not written again
-(pydrake does not expose a ``Sine``'s parameters).
+A source that reads only the time (``Sine``, ``ConstantVectorSource``, any that converts to
+symbolic) is, for a group that integrates, its own symbolic form: Drake evaluates its outputs at
+a symbolic time t (``ToSymbolic``) and ``time_source`` writes those expressions as code in
+``{t}``, their numbers as constants, so no formula is written here. In a group that does not
+integrate, and for sources without a symbolic form (trajectories), sources stay Drake systems
+that the compiled system reads as inputs.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.symbolic import Expression, ExpressionKind, Variable
 from pydrake.systems.framework import PortDataType
 
 from exo_drake.block import (
@@ -103,6 +107,57 @@ def linear_system_block(system) -> ClosedForm | None:
                                                             (A, B))),
                   outputs=(OutputPort("y", C.shape[0], call=output),))
     return ClosedForm(block, (0,), {0: 0})
+
+
+_FUNCTIONS = {ExpressionKind.Sin: "np.sin", ExpressionKind.Cos: "np.cos",
+              ExpressionKind.Tan: "np.tan", ExpressionKind.Exp: "np.exp",
+              ExpressionKind.Log: "np.log", ExpressionKind.Sqrt: "np.sqrt",
+              ExpressionKind.Abs: "np.abs"}
+
+
+def _code(e, time: Variable, constants: list) -> str | None:
+    """Python source of the symbolic expression ``e`` of ``time`` (``{t}``), its numbers
+    appended to ``constants`` as ``{cN}``; None for what it does not know."""
+    if not isinstance(e, Expression) or e.get_kind() == ExpressionKind.Constant:
+        constants.append(float(e.Evaluate() if isinstance(e, Expression) else e))
+        return "{c%d}" % (len(constants) - 1)
+    kind, (_, args) = e.get_kind(), e.Unapply()
+    if kind == ExpressionKind.Var:
+        return "{t}" if args[0].EqualTo(time) else None
+    parts = [_code(a, time, constants) for a in args]
+    if None in parts:
+        return None
+    if kind in (ExpressionKind.Add, ExpressionKind.Mul):
+        return "(" + (" + " if kind == ExpressionKind.Add else " * ").join(parts) + ")"
+    if kind == ExpressionKind.Pow:
+        return f"({parts[0]} ** {parts[1]})"
+    if kind in _FUNCTIONS:
+        return f"{_FUNCTIONS[kind]}({parts[0]})"
+    return None
+
+
+def time_source(system) -> Primitive | None:
+    """A source that reads only the time as a ``Primitive`` of ``{t}`` (module docstring), or
+    None (a source with inputs or state, or without a symbolic form this knows)."""
+    if system.num_input_ports() or system.num_continuous_states() \
+            or system.CreateDefaultContext().num_total_states():
+        return None
+    outputs, constants = [], []
+    try:
+        symbolic = system.ToSymbolic()
+        context, time = symbolic.CreateDefaultContext(), Variable("t")
+        context.SetTime(Expression(time))
+        for k in range(symbolic.num_output_ports()):
+            port = symbolic.get_output_port(k)
+            if port.get_data_type() != PortDataType.kVectorValued:
+                return None
+            entries = [_code(e, time, constants) for e in port.Eval(context)]
+            if None in entries:
+                return None
+            outputs.append((port.size(), f"np.array([{', '.join(entries)}])"))
+    except RuntimeError:       # no symbolic form (a trajectory source refuses a symbolic time)
+        return None
+    return Primitive(tuple(outputs), tuple(constants))
 
 
 def _probe(system, value: float) -> np.ndarray:

@@ -27,7 +27,7 @@ import numpy as np
 from exo_drake.block import STATE, ContinuousState
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
 from exo_drake.compiler.plan import Plan
-from exo_drake.compiler.primitives import describe
+from exo_drake.compiler.primitives import describe, time_source
 
 
 @dataclasses.dataclass
@@ -166,7 +166,7 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
     for system in plan.fused:
         form = plan.forms[system]
         node = Node(system, len(nodes), block=form.block if form else None,
-                    primitive=None if form else describe(system))
+                    primitive=None if form else describe(system) or time_source(system))
         if form is not None:
             calls = [o.call for o in form.block.outputs if o.call is not None]
             if form.block.state is not None:

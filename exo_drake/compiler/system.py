@@ -87,7 +87,7 @@ class CompiledGroup(LeafSystem):
             if self.program.integrates:
                 self._check_time(context, out.name)
             output.SetFromVector(function(
-                context.get_discrete_state(x).CopyToVector(),
+                context.get_time(), context.get_discrete_state(x).CopyToVector(),
                 tuple(port.Eval(context) for port in ports), constants))
         tickets = {port.ticket() for port in ports}
         if out.reads_state:
