@@ -257,10 +257,18 @@ def test_linear_system_integrated_and_reads_between_events_refused():
     diagram = _lag_loop(2e-3)
     compiled = compile_diagram(diagram)
     assert compiled.report.integrates
-    _, modular = _run(diagram, _finder(diagram), ["log_y"], 0.5)
-    _, fast = _run(compiled.diagram, compiled.system, ["log_y"], 0.5)
-    np.testing.assert_allclose(fast["log_y"], modular["log_y"], rtol=0, atol=1e-12)
-    assert np.ptp(modular["log_y"]) > 0.1
+    logs, y0 = [], [0.4, -0.2]
+    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
+        context = d.CreateDefaultContext()
+        if d is diagram:
+            find("lag").GetMyMutableContextFromRoot(context).SetContinuousState(y0)
+        else:
+            compiled.group.set_member_state(
+                compiled.group.GetMyMutableContextFromRoot(context), "lag", y0)
+        result = simulate(d, 0.5, context=context)
+        logs.append(find("log_y").FindLog(result.context).data())
+    np.testing.assert_allclose(logs[1], logs[0], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(logs[0][:, 0], y0)
     off_events = compile_diagram(_lag_loop(1.5e-3))
     result = simulate(off_events.diagram, 0.01)
     assert result.status == "error" and "read at t=0.001500000 s" in result.message

@@ -174,6 +174,9 @@ def _whole_loop_blockers(flat, whole, timing, step) -> list:
     outside = [s.get_name() for s in flat.leaves if s not in whole
                and not isinstance(s, VectorLogSink) and not _source(s)]
     blockers = [f"{', '.join(outside)} stay outside the group"] if outside else []
+    if flat.exported_inputs:
+        blockers.append(f"the diagram's input ports {list(flat.exported_inputs)} are not "
+                        f"known between the group's events")
     if offset != 0.0:
         blockers.append(f"the group's offset is {offset} s, not 0")
     max_step_s, accuracy = step

@@ -150,8 +150,9 @@ class CompiledGroup(LeafSystem):
                 f"then (a logger's period a multiple of that), or {FIX}")
 
     def set_member_state(self, context, name: str, value):
-        """Sets the state of the member system ``name`` (its name in the original diagram) in
-        this system's ``context``, and the state outputs with it."""
+        """Sets the state of the member system ``name`` (its name in the original diagram:
+        a continuous member's too, e.g. the plant's [q, v]) in this system's ``context``, and
+        the state outputs with it."""
         nodes = [n for n in self.program.nodes if n.system.get_name() == name and n.state]
         if not nodes:
             raise KeyError(f"{name!r} is not a member with state of this compiled group")
@@ -159,6 +160,8 @@ class CompiledGroup(LeafSystem):
         lo, hi = nodes[0].state
         x[lo:hi] = np.asarray(value, dtype=float)
         context.SetDiscreteState(self._x, x)
+        if self.program.integrates:                 # no state outputs: computed when read
+            return
         y = self.module.state_outputs(x, self._constants)
         for group, lo, hi in self._y:
             context.SetDiscreteState(group, y[lo:hi])
