@@ -231,9 +231,10 @@ def test_step_the_error_control_rejects_is_refused():
     assert simulate(diagram, 0.2).ok
 
 
-def _lag_loop(log_period_s: float, trajectory: bool = False):
+def _lag_loop(log_period_s: float, trajectory: bool = False, pushed: bool = False):
     """The user's PD closing a loop around a continuous first-order lag (a LinearSystem),
-    its error offset by a sine (or a trajectory)."""
+    its error offset by a sine (or a trajectory); ``pushed``: the lag's input is the PD's
+    torque plus the offset."""
     builder = DiagramBuilder()
     lag = builder.AddNamedSystem("lag", LinearSystem(-3.0 * np.eye(2), np.eye(2),
                                                      np.eye(2), np.zeros((2, 2))))
@@ -246,7 +247,13 @@ def _lag_loop(log_period_s: float, trajectory: bool = False):
     builder.Connect(offset.get_output_port(0), error.get_input_port(1))
     builder.Connect(error.get_output_port(), pd.GetInputPort("error"))
     builder.Connect(lag.get_output_port(), pd.GetInputPort("error_rate"))
-    builder.Connect(pd.GetOutputPort("torque"), lag.get_input_port())
+    if pushed:
+        push = builder.AddNamedSystem("push", Adder(2, 2))
+        builder.Connect(pd.GetOutputPort("torque"), push.get_input_port(0))
+        builder.Connect(offset.get_output_port(0), push.get_input_port(1))
+        builder.Connect(push.get_output_port(), lag.get_input_port())
+    else:
+        builder.Connect(pd.GetOutputPort("torque"), lag.get_input_port())
     LogVectorOutput(lag.get_output_port(), builder, log_period_s).set_name("log_y")
     return builder.Build()
 
@@ -284,6 +291,19 @@ def test_source_without_symbolic_form_read_at_every_period():
     _, fast = _run(compiled.diagram, compiled.system, ["log_y"], 0.5)
     np.testing.assert_allclose(fast["log_y"], modular["log_y"], rtol=0, atol=1e-12)
     assert modular["log_y"].shape == (2, 126)
+
+
+def test_derivative_reading_a_kept_source_stays_with_drake():
+    """A trajectory pushing the lag changes between the group's events: the lag stays a
+    Drake system, named with why, and the PD compiles as in phase 1."""
+    diagram = _lag_loop(4e-3, trajectory=True, pushed=True)
+    compiled = compile_diagram(diagram, block_s=4e-3)
+    assert not compiled.report.integrates
+    lag, = [e for e in compiled.report.entries if e.system.endswith("lag")]
+    assert lag.disposition == "kept" and "the derivatives read ['offset.y0']" in lag.reason
+    _, modular = _run(diagram, _finder(diagram), ["log_y"], 0.3)
+    _, fast = _run(compiled.diagram, compiled.system, ["log_y"], 0.3)
+    np.testing.assert_allclose(fast["log_y"], modular["log_y"], rtol=0, atol=1e-12)
 
 
 def test_not_compilable_is_named_and_strict_refuses():

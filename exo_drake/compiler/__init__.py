@@ -74,7 +74,7 @@ def compile_diagram(diagram: Diagram, *, strict: bool = False, period_s: float |
     ``accuracy``: those of the simulation (``simulate``'s) that integrated continuous members
     must equal; ``block_s``: how far a group that integrates advances per update, a whole
     number of its periods (the loggers' period: then outputs may be read only at its
-    multiples; by default one period)."""
+    multiples; by default one period; a group that does not integrate ignores it)."""
     if not isinstance(diagram, Diagram):
         raise TypeError(f"compile_diagram takes a built float Diagram, got {type(diagram)}")
     flat = flatten(diagram)

@@ -43,15 +43,15 @@ class CompiledGroup(LeafSystem):
     def __init__(self, program: Program, module, step: tuple, block_s: float | None = None):
         """``step``: (max step, accuracy) of the simulation the integration must equal;
         ``block_s``: the time a group that integrates advances per update (module
-        docstring)."""
+        docstring; another group updates every period)."""
         LeafSystem.__init__(self)
         self.program, self.module = program, module
         self._max_step, self._accuracy = step
-        ticks = (block_s or program.period_s) / program.period_s
-        if abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1 or (
-                block_s is not None and not program.integrates):
-            raise ValueError(f"block_s={block_s!r} must be a whole number of the period "
-                             f"{program.period_s} s of a group that integrates")
+        ticks = (block_s if block_s and program.integrates else program.period_s) \
+            / program.period_s
+        if abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1:
+            raise ValueError(f"block_s={block_s!r} must be a whole number of the group's "
+                             f"period {program.period_s} s")
         self._ticks = int(round(ticks))
         self._constants = program.constants
         self._step = module.update
@@ -133,8 +133,8 @@ class CompiledGroup(LeafSystem):
                 f"{self.get_name()}: an RK3 step between t={times[0]:.6f} s and "
                 f"{times[-1]:.6f} s has an error estimate of {error:.3g}, above the accuracy "
                 f"{self._accuracy:g}: Drake's simulator would take smaller steps than the "
-                f"compiled group's one per period; {FIX} (or compile_diagram with another "
-                f"accuracy)")
+                f"compiled group's one per period; {FIX} (or a looser accuracy, given to both "
+                f"compile_diagram and simulate)")
         discrete_state.set_value(self._x, x)
         discrete_state.set_value(self._valid, np.full(1, times[-1]))
 
