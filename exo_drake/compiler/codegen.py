@@ -132,8 +132,8 @@ def kernel_names(program: Program) -> dict:
     return names
 
 
-def _function(name: str, params: str, emitter: _Emitter, body: list) -> list:
-    return ["", "", "@jit", f"def {name}({params}):", *emitter.lines, *body]
+def _function(name: str, params: str, lines: list) -> list:
+    return ["", "", "@jit", f"def {name}({params}):", *lines]
 
 
 def generate(program: Program) -> tuple[str, dict]:
@@ -144,7 +144,7 @@ def generate(program: Program) -> tuple[str, dict]:
     for k, out in enumerate(program.read_outputs):
         emitter = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(out.inputs)})
         value = emitter.value(out.signal)
-        code += _function(f"output_{k}", "t, x, u, c", emitter, [f"    return {value}"])
+        code += _function(f"output_{k}", "t, x, u, c", [*emitter.lines, f"    return {value}"])
     called = {names[id(call.kernel)]: call.kernel for node in program.nodes
               for call in node.calls}
     return "\n".join(code) + "\n", called | (STEPPERS if program.integrates else {})
@@ -169,12 +169,12 @@ def _discrete(program: Program, names: dict) -> list:
     for out in program.state_outputs:
         body.append(f"    y[{start}:{start + out.size}] = {y.value(out.signal)}")
         start += out.size
-    code = _function("state_outputs", "x, c", y, [*body, "    return y"])
+    code = _function("state_outputs", "x, c", [*y.lines, *body, "    return y"])
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
     body = _discrete_updates(program, update)
     body += [f"    out[{nx}:] = state_outputs(out[:{nx}], c)", "    return out"]
-    return code + _function("update", "x, u, c", update, body)
+    return code + _function("update", "x, u, c", [*update.lines, *body])
 
 
 def _integrated(program: Program, names: dict) -> list:
@@ -186,7 +186,7 @@ def _integrated(program: Program, names: dict) -> list:
         if node.continuous:
             body.append(f"    dx[{node.state[0] - nd}:{node.state[1] - nd}] = "
                         f"{derivative.call(i, len(node.calls) - 1)}")
-    code = _function("derivative", "t, xd, xc, c", derivative, [*body, "    return dx"])
+    code = _function("derivative", "t, xd, xc, c", [*derivative.lines, *body, "    return dx"])
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)},
                       time="t[i]")
@@ -201,8 +201,7 @@ def _integrated(program: Program, names: dict) -> list:
              "        worst = error"]
     loop = ["    worst = 0.0", "    for i in range(h.shape[0]):",
             *["    " + line for line in update.lines + body], "    return x, worst"]
-    update.lines = []
-    return code + _function("update", "t, h, x, u, c", update, loop)
+    return code + _function("update", "t, h, x, u, c", loop)
 
 
 def _cache_root() -> Path:

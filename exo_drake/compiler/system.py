@@ -71,10 +71,11 @@ class CompiledGroup(LeafSystem):
         for k, out in enumerate(program.read_outputs):
             self._declare_read_output(out, getattr(module, f"output_{k}"))
         self._update_ports = [self._inputs[m] for m in program.update_inputs()]
-        if program.integrates:
-            self._sources = [(src[0].get_output_port(src[1]), src[0].CreateDefaultContext())
-                             for _, _, src in (program.inputs[m]
-                                               for m in program.update_inputs())]
+        if program.integrates:        # a copy of each source it reads, with a context of its own
+            copies = [(src[0].Clone(), src[1]) for _, _, src in (program.inputs[m]
+                                                                 for m in program.update_inputs())]
+            self._sources = [(copy, copy.get_output_port(k), copy.CreateDefaultContext())
+                             for copy, k in copies]
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._ticks * program.period_s, program.offset_s,
             self._integrate if program.integrates else self._update)
@@ -118,7 +119,7 @@ class CompiledGroup(LeafSystem):
             times.append(self._next_event(times[-1]))
         t = np.array(times)
         inputs = []
-        for port, source_context in self._sources:
+        for _, port, source_context in self._sources:
             values = []
             for t_i in times[:-1]:
                 source_context.SetTime(t_i)
