@@ -40,6 +40,7 @@ from exo_drake.block import (
     KernelCall,
     OutputPort,
     block_system,
+    closed_form,
 )
 from exo_drake.compiler import NotCompilable, compile_diagram
 from exo_drake.control.adaptive import AdaptiveNeuralController
@@ -194,6 +195,25 @@ def test_user_loop_compiles_whole_with_the_arm_inside():
         np.testing.assert_allclose(fast[name], modular[name], rtol=1e-9, atol=1e-9,
                                    err_msg=name)
     assert np.ptp(modular["log_q"][0]) > 0.3            # the arm moved
+
+
+def test_registered_closed_form_is_the_plant():
+    """The closed form registered for ``add_plant``'s arm gives the MultibodyPlant's
+    derivatives, its actuation clamped to the effort limits as the plant clamps it; the same
+    URDF through ``Parser`` is not matched."""
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
+    form = closed_form(plant)
+    assert closed_form(_parsed_plant(DiagramBuilder())) is None
+    context = plant.CreateDefaultContext()
+    derivative = form.block.state.derivative
+    for x, tau in (([0.3, 0.5, 0.2, -0.1], [3.0, -2.0]), ([1.2, 0.4, -1.0, 2.0], [90.0, -70.0])):
+        plant.SetPositionsAndVelocities(context, x)
+        plant.get_actuation_input_port().FixValue(context, tau)
+        np.testing.assert_allclose(derivative.kernel(np.array(tau), np.array(x),
+                                                     *derivative.constants),
+                                   plant.EvalTimeDerivatives(context).CopyToVector(),
+                                   rtol=1e-11, atol=1e-11)
 
 
 def test_unregistered_plant_stays_and_the_discrete_chain_compiles():
