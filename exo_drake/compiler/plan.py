@@ -204,8 +204,10 @@ def plan(flat: FlatDiagram, period_s: float | None, step: tuple,
     stateless = [s for s in flat.leaves if s.num_input_ports() and not _unconnected(flat, s)
                  and ((forms[s] is not None and forms[s].block.state is None)
                       or (forms[s] is None and describe(s) is not None))]
-    timed = [s for s in flat.leaves if _source(s) and time_source(s) is not None]
-    fused = _grow(flat, members | continuous, stateless + timed) if continuous else set()
+    fused = set()
+    if continuous:     # the whole loop, with the sources of the time only inside
+        timed = [s for s in flat.leaves if _source(s) and time_source(s) is not None]
+        fused = _grow(flat, members | continuous, stateless + timed)
     blockers = [refused] if refused else (
         _whole_loop_blockers(flat, fused, timing, step) if continuous else [])
     integrates = bool(continuous) and not blockers
