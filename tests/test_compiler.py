@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
+    ConstantVectorSource,
     Demultiplexer,
     Gain,
     LinearSystem,
@@ -43,6 +44,7 @@ from exo_drake.block import (
     closed_form,
 )
 from exo_drake.compiler import NotCompilable, compile_diagram
+from exo_drake.compiler.primitives import time_source
 from exo_drake.control.adaptive import AdaptiveNeuralController
 from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
 from exo_drake.kernels import kernel
@@ -200,11 +202,14 @@ def test_user_loop_compiles_whole_with_the_arm_inside():
 def test_registered_closed_form_is_the_plant():
     """The closed form registered for ``add_plant``'s arm gives the MultibodyPlant's
     derivatives, its actuation clamped to the effort limits as the plant clamps it; the same
-    URDF through ``Parser`` is not matched."""
+    URDF through ``Parser``, or the plant under another gravity, is not matched."""
     builder = DiagramBuilder()
     plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
     form = closed_form(plant)
     assert closed_form(_parsed_plant(DiagramBuilder())) is None
+    moon, _ = add_plant(DiagramBuilder(), upper_limb_params(), with_scene_graph=False)
+    moon.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -1.62])
+    assert closed_form(moon) is None
     context = plant.CreateDefaultContext()
     derivative = form.block.state.derivative
     for x, tau in (([0.3, 0.5, 0.2, -0.1], [3.0, -2.0]), ([1.2, 0.4, -1.0, 2.0], [90.0, -70.0])):
@@ -299,6 +304,26 @@ def test_linear_system_integrated_and_reads_between_events_refused():
     off_events = compile_diagram(_lag_loop(1.5e-3))
     result = simulate(off_events.diagram, 0.01)
     assert result.status == "error" and "read at t=0.001500000 s" in result.message
+
+
+def test_time_sources_from_their_symbolic_form():
+    """A Sine and a ConstantVectorSource as code from their symbolic form give Drake's
+    values (to the last bits of the sine); a trajectory source has none."""
+    sine = Sine([0.4, -1.5], [2.0, 30.0], [0.0, 0.5], 2)
+    for system in (sine, ConstantVectorSource([1.0, -2.5, 3.0])):
+        primitive = time_source(system)
+        context = system.CreateDefaultContext()
+        for t in (0.0, 0.37, 12.9):
+            context.SetTime(t)
+            for k, (_, template) in enumerate(primitive.outputs):
+                code = template.format(t="t", **{f"c{j}": repr(c)
+                                                 for j, c in enumerate(primitive.constants)})
+                np.testing.assert_allclose(eval(code, {"np": np, "t": t}),
+                                           system.get_output_port(k).Eval(context),
+                                           rtol=1e-14, atol=1e-14)
+    assert len(time_source(sine).outputs) == 3
+    assert time_source(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+        [0.0, 1.0], [[0.0, 1.0]]))) is None
 
 
 def test_source_without_symbolic_form_read_at_every_period():

@@ -437,14 +437,11 @@ def two_link_state_derivative_kernel(tau, x, limit, a11, a12, a22, b, g1, g2):
 
 
 def _is_add_plant_limb(system) -> bool:
-    """A plant of ``add_plant`` as it made it: continuous, gravity as set, no joint damping
-    (what ``two_link_state_derivative_kernel`` computes)."""
-    if not isinstance(system, MultibodyPlant) or not hasattr(system, "_two_link_params"):
-        return False
-    joints = [system.GetJointByName(name) for name in system._two_link_params.joint_names]
-    return (system.time_step() == 0.0 and system.num_velocities() == 2
-            and np.array_equal(system.gravity_field().gravity_vector(), [0.0, 0.0, -GRAVITY])
-            and all(not np.any(joint.default_damping_vector()) for joint in joints))
+    """A plant of ``add_plant`` with the gravity it set (the one thing a finalized plant may
+    still change that ``two_link_state_derivative_kernel`` assumes; its URDF has no joint
+    damping, and none can be added after ``Finalize``)."""
+    return (isinstance(system, MultibodyPlant) and hasattr(system, "_two_link_params")
+            and np.array_equal(system.gravity_field().gravity_vector(), [0.0, 0.0, -GRAVITY]))
 
 
 def _two_link_closed_form(plant) -> ClosedForm:
