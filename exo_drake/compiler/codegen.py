@@ -8,7 +8,20 @@ The module has three kinds of functions, each ``numba.njit(cache=True)``:
                           semantics: all updates of an instant read the same state and the
                           inputs at that instant), then Y = state_outputs(X_next, c)
   state_outputs(x, c)     the state outputs (``Program.state_outputs``) of X, one vector Y
-  output_<k>(x, u, c)     output k of ``Program.read_outputs`` from X and the inputs it reads
+  output_<k>(t, x, u, c)  output k of ``Program.read_outputs`` from X and the inputs it reads
+                          (and the time t, for the sources a group that integrates holds)
+
+A group that integrates (``Program.integrates``) has instead
+
+  derivative(t, xd, xc, c)
+                          d/dt of the continuous states xc with the discrete states xd held:
+                          each continuous member's own derivative kernel
+  update(t, h, x, u, c)   X after the periods t[i] -> t[i] + h[i] (i < len(h)) from X, and
+                          the largest RK3 error estimate: in each, the discrete updates at t[i]
+                          as above (u[j][i]: input j at t[i]), then one step of Drake's RK3 of
+                          X[nd:] over h[i] with the new discrete states held (``rk3_stage`` /
+                          ``rk3_combine`` around ``derivative``: what Drake's simulator does
+                          between the events)
 
 ``c`` holds the constants, one tuple per node and per kernel call, passed as arguments (not
 frozen into the code): the source depends only on the diagram's structure, so a diagram with
@@ -37,15 +50,29 @@ import numpy as np
 from exo_drake import kernels
 from exo_drake.block import STATE
 from exo_drake.compiler.program import Program
+from exo_drake.rk3 import rk3_combine, rk3_stage
 from exo_drake.scalar import matvec
+
+STEPPERS = {"rk3_stage": rk3_stage, "rk3_combine": rk3_combine}
 
 
 class _Emitter:
     """Lines of code computing signals, each once, in topological order."""
 
-    def __init__(self, program: Program, names: dict, inputs: dict):
+    def __init__(self, program: Program, names: dict, inputs: dict, split: bool = False,
+                 time: str = "t"):
         self.program, self.names, self.inputs = program, names, inputs
         self.lines, self.done, self.active = [], {}, set()
+        self.split, self.time = split, time
+        """States as ``xd`` (discrete) and ``xc`` (continuous) instead of one ``x``; the
+        expression of the time (sources of the time only)."""
+
+    def state(self, node) -> str:
+        lo, hi = node.state
+        if not self.split:
+            return f"x[{lo}:{hi}]"
+        nd = self.program.nd
+        return f"xc[{lo - nd}:{hi - nd}]" if node.continuous else f"xd[{lo}:{hi}]"
 
     def value(self, read) -> str:
         """The expression of a signal or ``STATE`` (emitting what it needs first)."""
@@ -71,28 +98,29 @@ class _Emitter:
             template = node.primitive.outputs[k][1]
             values = {f"u{j}": self.value(s) for j, s in enumerate(node.sources)}
             values |= {f"c{j}": f"c[{i}][0][{j}]" for j in range(len(node.primitive.constants))}
+            values["t"] = self.time
             return template.format(**values)
         out = node.block.outputs[k]
         if out.call is not None:
             return self.call(i, node.calls.index(out.call))
         source, lo, hi = out.slice_of
         if source == STATE:
-            return f"x[{node.state[0] + lo}:{node.state[0] + hi}]"
+            return f"{self.state(node)}[{lo}:{hi}]"
         return f"{self.value(('out', i, node.block.output_index(source)))}[{lo}:{hi}]"
 
     def call(self, i: int, q: int) -> str:
         """The call of kernel call ``q`` of node ``i`` (a contract block)."""
         node = self.program.nodes[i]
         call = node.calls[q]
-        args = [f"x[{node.state[0]}:{node.state[1]}]" if r == STATE
-                else self.value(node.read(r)) for r in call.reads]
+        args = [self.state(node) if r == STATE else self.value(node.read(r))
+                for r in call.reads]
         args += [f"c[{i}][{q}][{j}]" for j in range(len(call.constants))]
         return f"{self.names[id(call.kernel)]}({', '.join(args)})"
 
 
 def kernel_names(program: Program) -> dict:
     """{id(kernel): the unique name the generated code calls it by}."""
-    names, taken = {}, {"np", "matvec", "jit"}
+    names, taken = {}, {"np", "matvec", "jit", *STEPPERS}
     for node in program.nodes:
         for call in node.calls:
             if id(call.kernel) not in names:
@@ -104,37 +132,76 @@ def kernel_names(program: Program) -> dict:
     return names
 
 
-def _function(name: str, params: str, emitter: _Emitter, body: list) -> list:
-    return ["", "", "@jit", f"def {name}({params}):", *emitter.lines, *body]
+def _function(name: str, params: str, lines: list) -> list:
+    return ["", "", "@jit", f"def {name}({params}):", *lines]
 
 
 def generate(program: Program) -> tuple[str, dict]:
     """(source of the generated module, {name: kernel} of the kernels it calls)."""
     names = kernel_names(program)
+    code = [f'"""Generated by exo_drake.compiler from diagram {program.name!r}: do not edit."""']
+    code += _integrated(program, names) if program.integrates else _discrete(program, names)
+    for k, out in enumerate(program.read_outputs):
+        emitter = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(out.inputs)})
+        value = emitter.value(out.signal)
+        code += _function(f"output_{k}", "t, x, u, c", [*emitter.lines, f"    return {value}"])
+    called = {names[id(call.kernel)]: call.kernel for node in program.nodes
+              for call in node.calls}
+    return "\n".join(code) + "\n", called | (STEPPERS if program.integrates else {})
+
+
+def _discrete_updates(program: Program, emitter: _Emitter) -> list:
+    """``out`` (X and Y) and the lines storing each discrete member's update into it."""
+    nx = len(program.x0)
+    body = [f"    out = np.empty({nx + sum(o.size for o in program.state_outputs)})"]
+    for i, node in enumerate(program.nodes):
+        if node.state is not None and not node.continuous:
+            body.append(f"    out[{node.state[0]}:{node.state[1]}] = "
+                        f"{emitter.call(i, len(node.calls) - 1)}")
+    return body
+
+
+def _discrete(program: Program, names: dict) -> list:
+    """state_outputs and update of a group without continuous members."""
     nx = len(program.x0)
     y = _Emitter(program, names, {})
     body, start = [f"    y = np.empty({sum(o.size for o in program.state_outputs)})"], 0
     for out in program.state_outputs:
         body.append(f"    y[{start}:{start + out.size}] = {y.value(out.signal)}")
         start += out.size
-    code = [f'"""Generated by exo_drake.compiler from diagram {program.name!r}: do not edit."""']
-    code += _function("state_outputs", "x, c", y, [*body, "    return y"])
+    code = _function("state_outputs", "x, c", [*y.lines, *body, "    return y"])
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
-    body = [f"    out = np.empty({nx + start})"]
-    for i, node in enumerate(program.nodes):
-        if node.state is not None:
-            body.append(f"    out[{node.state[0]}:{node.state[1]}] = "
-                        f"{update.call(i, len(node.calls) - 1)}")
+    body = _discrete_updates(program, update)
     body += [f"    out[{nx}:] = state_outputs(out[:{nx}], c)", "    return out"]
-    code += _function("update", "x, u, c", update, body)
-    for k, out in enumerate(program.read_outputs):
-        emitter = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(out.inputs)})
-        value = emitter.value(out.signal)
-        code += _function(f"output_{k}", "x, u, c", emitter, [f"    return {value}"])
-    called = {names[id(call.kernel)]: call.kernel for node in program.nodes
-              for call in node.calls}
-    return "\n".join(code) + "\n", called
+    return code + _function("update", "x, u, c", [*update.lines, *body])
+
+
+def _integrated(program: Program, names: dict) -> list:
+    """derivative and update of a group that integrates (module docstring)."""
+    nd, nc = program.nd, len(program.x0) - program.nd
+    derivative = _Emitter(program, names, {}, split=True)
+    body = [f"    dx = np.empty({nc})"]
+    for i, node in enumerate(program.nodes):
+        if node.continuous:
+            body.append(f"    dx[{node.state[0] - nd}:{node.state[1] - nd}] = "
+                        f"{derivative.call(i, len(node.calls) - 1)}")
+    code = _function("derivative", "t, xd, xc, c", [*derivative.lines, *body, "    return dx"])
+    reads = program.update_inputs()
+    update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)},
+                      time="t[i]")
+    body = _discrete_updates(program, update)
+    body += [f"    y = x[{nd}:]", f"    k = np.empty((3, {nc}))",
+             "    for stage in range(3):",
+             "        t_s, y_s = rk3_stage(stage, t[i], h[i], y, k)",
+             f"        k[stage] = derivative(t_s, out[:{nd}], y_s, c)",
+             "    y_1, error = rk3_combine(y, h[i], k)",
+             f"    out[{nd}:] = y_1", "    x = out",
+             "    if error != error or error > worst:   # NaN sticks",
+             "        worst = error"]
+    loop = ["    worst = 0.0", "    for i in range(h.shape[0]):",
+            *["    " + line for line in update.lines + body], "    return x, worst"]
+    return code + _function("update", "t, h, x, u, c", loop)
 
 
 def _cache_root() -> Path:

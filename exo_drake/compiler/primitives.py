@@ -16,8 +16,18 @@ primitive's equation (Drake's C++ is the other):
   Saturation (constant limits)
                        y = min(max(u, low), high)  (limits read at u = -inf, +inf)
 
-Sources (``Sine``, ``ConstantVectorSource``, trajectories) are not fused: they stay Drake
-systems and the compiled system reads them as inputs, so their formulas are not written again.
+A continuous ``LinearSystem`` (x' = A x + B u, y = C x + D u) becomes a contract block
+(``linear_system_block``) whose derivative and output are the kernels ``linear_derivative``
+and ``linear_output`` (``linear_state_output`` when D = 0, as Drake then declares no
+feedthrough; ``scalar.matvec``) on its matrices, so the compiler integrates it as it
+integrates any block with a ``ContinuousState``.
+
+A source that reads only the time (``Sine``, ``ConstantVectorSource``, any that converts to
+symbolic) is, for a group that integrates, its own symbolic form: Drake evaluates its outputs at
+a symbolic time t (``ToSymbolic``) and ``time_source`` writes those expressions as code in
+``{t}``, their numbers as constants, so no formula is written here. In a group that does not
+integrate, and for sources without a symbolic form (trajectories), sources stay Drake systems
+that the compiled system reads as inputs.
 """
 
 from __future__ import annotations
@@ -25,7 +35,20 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.symbolic import Expression, ExpressionKind, Variable
 from pydrake.systems.framework import PortDataType
+
+from exo_drake.block import (
+    STATE,
+    Block,
+    ClosedForm,
+    ContinuousState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+)
+from exo_drake.kernels import kernel
+from exo_drake.scalar import matvec
 from pydrake.systems.primitives import (
     Adder,
     Demultiplexer,
@@ -48,6 +71,93 @@ class Primitive:
 
     outputs: tuple
     constants: tuple = ()
+
+
+@kernel
+def linear_derivative(u, x, A, B):
+    """x' = A x + B u of a continuous ``LinearSystem``."""
+    return matvec(A, x) + matvec(B, u)
+
+
+@kernel
+def linear_output(u, x, C, D):
+    """y = C x + D u of a ``LinearSystem``."""
+    return matvec(C, x) + matvec(D, u)
+
+
+@kernel
+def linear_state_output(x, C):
+    """y = C x of a ``LinearSystem`` without feedthrough (D = 0: y reads no input)."""
+    return matvec(C, x)
+
+
+def linear_system_block(system) -> ClosedForm | None:
+    """A continuous ``LinearSystem`` with state as a contract block (module docstring), or
+    None for any other system."""
+    if not (isinstance(system, LinearSystem) and system.num_continuous_states()
+            and system.time_period() == 0.0):
+        return None
+    A, B, C, D = (np.array(m, dtype=float) for m in (system.A(), system.B(), system.C(),
+                                                     system.D()))
+    initial = system.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
+    output = (KernelCall(linear_output, ("u", STATE), (C, D)) if np.any(D)
+              else KernelCall(linear_state_output, (STATE,), (C,)))
+    block = Block(inputs=(InputPort("u", B.shape[1]),),
+                  state=ContinuousState(initial, KernelCall(linear_derivative, ("u", STATE),
+                                                            (A, B))),
+                  outputs=(OutputPort("y", C.shape[0], call=output),))
+    return ClosedForm(block, (0,), {0: 0})
+
+
+_FUNCTIONS = {ExpressionKind.Sin: "np.sin", ExpressionKind.Cos: "np.cos",
+              ExpressionKind.Tan: "np.tan", ExpressionKind.Exp: "np.exp",
+              ExpressionKind.Log: "np.log", ExpressionKind.Sqrt: "np.sqrt",
+              ExpressionKind.Abs: "np.abs"}
+
+
+def _code(e, time: Variable, constants: list) -> str | None:
+    """Python source of the symbolic expression ``e`` of ``time`` (``{t}``), its numbers
+    appended to ``constants`` as ``{cN}``; None for what it does not know."""
+    if not isinstance(e, Expression) or e.get_kind() == ExpressionKind.Constant:
+        constants.append(float(e.Evaluate() if isinstance(e, Expression) else e))
+        return "{c%d}" % (len(constants) - 1)
+    kind, (_, args) = e.get_kind(), e.Unapply()
+    if kind == ExpressionKind.Var:
+        return "{t}" if args[0].EqualTo(time) else None
+    parts = [_code(a, time, constants) for a in args]
+    if None in parts:
+        return None
+    if kind in (ExpressionKind.Add, ExpressionKind.Mul):
+        return "(" + (" + " if kind == ExpressionKind.Add else " * ").join(parts) + ")"
+    if kind == ExpressionKind.Pow:
+        return f"({parts[0]} ** {parts[1]})"
+    if kind in _FUNCTIONS:
+        return f"{_FUNCTIONS[kind]}({parts[0]})"
+    return None
+
+
+def time_source(system) -> Primitive | None:
+    """A source that reads only the time as a ``Primitive`` of ``{t}`` (module docstring), or
+    None (a source with inputs or state, or without a symbolic form this knows)."""
+    if system.num_input_ports() or system.num_continuous_states() \
+            or system.CreateDefaultContext().num_total_states():
+        return None
+    outputs, constants = [], []
+    try:
+        symbolic = system.ToSymbolic()
+        context, time = symbolic.CreateDefaultContext(), Variable("t")
+        context.SetTime(Expression(time))
+        for k in range(symbolic.num_output_ports()):
+            port = symbolic.get_output_port(k)
+            if port.get_data_type() != PortDataType.kVectorValued:
+                return None
+            entries = [_code(e, time, constants) for e in port.Eval(context)]
+            if None in entries:
+                return None
+            outputs.append((port.size(), f"np.array([{', '.join(entries)}])"))
+    except RuntimeError:       # no symbolic form (a trajectory source refuses a symbolic time)
+        return None
+    return Primitive(tuple(outputs), tuple(constants))
 
 
 def _probe(system, value: float) -> np.ndarray:
