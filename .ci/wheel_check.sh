@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The second Python: the newest 3.12+ interpreter on the machine (pyenv's, or python3.12/3.13 on
-# PATH; EXO_DRAKE_SECOND_PYTHON overrides), which gets the newer Drake wheel. The package is
-# installed from its wheel (not editable) into a fresh venv and used from an empty folder:
-# the README's API example, Drake's RK3 mirrored by exo_drake.rk3, one short run of each shipped
-# loop and a 2-run Monte Carlo study.
+# The wheel, installed (not editable) into a fresh venv of the Python given as $1, used from an
+# empty folder: the README's API example, Drake's RK3 as mirrored by exo_drake.rk3, one short run
+# of each shipped loop (exo-drake lower-limb --cycles 1 among them), a rerun from scenario.yaml
+# and a 2-run Monte Carlo study. With no argument: the newest Python >= 3.12 on the machine
+# (pyenv's, or python3.13/python3.12 on PATH; EXO_DRAKE_SECOND_PYTHON overrides), which gets
+# the newer Drake wheel.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 find_python() {
@@ -17,14 +18,18 @@ find_python() {
   done
   return 1
 }
-py=$(find_python) || { echo "second Python: no Python >= 3.12 found (set EXO_DRAKE_SECOND_PYTHON)"; exit 1; }
+if [ $# -ge 1 ]; then
+  py=$1
+else
+  py=$(find_python) || { echo "wheel check: no Python >= 3.12 found (set EXO_DRAKE_SECOND_PYTHON)"; exit 1; }
+fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 "$py" -m venv "$work/venv"
 "$work/venv/bin/python" -m pip install --quiet --upgrade pip
 "$work/venv/bin/python" -m pip install --quiet "$repo[test]"
 bin="$work/venv/bin"
-echo "second Python: $("$bin/python" -c 'import sys, importlib.metadata as m; print(sys.version.split()[0], "drake", m.version("drake"))')"
+echo "wheel check: $("$bin/python" -c 'import sys, importlib.metadata as m; print(sys.version.split()[0], "drake", m.version("drake"))')"
 mkdir "$work/empty"
 cd "$work/empty"
 export NUMBA_CACHE_DIR="$work/numba"
@@ -39,4 +44,4 @@ printf 'duration_s: 0.3\n' > "$work/short.yaml"
 "$bin/exo-drake" monte-carlo --scenario upper_limb --runs 2 --workers 2 \
   --out "$work/study" --scenario-config "$work/short.yaml" --no-progress
 test -s "$work/study/runs.csv" && test -s "$work/upper/timeseries.sto"
-echo "second Python: ok"
+echo "wheel check: ok ($("$bin/python" -c 'import sys; print(sys.version.split()[0])'))"
