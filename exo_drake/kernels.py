@@ -172,12 +172,15 @@ _KERNEL_FUNCTIONS: set = set()
 if numba is not None:
     class SourceClosureLocator(caching._CacheLocator):
         """Numba's cache locator for kernels: ``<kernel_cache_dir()>/<module>/<first 16 hex of
-        source_hash>``, with the whole hash as the source stamp numba checks before loading
-        (module docstring). Older directories of the module beyond ``KEPT_VERSIONS`` go."""
+        the stamp>``, the stamp (which numba checks before loading) the hash of ``source_hash``
+        and the function's module name (module docstring). Older directories of the module beyond ``KEPT_VERSIONS`` go."""
 
         def __init__(self, py_func, py_file):
             path = Path(py_file).resolve()
-            self._stamp = source_hash(path)
+            # numba's cached data name the function's module, and import it to load: the same
+            # file imported under another name (a user's file by another path) is another entry
+            self._stamp = hashlib.sha1(f"{source_hash(path)}\0{py_func.__module__}".encode()
+                                       ).hexdigest()
             module_dir = kernel_cache_dir() / module_name(path)[0]
             self._path = module_dir / self._stamp[:16]
             self._lineno = py_func.__code__.co_firstlineno

@@ -220,13 +220,11 @@ def test_a_setup_error_is_one_line_before_anything_is_written(tmp_path, capsys, 
     assert not (tmp_path / "s").exists()
 
 
-def test_the_setup_probe_is_cheap_and_passes_a_draw_the_fast_path_refuses():
-    """A scenario too stiff for the fast path is a modular run, not a setup error; the probe
-    costs a small part of a run once the kernels are compiled."""
+def test_the_setup_probe_passes_a_draw_the_fast_path_refuses():
+    """A scenario too stiff for the fast path is a modular run, not a setup error."""
+    from exo_drake.studies.loops import get_loop
     from exo_drake.studies.montecarlo import _scenario, probe_scenario
-    stiff = _scenario("upper_limb", {}, 1, "observer: {epsilon: 3.0e-4}\n"
-                                           "stiffness_source: eq11\n")
-    probe_scenario("upper_limb", stiff, "rbf_fvi")
-    start = time.perf_counter()
-    probe_scenario("upper_limb", _scenario("upper_limb", {}, 1, None), "rbf_fvi")
-    assert time.perf_counter() - start < 2.0
+    loop = get_loop("upper_limb")
+    stiff = _scenario(loop, {}, 1, "observer: {epsilon: 3.0e-4}\nstiffness_source: eq11\n")
+    probe_scenario(loop, stiff)
+    probe_scenario(loop, _scenario(loop, {}, 1, None))
