@@ -68,9 +68,14 @@ def new_figure(figsize: tuple[float, float]) -> Figure:
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
-    """Lays ``fig`` out tightly and writes it to ``path`` (PNG); returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Lays ``fig`` out tightly and writes it to ``path`` (PNG), whole or not at all
+    (``simulation.write_whole``: a kill or a full disk never leaves a truncated figure over an
+    earlier one); returns the path."""
+    import io
+
+    from exo_drake.simulation import write_whole
+
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    return path
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=dpi, format=Path(path).suffix.lstrip(".") or "png")
+    return write_whole(path, buffer.getvalue())

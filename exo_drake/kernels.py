@@ -173,7 +173,8 @@ if numba is not None:
     class SourceClosureLocator(caching._CacheLocator):
         """Numba's cache locator for kernels: ``<kernel_cache_dir()>/<module>/<first 16 hex of
         the stamp>``, the stamp (which numba checks before loading) the hash of ``source_hash``
-        and the function's module name (module docstring). Older directories of the module beyond ``KEPT_VERSIONS`` go."""
+        and the function's module name (module docstring). Older directories of the module
+        beyond ``KEPT_VERSIONS`` go."""
 
         def __init__(self, py_func, py_file):
             path = Path(py_file).resolve()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from exo_drake.simulation import write_whole
+
 
 def make_meshcat(camera_xyz=(0.0, -1.6, -0.25), target_xyz=(0.0, 0.0, -0.3)):
     """A Meshcat server bound to localhost only, on a free port (never every interface).
@@ -30,5 +32,5 @@ def write_recording(visualizer, meshcat, path: str | Path) -> Path:
     visualizer.PublishRecording()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(meshcat.StaticHtml())
+    write_whole(path, meshcat.StaticHtml())
     return path

@@ -70,11 +70,8 @@ def _check(columns, n: int) -> None:
 def write_csv(path: str | Path, columns: list[Column]) -> Path:
     """The columns (equally long) as CSV: a header row of their names, one row per sample."""
     _check(columns, np.size(columns[0].values))
-    path = Path(path)
     data = np.column_stack([np.asarray(c.values, float) for c in columns])
-    np.savetxt(path, data, fmt=FORMAT, delimiter=",", comments="",
-               header=",".join(c.name for c in columns))
-    return path
+    return _save_text(path, data, ",", ",".join(c.name for c in columns))
 
 
 def write_sto(path: str | Path, time_s, columns: list[Column], name: str) -> Path:
@@ -86,9 +83,18 @@ def write_sto(path: str | Path, time_s, columns: list[Column], name: str) -> Pat
                                   for c in kept])
     header = [name, "version=1", f"nRows={t.size}", f"nColumns={len(kept) + 1}",
               "inDegrees=yes", "endheader", "\t".join(["time"] + [c.sto for c in kept])]
-    path = Path(path)
-    np.savetxt(path, data, fmt=FORMAT, delimiter="\t", comments="", header="\n".join(header))
-    return path
+    return _save_text(path, data, "\t", "\n".join(header))
+
+
+def _save_text(path, data, delimiter: str, header: str) -> Path:
+    """``np.savetxt`` of ``data`` under ``header``, written whole (``simulation.write_whole``)."""
+    import io
+
+    from exo_drake.simulation import write_whole
+
+    buffer = io.StringIO()
+    np.savetxt(buffer, data, fmt=FORMAT, delimiter=delimiter, comments="", header=header)
+    return write_whole(path, buffer.getvalue())
 
 
 def write_timeseries(out: str | Path, stem: str, time_s, columns: list[Column],

@@ -12,7 +12,7 @@ from exo_drake.cli_support import add_wall_budget_option
 from exo_drake.models import packaged_configs, resolve_config
 from exo_drake.params import dump_yaml, load_yaml
 from exo_drake.provenance import Provenance, seeds_of
-from exo_drake.simulation import write_json
+from exo_drake.simulation import write_json, write_whole
 
 
 def shipped(cls) -> list[str]:
@@ -78,9 +78,9 @@ def write_scenario(out: Path, scenario, record: Provenance, rerun: str = "") -> 
     seeds in ``record``."""
     record.seeds = seeds_of(scenario)
     path = Path(out) / "scenario.yaml"
-    path.write_text(f"# {type(scenario).__name__}, resolved from: {' '.join(record.command)}\n"
-                    f"# --config {path.name}{' ' + rerun if rerun else ''} reruns it.\n"
-                    + dump_yaml(scenario))
+    write_whole(path, f"# {type(scenario).__name__}, resolved from: {' '.join(record.command)}\n"
+                      f"# --config {path.name}{' ' + rerun if rerun else ''} reruns it.\n"
+                      + dump_yaml(scenario))
     return path
 
 

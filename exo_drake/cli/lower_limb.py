@@ -45,7 +45,7 @@ from exo_drake.experiments.lower_limb import (
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.robot.safety import motor_current
 from exo_drake.recording import make_meshcat, start_recording, write_recording
-from exo_drake.simulation import find_logs, simulate, write_diagram_svg
+from exo_drake.simulation import find_logs, simulate, write_diagram_svg, write_whole
 from exo_drake.timeseries import per_joint, write_timeseries
 
 PAPER_MAX_ERROR_DEG = {"torque_feedback": (7.8, 15.1), "impedance": (4.3, None),
@@ -231,7 +231,7 @@ def main(argv=None, prog=None):
                 peak = f", max |interaction| {np.max(peak):.2f} N m" if peak is not None else ""
                 print(f"  {name}: {m['status']}, stops {stops}{peak}")
     write_metrics()
-    (out / "comparison.md").write_text(comparison_table(results))
+    write_whole(out / "comparison.md", comparison_table(results))
     figures_or_warning(_figures, out, s, logs, section5)
     print(f"wrote {out}")
     stop_unless_finished(results | {f"section 5 {k}": m for k, m in section5.items()
