@@ -285,3 +285,25 @@ def test_a_tuning_whose_run_stalls_reports_no_gains():
     s = dataclasses.replace(LowerLimbScenario(), max_wall_s=1e-6)
     with pytest.raises(TuningStalled, match="stalled.*no gains are tuned.*--max-wall-s"):
         tune(s, kinds=("impedance",), progress=lambda *_: None)
+
+
+def test_an_interrupted_tuning_keeps_its_scores_marked_partial(tmp_path, warm_loops):
+    """SIGINT after the first score: exit 130, tuning.json holds the scores so far with
+    complete: false and no tuned value for the unfinished grid (it kept nothing before)."""
+    import signal
+    warm_loops("lower_limb", fast=(True,))     # compiling would take the signal
+    out = tmp_path / "tune"
+    proc = subprocess.Popen([sys.executable, "-m", "exo_drake", "tune-lower-limb", "--out",
+                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    for line in proc.stdout:                   # the first grid point is scored
+        if line.strip().endswith("deg"):
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert "marked complete: false" in err.strip().splitlines()[-1]
+    data = json.loads((out / "tuning.json").read_text())
+    assert data["complete"] is False and data["provenance"]["command"][1] == "tune-lower-limb"
+    first = data["torque_feedback"]
+    assert first["scores"] and first["value"] is None

@@ -19,7 +19,7 @@ from exo_drake.cli.common import (
     write_results,
     write_scenario,
 )
-from exo_drake.cli_support import wall_budget
+from exo_drake.cli_support import RunStopped, wall_budget
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.experiments.lower_limb_tuning import tune
 
@@ -36,11 +36,21 @@ def main(argv=None, prog=None):
     s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
     claim_out(args.out, args.overwrite)
     write_scenario(args.out, s, record)
-    result = tune(s)
-    write_results(args.out / "tuning.json", {
-        k: {"field": v["field"], "value": v["value"],
-            "scores": {str(g): c for g, c in v["scores"].items()}}
-        for k, v in result.items()}, record)
+    result: dict = {}
+
+    def write(complete: bool):
+        write_results(args.out / "tuning.json", {"complete": complete} | {
+            k: {"field": v["field"], "value": v["value"],
+                "scores": {str(g): c for g, c in v["scores"].items()}}
+            for k, v in result.items()}, record)
+    try:
+        tune(s, into=result)
+    except KeyboardInterrupt:
+        write(False)
+        scored = sum(len(v["scores"]) for v in result.values())
+        raise RunStopped("interrupted", f"{scored} scores kept in {args.out / 'tuning.json'}, "
+                                        f"marked complete: false; no gains tuned") from None
+    write(True)
     for kind, v in result.items():
         print(f"{kind}: {v['field']} = {v['value']}")
     return 0

@@ -64,13 +64,17 @@ def score(s: LowerLimbScenario, kind: str) -> float:
     return float(np.max(m["rms_error_deg"]))
 
 
-def tune(s: LowerLimbScenario, kinds=CONTROLLERS, progress=print) -> dict:
-    """{kind: {"field", "value", "scores": {value: cost}}} from the grid search."""
+def tune(s: LowerLimbScenario, kinds=CONTROLLERS, progress=print, into: dict | None = None
+         ) -> dict:
+    """{kind: {"field", "value", "scores": {value: cost}}} from the grid search. ``into``: a
+    dict filled as the scores come (a kind's ``value`` is None until its grid is done), so an
+    interrupted search keeps what it scored."""
     nominal = nominal_case(s)
-    out = {}
+    out = {} if into is None else into
     for kind in kinds:
         field, grid = GRIDS[kind]
         scores = {}
+        out[kind] = {"field": field, "value": None, "scores": scores}
         for value in grid:
             c = dataclasses.replace(nominal.controller, **{field: value})
             scores[value] = score(dataclasses.replace(nominal, controller=c), kind)
