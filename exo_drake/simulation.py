@@ -39,7 +39,9 @@ def defer_interrupt() -> bool:
     return False
 
 
-def _caused_by_interrupt(err: BaseException) -> bool:
+def caused_by_interrupt(err: BaseException) -> bool:
+    """True when ``err`` is, or was caused by, a KeyboardInterrupt (which comes back from inside
+    a system called by C++ as a RuntimeError, and from compiled code as a SystemError)."""
     while err is not None:
         if isinstance(err, KeyboardInterrupt) or "KeyboardInterrupt" in str(err):
             return True
@@ -262,7 +264,7 @@ def simulate(diagram, duration_s: float, *, context=None, state_bound: float = 1
     except (RuntimeError, SystemError, KeyboardInterrupt) as err:
         # Python's own SIGINT handler raises wherever it lands: inside a system the interrupt
         # comes back wrapped by C++ (RuntimeError) or by compiled code (SystemError)
-        if _caused_by_interrupt(err):
+        if caused_by_interrupt(err):
             status = "interrupted"
             message = f"interrupted at simulated t={simulator.get_context().get_time():.4f} s"
         elif isinstance(err, RuntimeError):

@@ -290,12 +290,13 @@ def test_a_tuning_whose_run_stalls_reports_no_gains():
 def test_an_interrupted_tuning_keeps_its_scores_marked_partial(tmp_path, warm_loops):
     """SIGINT after the first score: exit 130, tuning.json holds the scores so far with
     complete: false and no tuned value for the unfinished grid (it kept nothing before)."""
+    import os
     import signal
     warm_loops("lower_limb", fast=(True,))     # compiling would take the signal
     out = tmp_path / "tune"
     proc = subprocess.Popen([sys.executable, "-m", "exo_drake", "tune-lower-limb", "--out",
                              str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     for line in proc.stdout:                   # the first grid point is scored
         if line.strip().endswith("deg"):
             break

@@ -112,3 +112,28 @@ def test_script_writes_maps_and_theorem1(tmp_path):
     assert data["operating_points"]["upper_limb_rest_frozen_weights"]["stable"]
     for name in ("stability_K2_epsilon.png", "stability_inertia_epsilon.png"):
         assert (out / name).stat().st_size > 0
+
+
+def test_an_interrupted_sweep_keeps_what_it_finished_marked_partial(tmp_path):
+    """SIGINT during the sweeps: exit 130, stability.json holds Theorem 1 and the operating
+    points with complete: false (it kept nothing)."""
+    import os
+    import signal
+    import time
+    cfg = tmp_path / "study.yaml"
+    cfg.write_text("points: 6\nsettle_s: 0.5\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "analysis/stability.py"), "--out",
+                             str(out), "--config", str(cfg)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    for line in proc.stdout:                        # the operating points are done
+        if line.startswith("sweeping K2"):
+            break
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    data = json.loads((out / "stability.json").read_text())
+    assert data["complete"] is False and "theorem1" in data and "operating_points" in data
+    assert "sweep_rotor_inertia_epsilon" not in data

@@ -22,8 +22,10 @@ from exo_drake.cli.common import (
     write_results,
     write_scenario,
 )
+from exo_drake.cli_support import RunStopped
 from exo_drake.control.adaptive import check_theorem1
 from exo_drake.figures import new_figure, save_figure
+from exo_drake.simulation import caused_by_interrupt
 from exo_drake.params import (
     check_finite,
     check_integer,
@@ -117,6 +119,33 @@ def main(argv=None, prog=None):
     out = claim_out(args.out, args.overwrite)
     write_scenario(out, study, record)
     result = {"theorem1": theorem1(s, RELAXED_HUMAN_STIFFNESS)}
+    try:
+        _analyse(s, study, result)
+    except (KeyboardInterrupt, RuntimeError, SystemError) as err:
+        if not caused_by_interrupt(err):
+            raise
+        write_results(out / "stability.json", {"complete": False} | result, record)
+        raise RunStopped("interrupted", f"{', '.join(result)} kept in {out / 'stability.json'}, "
+                                        f"marked complete: false") from None
+    write_results(out / "stability.json", {"complete": True} | result, record)
+    plot_map(out / "stability_K2_epsilon.png", result["sweep_K2_epsilon"], "K2 (both joints)",
+             "observer epsilon", (np.mean(s.controller.K2), s.observer.epsilon),
+             "Section V loop at rest, frozen weights: spectral radius (1 kHz)")
+    r = dict(result["sweep_rotor_inertia_epsilon"])
+    r["x"] = [max(v, 0.01) for v in r["x"]]
+    plot_map(out / "stability_inertia_epsilon.png", r,
+             "reflected motor inertia scale (0 plotted at 0.01)", "observer epsilon",
+             (1.0, s.observer.epsilon), "Motor inertia against observer gain")
+    t1 = result["theorem1"]
+    print(f"Theorem 1 {'holds' if t1['satisfied'] else 'does not hold'} for the paper's gains: "
+          + ", ".join(f"{k} margin {v['margin']:.3g}" for k, v in t1["conditions"].items()))
+    print(f"wrote {out}")
+    return 0
+
+
+def _analyse(s: UpperLimbScenario, study: StabilityStudy, result: dict) -> None:
+    """The operating points and the two sweeps into ``result``, each as it finishes (an
+    interrupt keeps the finished ones)."""
     print("linearising the default operating points")
     points = {
         "upper_limb_rest_frozen_weights": upper_limb_point(s, weights="frozen"),
@@ -151,17 +180,3 @@ def main(argv=None, prog=None):
     result["sweep_rotor_inertia_epsilon"] = sweep(inertia_eps, rotor, eps)
     result["sweep_rotor_inertia_epsilon"]["x_meaning"] = (
         "scale of the reflected motor inertia (1 = 0.181 kg m^2 per joint)")
-    write_results(out / "stability.json", result, record)
-    plot_map(out / "stability_K2_epsilon.png", result["sweep_K2_epsilon"], "K2 (both joints)",
-             "observer epsilon", (np.mean(s.controller.K2), s.observer.epsilon),
-             "Section V loop at rest, frozen weights: spectral radius (1 kHz)")
-    r = dict(result["sweep_rotor_inertia_epsilon"])
-    r["x"] = [max(v, 0.01) for v in r["x"]]
-    plot_map(out / "stability_inertia_epsilon.png", r,
-             "reflected motor inertia scale (0 plotted at 0.01)", "observer epsilon",
-             (1.0, s.observer.epsilon), "Motor inertia against observer gain")
-    t1 = result["theorem1"]
-    print(f"Theorem 1 {'holds' if t1['satisfied'] else 'does not hold'} for the paper's gains: "
-          + ", ".join(f"{k} margin {v['margin']:.3g}" for k, v in t1["conditions"].items()))
-    print(f"wrote {out}")
-    return 0
