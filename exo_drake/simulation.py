@@ -322,6 +322,17 @@ def strict_json_value(data, where: str = "", warnings: list | None = None):
     return data
 
 
+def _process_umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _process_umask()
+
+
 def write_whole(path: str | Path, data: bytes | str) -> Path:
     """Writes ``data`` to ``path`` whole or not at all: into a temporary file beside it, flushed
     to disk, then renamed over ``path`` (atomic on POSIX). A full disk or a kill mid-write
@@ -338,6 +349,7 @@ def write_whole(path: str | Path, data: bytes | str) -> Path:
             f.write(raw)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)         # as open() would make it, not mkstemp's 0600
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -94,6 +94,9 @@ def test_a_file_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
 
     target = write_json(tmp_path / "metrics.json", {"status": "ok"})
     before = target.read_bytes()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask     # as open() makes files
 
     def full_disk(fd):
         raise OSError(28, "No space left on device")
