@@ -41,7 +41,8 @@ sed -n '/^## The API in ten lines/,/^```$/p' "$repo/README.md" | sed '1,/^```pyt
 "$bin/exo-drake" upper-limb --out "$work/upper_again" --config "$work/upper/scenario.yaml" --no-html
 "$bin/exo-drake" lower-limb --out "$work/lower" --cycles 1 --no-html
 printf 'duration_s: 0.3\n' > "$work/short.yaml"
-"$bin/exo-drake" monte-carlo --scenario upper_limb --runs 2 --workers 2 \
+printf 'parameters:\n  controller.gamma: !Uniform {min: 0.0005, max: 0.002}\n' > "$work/spec.yaml"
+"$bin/exo-drake" monte-carlo --scenario upper_limb --runs 2 --workers 2 --config "$work/spec.yaml" \
   --out "$work/study" --scenario-config "$work/short.yaml" --no-progress
 test -s "$work/study/runs.csv" && test -s "$work/upper/timeseries.sto"
 echo "wheel check: ok ($("$bin/python" -c 'import sys; print(sys.version.split()[0])'))"
