@@ -5,7 +5,6 @@ test)."""
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import sys
 import time
@@ -29,52 +28,29 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from exo_drake.block import (
-    STATE,
-    Block,
-    DiscreteState,
-    InputPort,
-    KernelCall,
-    OutputPort,
-    block_system,
-)
 from exo_drake.compiler import NotCompilable, compile_diagram
 from exo_drake.control.adaptive import AdaptiveNeuralController
 from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
-from exo_drake.kernels import kernel
 from exo_drake.robot.actuators import Deadzone
 from exo_drake.robot.observers import HighGainObserver, HighGainObserverParams
 from exo_drake.robot.plants import GRAVITY, add_plant, model_path, upper_limb_params
 from exo_drake.simulation import simulate
 
 
-@dataclasses.dataclass(frozen=True)
-class PDParams:
-    """A user's discrete PD: tau = -kp e - kd e', sampled and held every ``period_s``."""
 
-    kp: tuple = (4.0, 3.0)
-    kd: tuple = (0.4, 0.3)
-    period_s: float = 1e-3
+def _user_module():
+    """``examples/user_loop.py``, the user's own module, imported as ``--loop`` imports it: its
+    discrete PD is the block of the user's own these tests compile."""
+    import importlib
+    from pathlib import Path
 
-
-@kernel
-def pd_update_kernel(e, e_dot, x, kp, kd):
-    """The next held torque -kp e - kd e' (N m); ``x`` (the held torque) is not read."""
-    return -kp * e - kd * e_dot + 0.0 * x
+    from exo_drake.studies.loops import load_loop
+    loop = load_loop(f"{Path(__file__).resolve().parent.parent / 'examples' / 'user_loop.py'}:LOOP")
+    return importlib.import_module(loop.build.__module__)
 
 
-@block_system("DiscretePD_")
-def DiscretePD_(params: PDParams = PDParams()) -> Block:
-    """Inputs ``error``, ``error_rate`` (rad, rad/s); output ``torque`` (N m), held."""
-    n = len(params.kp)
-    update = KernelCall(pd_update_kernel, ("error", "error_rate", STATE),
-                        (np.asarray(params.kp, float), np.asarray(params.kd, float)))
-    return Block(inputs=(InputPort("error", n), InputPort("error_rate", n)),
-                 state=DiscreteState(np.zeros(n), params.period_s, update),
-                 outputs=(OutputPort("torque", n, slice_of=(STATE, 0, n)),))
-
-
-DiscretePD = DiscretePD_[None]
+_USER = _user_module()
+PDParams, DiscretePD = _USER.PDParams, _USER.DiscretePD
 
 LAMBDA = 5.0
 """The user's filtered-error gain (1/s): q_r' = q_d' - LAMBDA (q - q_d)."""
