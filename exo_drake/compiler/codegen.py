@@ -28,10 +28,10 @@ frozen into the code): the source depends only on the diagram's structure, so a 
 other parameters reuses the compiled code. Each contract block is one call of its own kernel;
 each primitive one line of its template (``exo_drake.compiler.primitives``).
 
-The file is written to ``<numba cache>/compiled_diagrams/<hash>.py``, the hash taken over the
-source and the source files of every kernel it calls (the package's own kernels are covered
-too by numba's cache directory, keyed by the package's sources, ``exo_drake.kernels``); the
-kernels and helpers are given to the module as globals before it runs. Without numba
+The file is written to ``<numba cache>/compiled_diagrams/<hash>.py``, the hash (``source_key``)
+taken over the source and, for every kernel it calls, its module's name and the
+``kernels.source_hash`` of its file; the kernels and helpers are given to the module as globals
+before it runs. Without numba
 (``EXO_DRAKE_NO_JIT=1``) the same functions run as plain Python.
 """
 
@@ -212,14 +212,23 @@ def _cache_root() -> Path:
     return Path(tempfile.gettempdir()) / "exo_drake_compiled_diagrams"
 
 
+def source_key(source: str, called: dict) -> str:
+    """The cache key of the generated ``source`` calling the kernels ``called`` (module
+    docstring): numba's cached step names each inlined kernel's module and imports it to load,
+    so the same file imported under another name (a user's file by another path) is another
+    key, and so is an edit of any source the kernel can see."""
+    digest = hashlib.sha1(source.encode())
+    for name in sorted(called):
+        generic = called[name].generic
+        digest.update(f"{name}\0{generic.__module__}\0".encode())
+        digest.update(kernels.source_hash(inspect.getsourcefile(generic)).encode())
+    return digest.hexdigest()[:16]
+
+
 def load(source: str, called: dict):
     """The generated module of ``source`` (written once to the cache, module docstring), with
     the kernels ``called`` ({name: kernel}) as its globals."""
-    digest = hashlib.sha1(source.encode())
-    for name in sorted(called):
-        digest.update(name.encode())
-        digest.update(Path(inspect.getsourcefile(called[name].generic)).read_bytes())
-    key = digest.hexdigest()[:16]
+    key = source_key(source, called)
     path = _cache_root() / f"diagram_{key}.py"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
