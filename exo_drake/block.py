@@ -11,8 +11,8 @@ A block is a ``Block`` value built from its frozen params dataclass by one *decl
     (``source`` = ``STATE``) or of an output declared before it.
 
 A ``KernelCall(kernel, reads, constants)`` means ``kernel(*[value of r for r in reads],
-*constants)``: each read names an input port of the block or ``STATE`` (the state vector,
-before the update); ``constants`` are the numbers from the params, fixed for the block's life.
+*constants)``: each read names an input port of the block, ``STATE`` (the state vector,
+before the update) or ``TIME`` (the time, one entry); ``constants`` are the numbers from the params, fixed for the block's life.
 An output that reads only ``STATE`` (through its call or its slices) is a *state output*: a
 pure function of the state, which a compiler may compute when a discrete state changes.
 
@@ -55,6 +55,10 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 STATE = "state"
 """A read of ``KernelCall``: the block's state vector (discrete or continuous)."""
+
+TIME = "time"
+"""A read of ``KernelCall``: the time (s), as a vector of one entry; in an update, the time of
+the sample (before the update)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,7 +131,7 @@ class Block:
         if self.state is not None:
             calls.append(self.state_call)
         for call in calls:
-            unknown = [r for r in call.reads if r != STATE and r not in names]
+            unknown = [r for r in call.reads if r not in (STATE, TIME) and r not in names]
             if unknown or (self.state is None and STATE in call.reads):
                 raise ValueError(f"{call.kernel.__name__} reads {unknown or [STATE]}, which the "
                                  f"block does not have (inputs {names})")
@@ -240,8 +244,11 @@ def _declare(system, block: Block, T):
 
     def bind(call: KernelCall):
         fn, reads, constants = call.kernel.for_scalar(T), call.reads, call.constants
-        return lambda c: fn(*[state_value(c) if r == STATE else ports[r].Eval(c)
-                              for r in reads], *constants)
+        def value(c, r):
+            if r == STATE:
+                return state_value(c)
+            return np.array([c.get_time()]) if r == TIME else ports[r].Eval(c)
+        return lambda c: fn(*[value(c, r) for r in reads], *constants)
 
     if discrete:
         step = bind(block.state.update)
@@ -254,7 +261,8 @@ def _declare(system, block: Block, T):
     for out in block.outputs:
         if out.call is not None:
             value = bind(out.call)
-            tickets = {state_ticket if r == STATE else ports[r].ticket() for r in out.call.reads}
+            tickets = {state_ticket if r == STATE else system.time_ticket() if r == TIME
+                       else ports[r].ticket() for r in out.call.reads}
         elif out.slice_of[0] == STATE:
             value, tickets = state_value, {state_ticket}
         else:

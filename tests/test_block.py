@@ -9,6 +9,7 @@ from pydrake.symbolic import Evaluate, Expression, Variable
 
 from exo_drake.block import (
     STATE,
+    TIME,
     Block,
     DiscreteState,
     InputPort,
@@ -50,6 +51,38 @@ def Lag_(params: LagParams = LagParams()) -> Block:
 
 
 Lag = Lag_[None]
+
+
+@kernel
+def clock_update(t, x, period):
+    """[samples so far + 1, the time of this sample]."""
+    return np.array([x[0] + 1.0, t[0]]) + 0.0 * period
+
+
+@kernel
+def time_since_sample(t, x):
+    """The time since the last sample (s)."""
+    return t - x[1:2]
+
+
+@block_system("Clock_")
+def Clock_(params: LagParams = LagParams()) -> Block:
+    return Block(inputs=(),
+                 state=DiscreteState(np.zeros(2), params.period_s,
+                                     KernelCall(clock_update, (TIME, STATE), (params.period_s,))),
+                 outputs=(OutputPort("since", 1, call=KernelCall(time_since_sample,
+                                                                 (TIME, STATE))),))
+
+
+def test_a_block_reads_the_time():
+    clock = Clock_[None]()
+    context = clock.CreateDefaultContext()
+    context.SetTime(0.03)
+    x = clock.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    np.testing.assert_array_equal(x, [1.0, 0.03])
+    context.SetDiscreteState(x)
+    context.SetTime(0.035)
+    np.testing.assert_allclose(clock.GetOutputPort("since").Eval(context), [0.005], rtol=1e-12)
 
 
 def test_declared_ports_state_and_update():
