@@ -192,14 +192,16 @@ class _Derivatives:
 
 def block_system(name: str, *, views=None, check=None, continuous: bool = False):
     """Decorator: the ``TemplateSystem`` (named ``name``) of a declare function
-    ``declare(params) -> Block`` whose first parameter has the default params (module
-    docstring). ``views``: a mixin class of methods the system adds (reading ``self.params``
-    and ``self.block``); ``check(params)``: called when a user constructs the block (not when
-    Drake converts it), e.g. to warn about its parameters; ``continuous``: the block may declare
+    ``declare(params, ...) -> Block`` whose parameters all have defaults (module docstring):
+    the system is constructed with the same arguments, keeps them as ``arguments`` ({name:
+    value}, what a scalar conversion copies) and the first as ``params``. ``views``: a mixin
+    class of methods the system adds (reading ``self.params`` and ``self.block``);
+    ``check(params, ...)``: called with the same arguments when a user constructs the block
+    (not when Drake converts it), e.g. to warn about its parameters; ``continuous``: the block may declare
     a ``ContinuousState`` (Drake then calls the system's derivative callback at every
     integration stage, so only such blocks have one)."""
     def decorate(declare):
-        default = next(iter(inspect.signature(declare).parameters.values())).default
+        signature = inspect.signature(declare)
 
         @TemplateSystem.define(name)
         def template(T):
@@ -207,17 +209,24 @@ def block_system(name: str, *, views=None, check=None, continuous: bool = False)
             bases += (_Derivatives,) if continuous else ()
 
             class Impl(*bases, LeafSystem_[T]):
-                def _construct(self, params=default, converter=None):
+                def _construct(self, *args, converter=None, **kwargs):
+                    try:
+                        bound = signature.bind(*args, **kwargs)
+                    except TypeError as err:
+                        raise TypeError(f"{name[:-1]}{signature}: {err}") from None
+                    bound.apply_defaults()
                     if check is not None:
-                        check(params)
-                    Impl._init(self, params, converter)
+                        check(*bound.args, **bound.kwargs)
+                    Impl._init(self, dict(bound.arguments), converter)
 
                 def _construct_copy(self, other, converter=None):
-                    Impl._init(self, other.params, converter)
+                    Impl._init(self, other.arguments, converter)
 
-                def _init(self, params, converter):
+                def _init(self, arguments, converter):
                     LeafSystem_[T].__init__(self, converter)
-                    self.params, self.block = params, declare(params)
+                    self.arguments = arguments
+                    self.params = next(iter(arguments.values()), None)
+                    self.block = declare(**arguments)
                     if isinstance(self.block.state, ContinuousState) and not continuous:
                         raise ValueError(f"{name} declares continuous state: make it with "
                                          f"block_system({name!r}, continuous=True)")

@@ -119,3 +119,20 @@ def test_declaration_errors_are_named():
         OutputPort("y", 2)
     with pytest.raises(ValueError, match="does not hold 2"):
         OutputPort("y", 2, slice_of=(STATE, 0, 3))
+
+
+@block_system("Scaled_")
+def Scaled_(params: LagParams = LagParams(), n: int = 2) -> Block:
+    return Block(inputs=(InputPort("u", n),),
+                 outputs=(OutputPort("y", n, call=KernelCall(lead_output, ("u", "u"),
+                                                             (params.b,))),))
+
+
+def test_a_block_of_several_arguments_keeps_them_through_conversion():
+    scaled = Scaled_[None](LagParams(b=0.5), n=3)
+    assert scaled.arguments == {"params": LagParams(b=0.5), "n": 3}
+    assert scaled.params == LagParams(b=0.5)
+    converted = scaled.ToAutoDiffXd()
+    assert converted.arguments == scaled.arguments and converted.get_input_port(0).size() == 3
+    with pytest.raises(TypeError, match=r"Scaled\(params.*unexpected keyword argument 'm'"):
+        Scaled_[None](m=3)
