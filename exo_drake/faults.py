@@ -10,8 +10,9 @@ A ``Fault`` names what breaks, on which channel, from when, and how badly:
 - ``actuator_loss``: actuator ``channel`` delivers only (1 - ``magnitude``) of its torque from
   ``onset_s``.
 
-sEMG faults edit the raw recording before playback; the others are a ``SignalFault`` system placed
-on the measured joint angles or on the applied torque. Everything is seeded.
+sEMG faults edit the raw recording before playback; the others are a ``SignalFault`` block placed
+on the measured joint angles or on the applied torque, sampled at 1 kHz: they act from the first
+sample at or after ``onset_s``. Everything is seeded.
 """
 
 from __future__ import annotations
@@ -19,9 +20,18 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
-
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
+from exo_drake.kernels import kernel
 from exo_drake.params import check_choice, check_integer, check_range
+from exo_drake.scalar import greater, less_equal, result_array, select, table_entry
 
 FAULT_KINDS = ("none", "electrode_dropout", "electrode_saturation", "sensor_noise",
                "sensor_freeze", "actuator_loss")
@@ -67,40 +77,72 @@ def apply_semg_fault(raw: np.ndarray, fs: float, fault: Fault) -> np.ndarray:
     return out
 
 
-class SignalFault(LeafSystem):
+NOISE, FREEZE, LOSS = 0, 1, 2
+"""``faulty_signal_kernel``'s codes of the ``SignalFault`` kinds (any other kind: -1, no fault)."""
+_KIND_CODES = {"sensor_noise": NOISE, "sensor_freeze": FREEZE, "actuator_loss": LOSS}
+
+
+def onset_sample(fault: Fault, period_s: float) -> int:
+    """The first sample k (at t = k period_s) at or after ``fault.onset_s``: the one the fault
+    acts from."""
+    return max(int(np.ceil(fault.onset_s / period_s - 1e-9)), 0)
+
+
+@kernel
+def fault_sample_kernel(u, x, channel, first):
+    """One sample of ``SignalFault``'s state x = [samples taken, held reading]: the count goes
+    up by one and the reading of ``channel`` is latched at every sample up to and including the
+    onset sample ``first`` (what a frozen sensor then keeps)."""
+    out = result_array(2, u, x)
+    out[0] = x[0] + 1.0
+    out[1] = select(less_equal(x[0], first), u[channel], x[1])
+    return out
+
+
+@kernel
+def faulty_signal_kernel(u, x, kind, channel, first, bias, loss, noise):
+    """``SignalFault``'s output: u with entry ``channel`` faulty once the onset sample ``first``
+    has been taken (x[0] > first): plus ``bias`` and the noise of the latest sample
+    (``sensor_noise``, rad), the held reading x[1] (``sensor_freeze``), or scaled by
+    1 - ``loss`` (``actuator_loss``)."""
+    y = result_array(u.shape[0], u, x)
+    for i in range(u.shape[0]):
+        y[i] = u[i]
+    active = greater(x[0], first)
+    j = channel
+    if kind == NOISE:
+        y[j] = select(active, u[j] + bias + table_entry(noise, x[0] - 1.0), u[j])
+    elif kind == FREEZE:
+        y[j] = select(active, x[1], u[j])
+    elif kind == LOSS:
+        y[j] = select(active, (1.0 - loss) * u[j], u[j])
+    return y
+
+
+@block_system("SignalFault_")
+def SignalFault_(size: int = 1, fault: Fault = Fault(), duration_s: float = 0.0,
+                 period_s: float = 1e-3) -> Block:
     """A faulty sensor or actuator on a vector signal: input ``nominal``, output ``faulty``.
 
-    Modes (``Fault.kind``): sensor_noise (noise held at 1 kHz + bias), sensor_freeze, actuator_loss
-    (scale by 1 - magnitude). The fault is inactive before ``onset_s``.
+    Modes (``Fault.kind``): sensor_noise (Gaussian noise of std ``magnitude`` drawn per sample
+    and held, plus ``bias``), sensor_freeze, actuator_loss (scale by 1 - magnitude); any other
+    kind passes the signal through. The fault's electronics are sampled at ``period_s``: it acts
+    from the first sample at or after ``onset_s`` (``onset_sample``), so every change of the
+    output falls on that grid, where the 1 kHz control samples fall too (an integrator then
+    never steps across a jump). Discrete state [samples taken, held reading].
     """
+    if fault.channel >= size:
+        raise ValueError(f"fault channel={fault.channel} but the signal has {size} entries")
+    n = int(np.ceil(duration_s / period_s)) + 2
+    noise = np.random.default_rng(fault.seed).standard_normal(n) * fault.magnitude
+    first = float(onset_sample(fault, period_s))
+    output = KernelCall(faulty_signal_kernel, ("nominal", STATE),
+                        (_KIND_CODES.get(fault.kind, -1), fault.channel, first,
+                         float(fault.bias), float(fault.magnitude), noise))
+    return Block(inputs=(InputPort("nominal", size),),
+                 state=DiscreteState(np.zeros(2), period_s, KernelCall(
+                     fault_sample_kernel, ("nominal", STATE), (fault.channel, first))),
+                 outputs=(OutputPort("faulty", size, call=output),))
 
-    def __init__(self, size: int, fault: Fault, duration_s: float, period_s: float = 1e-3):
-        super().__init__()
-        if fault.channel >= size:
-            raise ValueError(f"fault channel={fault.channel} but the signal has {size} entries")
-        self.fault = fault
-        self._u = self.DeclareVectorInputPort("nominal", size)
-        n = int(np.ceil(duration_s / period_s)) + 2
-        self._noise = np.random.default_rng(fault.seed).standard_normal(n) * fault.magnitude
-        self._period = period_s
-        self._frozen = self.DeclareDiscreteState(1) if fault.kind == "sensor_freeze" else None
-        if self._frozen is not None:
-            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._latch)
-        self.DeclareVectorOutputPort("faulty", size, self._calc)
 
-    def _latch(self, context, state):
-        if context.get_time() <= self.fault.onset_s:
-            state.set_value(self._frozen, [self._u.Eval(context)[self.fault.channel]])
-
-    def _calc(self, context, output):
-        f, t = self.fault, context.get_time()
-        y = np.array(self._u.Eval(context), copy=True)
-        if t >= f.onset_s:
-            j = f.channel
-            if f.kind == "sensor_noise":
-                y[j] += f.bias + self._noise[min(int(t / self._period), len(self._noise) - 1)]
-            elif f.kind == "sensor_freeze":
-                y[j] = context.get_discrete_state(self._frozen).get_value()[0]
-            elif f.kind == "actuator_loss":
-                y[j] *= 1.0 - f.magnitude
-        output.SetFromVector(y)
+SignalFault = SignalFault_[None]

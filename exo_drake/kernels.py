@@ -349,6 +349,10 @@ if numba is not None:
     def _clip(x, low, high):
         return lambda x, low, high: np.minimum(np.maximum(x, low), high)
 
+    @overload(scalar.table_entry)
+    def _table_entry(table, k):
+        return lambda table, k: table[min(max(int(k), 0), table.shape[0] - 1)]
+
     @overload(scalar.positive_part)
     def _positive_part(x):
         return lambda x: np.maximum(x, 0.0)

@@ -130,6 +130,15 @@ def vecmat(x, A):
     return x @ A
 
 
+def table_entry(table, k):
+    """Entry min(max(k, 0), len - 1) of the 1-D float ``table`` for a count ``k`` held as a
+    scalar of any type (a sample counter in a block's state): a float's integer part, an
+    AutoDiffXd's value, a symbolic Expression's value (which must then be a constant)."""
+    if not isinstance(k, (float, int, np.floating, np.integer)):
+        k = k.value() if hasattr(k, "value") else k.Evaluate()
+    return table[min(max(int(k), 0), table.shape[0] - 1)]
+
+
 def quiet_for_objects(fn):
     """Runs ``fn`` under ``np.errstate(all="ignore")`` when any argument is an object array.
 
