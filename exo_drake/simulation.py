@@ -57,6 +57,11 @@ class Built:
     systems: dict
     loggers: dict
 
+    def state_of(self, name: str, context) -> np.ndarray:
+        """The state of ``systems[name]`` in the root ``context`` (``full_state`` of its own
+        context: continuous, then every discrete group)."""
+        return full_state(self.systems[name].GetMyContextFromRoot(context))
+
 
 @dataclass
 class RunResult:
@@ -84,10 +89,10 @@ class SlicedLogger:
     one per name."""
 
     def __init__(self, logger, lo: int, hi: int):
-        self._logger, self._rows = logger, slice(lo, hi)
+        self.logger, self.rows = logger, slice(lo, hi)
 
     def FindLog(self, context):  # noqa: N802 (Drake's name)
-        return _RowsLog(self._logger.FindLog(context), self._rows)
+        return _RowsLog(self.logger.FindLog(context), self.rows)
 
 
 class _RowsLog:
