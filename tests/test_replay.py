@@ -36,9 +36,10 @@ def test_a_recording_of_logged_motion_is_written(meshcat, tmp_path):
 
 def _empty(meshcat, tmp_path):
     """The size of a recording of two frames (the page and the models)."""
-    return record_logged_motion(meshcat, [0.0, 1e-3], [
+    path = record_logged_motion(meshcat, [0.0, 1e-3], [
         LoggedLimb(upper_limb_exo_params(), "exo", np.zeros((2, 2))),
-        LoggedLimb(human_arm_params(), "human", np.zeros((2, 2)))], tmp_path / "e.html").stat().st_size
+        LoggedLimb(human_arm_params(), "human", np.zeros((2, 2)))], tmp_path / "e.html")
+    return path.stat().st_size
 
 
 def test_bad_logs_are_named(meshcat, tmp_path):
