@@ -2,10 +2,20 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Gain,
+    LogVectorOutput,
+    Sine,
+)
 
+from exo_drake.compiler import compile_diagram
 from exo_drake.human.stiffness_transfer import (
     EndpointStiffnessEstimator,
+    EndpointTruth,
+    JointStiffnessFromEndpoint,
     StiffnessModel,
     calibrate,
     fit_stiffness_trend,
@@ -94,10 +104,26 @@ def test_estimator_accumulates_increments_eq16_and_is_floored():
     np.testing.assert_allclose(k[4], [100.0] * 3)   # never below the robot's initial stiffness
 
 
-def test_estimator_scalar_conversion():
-    est = EndpointStiffnessEstimator(TRUE)
-    est.ToAutoDiffXd()
-    est.ToSymbolic()
+def test_estimator_scalar_conversion(scalar_conversion):
+    """The converted estimator's output (its state) and its update: AutoDiff and symbolic give
+    the float numbers, and the update's gradient in u is eq (16)'s gain |alpha|, |beta|."""
+    est = EndpointStiffnessEstimator(TRUE, initial_stiffness=(100.0, 100.0, 100.0))
+    values, _ = scalar_conversion(est, [np.zeros(4)])
+    np.testing.assert_array_equal(values[0], [100.0] * 3)
+    u, x = np.array([0.3, 0.2, 0.1, 0.4]), np.array([150.0, 120.0, 110.0, 0.1, 0.1, 0.1, 0.1])
+    updates = []
+    for system, value in ((est, u), (est.ToAutoDiffXd(), InitializeAutoDiff(u).reshape(-1)),
+                          (est.ToSymbolic(), u)):
+        ctx = system.CreateDefaultContext()
+        system.get_input_port().FixValue(ctx, value)
+        ctx.SetDiscreteState(x)
+        updates.append(system.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector())
+    gain = np.vstack([np.abs(TRUE.alpha[0]), np.abs(TRUE.beta[0]), np.abs(TRUE.alpha[1]),
+                      np.abs(TRUE.beta[1])])
+    np.testing.assert_allclose(updates[0], np.concatenate([x[:3] + (u - x[3:]) @ gain, u]))
+    np.testing.assert_allclose([v.value() for v in updates[1]], updates[0], rtol=1e-15)
+    np.testing.assert_allclose(ExtractGradient(updates[1][:3]), gain.T, rtol=1e-15)
+    np.testing.assert_allclose([v.Evaluate() for v in updates[2]], updates[0], rtol=1e-15)
     with pytest.raises(ValueError, match="model"):
         EndpointStiffnessEstimator()
 
@@ -132,7 +158,6 @@ def test_calibrate_flags_an_axis_without_variation_and_trend_on_constant_data():
 
 
 def test_joint_stiffness_from_endpoint_eq18_at_a_hand_computed_point():
-    from exo_drake.human.stiffness_transfer import JointStiffnessFromEndpoint
     sys = JointStiffnessFromEndpoint((0.3, 0.25))
     assert sys.ToAutoDiffXd() is not None and sys.ToSymbolic() is not None
     ctx = sys.CreateDefaultContext()
@@ -146,8 +171,73 @@ def test_joint_stiffness_from_endpoint_eq18_at_a_hand_computed_point():
     np.testing.assert_allclose(sys.GetOutputPort("viscosity").Eval(ctx), 2.0 * np.sqrt(expected))
 
 
+def test_joint_stiffness_and_endpoint_truth_scalar_conversion(scalar_conversion):
+    """Eq (18) and its truth observer under AutoDiff and symbolic; d(K_J)/d(K_P) = J_aj^2."""
+    q, kp = np.array([0.4, 1.1]), np.array([300.0, 150.0])
+    values, grads = scalar_conversion(JointStiffnessFromEndpoint((0.3, 0.25), (2.0, 1.5)),
+                                      [kp, q])
+    J = planar_two_link_jacobian(q, 0.3, 0.25)[[0, 2]]
+    np.testing.assert_allclose(values[0], np.diag(J.T @ np.diag(kp) @ J), rtol=1e-12)
+    np.testing.assert_allclose(values[1], [2.0, 1.5] * np.sqrt(values[0]), rtol=1e-12)
+    np.testing.assert_allclose(grads[0][:, :2], (J ** 2).T, rtol=1e-12)
+    truth, _ = scalar_conversion(EndpointTruth((0.3, 0.25)), [[1.0, -0.5], [3.0, 7.0], q])
+    np.testing.assert_allclose(truth[0], np.concatenate([truth[1], truth[2]]))
+
+
+def assert_compiles_to_the_same_logs(diagram, loggers, blocks, duration_s=0.05):
+    """``compile_diagram(diagram)`` fuses every system named in ``blocks``, and each of the
+    ``loggers`` ({name: VectorLogSink}) logs what it logs in ``diagram`` within 1e-12 (a
+    compiled logger is found by its original path name)."""
+    compiled = compile_diagram(diagram)
+    fused = {e.system.rsplit("::", 1)[-1] for e in compiled.report.with_disposition("fused")}
+    assert set(blocks) <= fused, str(compiled.report)
+    contexts = []
+    for d in (diagram, compiled.diagram):
+        simulator = Simulator(d)
+        simulator.AdvanceTo(duration_s)
+        contexts.append(simulator.get_context())
+    for name, logger in loggers.items():
+        want = logger.FindLog(contexts[0]).data()
+        got = compiled.system(logger.GetSystemPathname()).FindLog(contexts[1]).data()
+        assert want.shape[1] > 10 and np.ptp(want) > 0, name
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, err_msg=name)
+
+
+def test_stiffness_blocks_compile_to_the_same_logs():
+    """An envelope (sines) into eq (16) with a planar model; its K_P through eq (18) at joint
+    angles of the same signal (a Gain, so every block reads the group only), and the truth
+    observer of the result: all fused, the logs unchanged."""
+    planar = StiffnessModel(alpha=TRUE.alpha[:, [0, 2]], beta=TRUE.beta[:, [0, 2]],
+                            residual=TRUE.residual[[0, 2]])
+    builder = DiagramBuilder()
+    envelope = builder.AddNamedSystem("envelope", Sine([0.3, 0.2, 0.25, 0.1], [5.0, 7.0, 3.0,
+                                                       11.0], [0.0, 1.0, 2.0, 3.0], 4))
+    shifted = builder.AddNamedSystem("envelope_offset", ConstantVectorSource(np.full(4, 0.4)))
+    total = builder.AddNamedSystem("envelope_total", Adder(2, 4))
+    builder.Connect(envelope.get_output_port(0), total.get_input_port(0))
+    builder.Connect(shifted.get_output_port(), total.get_input_port(1))
+    est = builder.AddNamedSystem("estimator", EndpointStiffnessEstimator(
+        planar, initial_stiffness=(100.0, 100.0)))
+    builder.Connect(total.get_output_port(), est.get_input_port())
+    angle = builder.AddNamedSystem("angle", Gain(2e-3, 2))
+    builder.Connect(est.get_output_port(), angle.get_input_port())
+    eq18 = builder.AddNamedSystem("eq18", JointStiffnessFromEndpoint((0.3, 0.25)))
+    builder.Connect(est.get_output_port(), eq18.GetInputPort("endpoint_stiffness"))
+    builder.Connect(angle.get_output_port(), eq18.GetInputPort("joint_angle"))
+    truth = builder.AddNamedSystem("truth", EndpointTruth((0.3, 0.25)))
+    builder.Connect(eq18.GetOutputPort("viscosity"), truth.GetInputPort("joint_torque"))
+    builder.Connect(eq18.GetOutputPort("stiffness"), truth.GetInputPort("joint_stiffness"))
+    builder.Connect(angle.get_output_port(), truth.GetInputPort("joint_angle"))
+    loggers = {name: LogVectorOutput(port, builder, 1.0 / 1024) for name, port in (
+        ("k_p", est.get_output_port()), ("k_j", eq18.GetOutputPort("stiffness")),
+        ("c_j", eq18.GetOutputPort("viscosity")),
+        ("handle_force", truth.GetOutputPort("handle_force")),
+        ("true_k_p", truth.GetOutputPort("endpoint_stiffness")))}
+    assert_compiles_to_the_same_logs(builder.Build(), loggers, ("estimator", "eq18", "truth"))
+
+
 def test_endpoint_truth_inverts_eq18_and_maps_torque_to_handle_force():
-    from exo_drake.human.stiffness_transfer import EndpointTruth, endpoint_stiffness_from_joint
+    from exo_drake.human.stiffness_transfer import endpoint_stiffness_from_joint
     J = planar_two_link_jacobian([0.4, 1.1], 0.3, 0.25)[[0, 2]]
     k_q = np.array([3.0, 7.0])
     k_p = endpoint_stiffness_from_joint(k_q, J)

@@ -21,9 +21,16 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
 from exo_drake.kernels import kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_shape
 from exo_drake.scalar import greater, select, vecmat
@@ -223,14 +230,27 @@ def endpoint_stiffness_gain(model: StiffnessModel, agonists, antagonists,
 
 
 @kernel
-def transferred_impedance_kernel(k_endpoint, q, l1, l2, nu):
-    """Eq (18)'s diagonal for a planar two-link arm, K_J,jj = sum_a K_a J_aj^2 with
+def transferred_stiffness_kernel(k_endpoint, q, l1, l2):
+    """Eq (18)'s diagonal for a planar two-link arm, K_J,jj = sum_a K_a J_aj^2 (N m/rad) with
     J = ``planar_two_link_jacobian``'s x and z rows at the joint angles q (rad) and
-    K_P = diag(K_xx, K_zz) (N/m), and the viscosity of eq (12)'s form, nu sqrt(K_J): returns
-    [K_J,11, K_J,22 (N m/rad), C_1, C_2 (N m s/rad)], any scalar type."""
+    K_P = diag(K_xx, K_zz) (N/m), any scalar type."""
     J = planar_two_link_jacobian(q, l1, l2)
-    k = k_endpoint[0] * J[0] * J[0] + k_endpoint[1] * J[2] * J[2]
-    return np.concatenate((k, nu * np.sqrt(k)))
+    return k_endpoint[0] * J[0] * J[0] + k_endpoint[1] * J[2] * J[2]
+
+
+@kernel
+def transferred_viscosity_kernel(k_endpoint, q, l1, l2, nu):
+    """The viscosity of eq (12)'s form for the transferred stiffness, C_j = nu_j sqrt(K_J,jj)
+    (N m s/rad, ``transferred_stiffness_kernel``), any scalar type."""
+    return nu * np.sqrt(transferred_stiffness_kernel(k_endpoint, q, l1, l2))
+
+
+@kernel
+def transferred_impedance_kernel(k_endpoint, q, l1, l2, nu):
+    """[K_J,11, K_J,22 (N m/rad), C_1, C_2 (N m s/rad)]: ``transferred_stiffness_kernel`` and
+    ``transferred_viscosity_kernel`` in one array, any scalar type."""
+    return np.concatenate((transferred_stiffness_kernel(k_endpoint, q, l1, l2),
+                           transferred_viscosity_kernel(k_endpoint, q, l1, l2, nu)))
 
 
 @kernel
@@ -242,124 +262,93 @@ def endpoint_stiffness_step(k, u, u_previous, gain, floor):
     return select(greater(k, floor), k, 0.0 * k + floor)
 
 
-@TemplateSystem.define("EndpointStiffnessEstimator_")
-def EndpointStiffnessEstimator_(T):
-    class Impl(LeafSystem_[T]):
-        """Incremental endpoint stiffness from sEMG, eqs (16)-(17), sampled at ``period`` s.
+@kernel
+def endpoint_stiffness_update(u, x, gain, floor):
+    """The next state [K (n_axes, N/m), u (n_channels)] of ``EndpointStiffnessEstimator`` from
+    its state x = [K, u_previous]: one ``endpoint_stiffness_step``, and the envelope u kept for
+    the next sample's increment."""
+    n = floor.shape[0]
+    return np.concatenate((endpoint_stiffness_step(x[:n], u, x[n:], gain, floor), u))
 
-        Input ``semg_envelope`` (n_channels); ``agonists`` / ``antagonists`` index its channels.
-        Discrete state [K_jj per axis, A_previous]; each sample
-        K <- max(K_floor, K + |alpha|^T Delta A_ago + |beta|^T Delta A_anta). Output
-        ``endpoint_stiffness`` (n_axes, N/m; n_axes from the model): the diagonal of K_P.
-        ``initial_stiffness`` (n_axes, N/m) is the robot's initial stiffness and the floor.
-        """
 
-        def _construct(self, model: StiffnessModel | None = None, agonists=(0, 2),
-                       antagonists=(1, 3), initial_stiffness=(200.0, 200.0, 200.0),
-                       period: float = 1.0 / 1024, n_channels: int = 4, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            if model is None:
-                raise ValueError("model: a calibrated StiffnessModel is required (see calibrate)")
-            check_positive("initial_stiffness", initial_stiffness)
-            check_positive("period", period)
-            self.args = (model, tuple(agonists), tuple(antagonists), tuple(initial_stiffness),
-                         period, n_channels)
-            n_axes = model.alpha.shape[1]
-            if len(initial_stiffness) != n_axes:
-                raise ValueError(f"initial_stiffness={initial_stiffness!r} must have one entry "
-                                 f"per force axis of the model ({n_axes})")
-            self._axes = n_axes
-            self._gain = endpoint_stiffness_gain(model, agonists, antagonists, n_channels)
-            self._floor = np.asarray(initial_stiffness, dtype=float)
-            self._u = self.DeclareVectorInputPort("semg_envelope", n_channels)
-            state = self.DeclareDiscreteState(np.concatenate([self._floor, np.zeros(n_channels)]))
-            self._state = state
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-            self.DeclareVectorOutputPort(
-                "endpoint_stiffness", n_axes,
-                lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(state).CopyToVector()[:n_axes]),
-                prerequisites_of_calc={self.discrete_state_ticket(state)})
+@block_system("EndpointStiffnessEstimator_")
+def EndpointStiffnessEstimator_(model: StiffnessModel | None = None, agonists=(0, 2),
+                                antagonists=(1, 3), initial_stiffness=(200.0, 200.0, 200.0),
+                                period: float = 1.0 / 1024, n_channels: int = 4) -> Block:
+    """Incremental endpoint stiffness from sEMG, eqs (16)-(17), sampled at ``period`` s.
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, *other.args, converter=converter)
-
-        def _update(self, context, discrete_state):
-            x = context.get_discrete_state(self._state).CopyToVector()
-            u = self._u.Eval(context)
-            n = self._axes
-            k = endpoint_stiffness_step(x[:n], u, x[n:], self._gain, self._floor)
-            discrete_state.set_value(self._state, np.concatenate([k, u]))
-
-    return Impl
+    Input ``semg_envelope`` (n_channels); ``agonists`` / ``antagonists`` index its channels.
+    Discrete state [K_jj per axis, A_previous]; each sample
+    K <- max(K_floor, K + |alpha|^T Delta A_ago + |beta|^T Delta A_anta)
+    (``endpoint_stiffness_update``). Output ``endpoint_stiffness`` (n_axes, N/m; n_axes from the
+    model): the diagonal of K_P. ``initial_stiffness`` (n_axes, N/m) is the robot's initial
+    stiffness and the floor.
+    """
+    if model is None:
+        raise ValueError("model: a calibrated StiffnessModel is required (see calibrate)")
+    check_positive("initial_stiffness", initial_stiffness)
+    check_positive("period", period)
+    n_axes = model.alpha.shape[1]
+    if len(initial_stiffness) != n_axes:
+        raise ValueError(f"initial_stiffness={initial_stiffness!r} must have one entry "
+                         f"per force axis of the model ({n_axes})")
+    floor = np.asarray(initial_stiffness, dtype=float)
+    gain = endpoint_stiffness_gain(model, agonists, antagonists, n_channels)
+    update = KernelCall(endpoint_stiffness_update, ("semg_envelope", STATE), (gain, floor))
+    return Block(inputs=(InputPort("semg_envelope", n_channels),),
+                 state=DiscreteState(np.concatenate([floor, np.zeros(n_channels)]), period,
+                                     update),
+                 outputs=(OutputPort("endpoint_stiffness", n_axes, slice_of=(STATE, 0, n_axes)),))
 
 
 EndpointStiffnessEstimator = EndpointStiffnessEstimator_[None]
 
 
-@TemplateSystem.define("JointStiffnessFromEndpoint_")
-def JointStiffnessFromEndpoint_(T):
-    class Impl(LeafSystem_[T]):
-        """Eq (18) for a planar two-link arm: K_J = J^T diag(K_xx, K_zz) J at the joint angles.
+@block_system("JointStiffnessFromEndpoint_")
+def JointStiffnessFromEndpoint_(lengths, nu=(2.0, 2.0)) -> Block:
+    """Eq (18) for a planar two-link arm: K_J = J^T diag(K_xx, K_zz) J at the joint angles.
 
-        Inputs ``endpoint_stiffness`` (2: K_xx, K_zz in N/m) and ``joint_angle`` (2, rad).
-        Outputs ``stiffness`` (2, N m/rad) and ``viscosity`` (2, N m s/rad). Reading: the
-        reference impedance model is diagonal per joint (eqs 23-29), so it receives the diagonal of
-        K_J; the viscosity follows eq (12)'s form, nu sqrt(K).
-        """
-
-        def _construct(self, lengths, nu=(2.0, 2.0), converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            check_positive("lengths", lengths)
-            check_positive("nu", nu)
-            self.lengths, self.nu = tuple(lengths), tuple(nu)
-            self._k = self.DeclareVectorInputPort("endpoint_stiffness", 2)
-            self._q = self.DeclareVectorInputPort("joint_angle", 2)
-            deps = {self._k.ticket(), self._q.ticket()}
-            self._impedance = transferred_impedance_kernel.for_scalar(T)
-            self._constants = (*(float(v) for v in self.lengths), np.asarray(self.nu, float))
-            for name, lo in (("stiffness", 0), ("viscosity", 2)):
-                self.DeclareVectorOutputPort(name, 2, self._calc(lo), prerequisites_of_calc=deps)
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.lengths, other.nu, converter=converter)
-
-        def _calc(self, lo):
-            def calc(context, output):
-                output.SetFromVector(self._impedance(
-                    self._k.Eval(context), self._q.Eval(context), *self._constants)[lo:lo + 2])
-            return calc
-
-    return Impl
+    ``lengths`` (2, m): the arm's links; ``nu`` (2): eq (12)'s viscosity factors.
+    Inputs ``endpoint_stiffness`` (2: K_xx, K_zz in N/m) and ``joint_angle`` (2, rad).
+    Outputs ``stiffness`` (2, N m/rad, ``transferred_stiffness_kernel``) and ``viscosity``
+    (2, N m s/rad, ``transferred_viscosity_kernel``). Reading: the reference impedance model is
+    diagonal per joint (eqs 23-29), so it receives the diagonal of K_J; the viscosity follows
+    eq (12)'s form, nu sqrt(K). Stateless.
+    """
+    check_positive("lengths", lengths)
+    check_positive("nu", nu)
+    l1, l2 = (float(v) for v in lengths)
+    reads = ("endpoint_stiffness", "joint_angle")
+    return Block(inputs=(InputPort("endpoint_stiffness", 2), InputPort("joint_angle", 2)),
+                 outputs=(OutputPort("stiffness", 2, call=KernelCall(
+                              transferred_stiffness_kernel, reads, (l1, l2))),
+                          OutputPort("viscosity", 2, call=KernelCall(
+                              transferred_viscosity_kernel, reads,
+                              (l1, l2, np.asarray(nu, float))))))
 
 
 JointStiffnessFromEndpoint = JointStiffnessFromEndpoint_[None]
 
 
-class EndpointTruth(LeafSystem):
-    """The simulated human's handle force and true endpoint stiffness, for logging (double only).
+@block_system("EndpointTruth_")
+def EndpointTruth_(lengths) -> Block:
+    """The simulated human's handle force and true endpoint stiffness, for logging.
 
-    Inputs ``joint_torque`` (2: the torque the human applies to the exoskeleton's joints through
-    the cuffs, N m), ``joint_stiffness`` (2: the human's true joint stiffness, N m/rad) and
-    ``joint_angle`` (2, rad). Outputs ``handle_force`` (2: f_x, f_z in N, J^-T tau: what a
-    force/torque sensor at the handle would read if the cuffs' load went through it) and
-    ``endpoint_stiffness`` (2: K_xx, K_zz in N/m, the diagonal of J^-T K_q J^-1), both from
-    ``endpoint_truth_kernel``.
+    ``lengths`` (2, m): the human arm's links. Inputs ``joint_torque`` (2: the torque the human
+    applies to the exoskeleton's joints through the cuffs, N m), ``joint_stiffness`` (2: the
+    human's true joint stiffness, N m/rad) and ``joint_angle`` (2, rad). Outputs ``truth``
+    [handle_force, endpoint_stiffness] (4, ``endpoint_truth_kernel``) and its slices
+    ``handle_force`` (2: f_x, f_z in N, J^-T tau: what a force/torque sensor at the handle would
+    read if the cuffs' load went through it) and ``endpoint_stiffness`` (2: K_xx, K_zz in N/m,
+    the diagonal of J^-T K_q J^-1, the inverse of eq (18)). Stateless.
     """
+    check_positive("lengths", lengths)
+    names = ("joint_torque", "joint_stiffness", "joint_angle")
+    truth = OutputPort("truth", 4, call=KernelCall(endpoint_truth_kernel, names,
+                                                   tuple(float(v) for v in lengths)))
+    return Block(inputs=tuple(InputPort(name, 2) for name in names),
+                 outputs=(truth, OutputPort("handle_force", 2, slice_of=("truth", 0, 2)),
+                          OutputPort("endpoint_stiffness", 2, slice_of=("truth", 2, 4))))
 
-    def __init__(self, lengths):
-        super().__init__()
-        check_positive("lengths", lengths)
-        self.lengths = tuple(float(v) for v in lengths)
-        self._truth = endpoint_truth_kernel.for_scalar(float)
-        self._tau = self.DeclareVectorInputPort("joint_torque", 2)
-        self._k = self.DeclareVectorInputPort("joint_stiffness", 2)
-        self._q = self.DeclareVectorInputPort("joint_angle", 2)
-        truth = self.DeclareVectorOutputPort(
-            "truth", 4, lambda c, o: o.SetFromVector(self._truth(
-                self._tau.Eval(c), self._k.Eval(c), self._q.Eval(c), *self.lengths)),
-            prerequisites_of_calc={self._tau.ticket(), self._k.ticket(), self._q.ticket()})
-        for name, lo in (("handle_force", 0), ("endpoint_stiffness", 2)):
-            self.DeclareVectorOutputPort(
-                name, 2, lambda c, o, lo=lo: o.SetFromVector(truth.Eval(c)[lo:lo + 2]),
-                prerequisites_of_calc={truth.cache_entry().ticket()})
+
+EndpointTruth = EndpointTruth_[None]
