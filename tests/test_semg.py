@@ -2,12 +2,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Sine
 from scipy import signal
+from test_stiffness_transfer import TRUE, assert_compiles_to_the_same_logs
 
 from exo_drake.human.semg import (
     ActivationParams,
     MuscleActivation,
+    Rectifier,
     SemgProcessing,
     activation,
     cocontraction_profile,
@@ -18,6 +20,7 @@ from exo_drake.human.semg import (
     sos_to_state_space,
     synthetic_semg,
 )
+from exo_drake.human.stiffness_transfer import EndpointStiffnessEstimator
 
 FS = 1024.0
 
@@ -147,6 +150,32 @@ def test_activation_scalar_conversion(scalar_conversion):
     values, grads = scalar_conversion(MuscleActivation(ActivationParams(shape_factor=-2.0)), [u])
     np.testing.assert_allclose(values[0], activation(u, -2.0))
     np.testing.assert_allclose(np.diag(grads[0]), -2.0 * np.exp(-2.0 * u) / (np.exp(-2.0) - 1))
+
+
+def test_rectifier_is_the_absolute_value_under_every_scalar_type(scalar_conversion):
+    y = np.array([-0.3, 0.0, 0.2, -1.5])
+    values, grads = scalar_conversion(Rectifier(4), [y])
+    np.testing.assert_array_equal(values[0], [0.3, 0.0, 0.2, 1.5])
+    np.testing.assert_array_equal(np.diag(grads[0])[[0, 2, 3]], [-1.0, 1.0, -1.0])
+
+
+def test_rectifier_and_activation_compile_to_the_same_logs():
+    """A signal of both signs, rectified, then eq (1), into eq (16)'s estimator (the stateful
+    block the stateless ones fuse next to): all fused, the logs unchanged."""
+    builder = DiagramBuilder()
+    filtered = builder.AddNamedSystem("filtered", Sine([0.6, 0.9, 0.4, 1.2], [5.0, 7.0, 3.0,
+                                                       11.0], [0.0, 1.0, 2.0, 3.0], 4))
+    rect = builder.AddNamedSystem("rectifier", Rectifier(4))
+    builder.Connect(filtered.get_output_port(0), rect.get_input_port())
+    act = builder.AddNamedSystem("activation", MuscleActivation())
+    builder.Connect(rect.get_output_port(), act.get_input_port())
+    est = builder.AddNamedSystem("estimator", EndpointStiffnessEstimator(TRUE))
+    builder.Connect(act.get_output_port(), est.get_input_port())
+    loggers = {name: LogVectorOutput(port, builder, 1.0 / FS) for name, port in (
+        ("rectified", rect.get_output_port()), ("activation", act.get_output_port()),
+        ("k_p", est.get_output_port()))}
+    assert_compiles_to_the_same_logs(builder.Build(), loggers,
+                                     ("rectifier", "activation", "estimator"))
 
 
 def test_processing_step_kernel_is_the_two_stages_with_the_rectifier_between():

@@ -16,12 +16,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem, LeafSystem_
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LinearSystem, TrajectorySource
-from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
+from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
 from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
@@ -374,22 +374,19 @@ def latched_realisation(A, B, C, D):
     return A2, B2, C2, np.zeros((p, m))
 
 
-@TemplateSystem.define("Rectifier_")
-def Rectifier_(T):
-    class Impl(LeafSystem_[T]):
-        """Full-wave rectification |y|: input ``filtered`` (n), output ``rectified`` (n)."""
+@kernel
+def rectify_kernel(filtered):
+    """Full-wave rectification |y| (mV), any scalar type."""
+    return np.abs(filtered)
 
-        def _construct(self, n: int, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.n = n
-            self._u = self.DeclareVectorInputPort("filtered", n)
-            self.DeclareVectorOutputPort("rectified", n, lambda c, o: o.SetFromVector(
-                np.abs(self._u.Eval(c))), prerequisites_of_calc={self._u.ticket()})
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.n, converter=converter)
-
-    return Impl
+@block_system("Rectifier_")
+def Rectifier_(n: int = 4) -> Block:
+    """Full-wave rectification |y|: input ``filtered`` (n, mV), output ``rectified`` (n, mV).
+    Stateless."""
+    return Block(inputs=(InputPort("filtered", n),),
+                 outputs=(OutputPort("rectified", n, call=KernelCall(rectify_kernel,
+                                                                      ("filtered",))),))
 
 
 Rectifier = Rectifier_[None]
@@ -495,32 +492,17 @@ def activation_kernel(u, shape_factor):
     return (np.exp(shape_factor * u) - 1.0) / (np.exp(shape_factor) - 1.0)
 
 
-@TemplateSystem.define("MuscleActivation_")
-def MuscleActivation_(T):
-    class Impl(LeafSystem_[T]):
-        """Activation dynamics, Li et al. 2017 eq (1); see ``ActivationParams``.
+@block_system("MuscleActivation_")
+def MuscleActivation_(params: ActivationParams = ActivationParams()) -> Block:
+    """Activation dynamics, Li et al. 2017 eq (1); see ``ActivationParams``.
 
-        Input ``semg_envelope`` (n, dimensionless u, saturated to [0, 1]); output ``activation``
-        (n, in [0, 1]).
-        """
-
-        def _construct(self, params: ActivationParams = ActivationParams(), converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = params
-            n = params.n_channels
-            self._activation = activation_kernel.for_scalar(T)
-            u = self.DeclareVectorInputPort("semg_envelope", n)
-            self.DeclareVectorOutputPort("activation", n, self._calc,
-                                         prerequisites_of_calc={u.ticket()})
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
-
-        def _calc(self, context, output):
-            output.SetFromVector(self._activation(self.get_input_port(0).Eval(context),
-                                                   float(self.params.shape_factor)))
-
-    return Impl
+    Input ``semg_envelope`` (n, dimensionless u, saturated to [0, 1]); output ``activation``
+    (n, in [0, 1]). Stateless.
+    """
+    n = params.n_channels
+    return Block(inputs=(InputPort("semg_envelope", n),),
+                 outputs=(OutputPort("activation", n, call=KernelCall(
+                     activation_kernel, ("semg_envelope",), (float(params.shape_factor),))),))
 
 
 MuscleActivation = MuscleActivation_[None]
