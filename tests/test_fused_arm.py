@@ -5,7 +5,8 @@ from pydrake.systems.framework import DiagramBuilder
 from exo_drake.experiments.fused_arm import STATE_ORDER, FusedCoupledArm
 from exo_drake.human.muscle import MuscleSetParams, hill_muscle
 from exo_drake.human.muscle_control import joint_torque_matrix
-from exo_drake.human.semg import ExcitationSemg, ExcitationSemgSamples, SyntheticSemgParams
+from exo_drake.human.semg import SyntheticSemgParams
+from exo_drake.human.semg_source import ExcitationSemg, ExcitationSemgSamples
 from exo_drake.human.stiffness_transfer import (
     joint_stiffness_from_endpoint,
     planar_two_link_jacobian,

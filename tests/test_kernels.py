@@ -112,9 +112,9 @@ KERNEL_CASES = [
     ("robot.actuators.deadzone_kernel", _deadzone_args),
     ("human.semg.activation_kernel", lambda rng: (rng.uniform(-0.2, 1.2, 4), -1.5)),
     ("human.semg.semg_processing_step_kernel", _semg_step_args),
-    ("human.semg.raw_semg_kernel", lambda rng: (rng.uniform(-0.2, 1.2, 4), rng.normal(size=4),
-                                                rng.normal(size=4), np.array([0.5, np.inf,
-                                                                              1.0, 2.0]))),
+    ("human.semg_source.raw_semg_kernel", lambda rng: (
+        rng.uniform(-0.2, 1.2, 4), rng.normal(size=4), rng.normal(size=4),
+        np.array([0.5, np.inf, 1.0, 2.0]))),
     ("human.motor_control.motor_command_kernel", lambda rng: (
         rng.normal(size=2) * 30, rng.normal(size=2) * 30, np.array([20.0, 10.0]), 0.4)),
     ("human.muscle_control.activation_step_kernel",

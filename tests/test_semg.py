@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Sine
@@ -20,6 +21,7 @@ from exo_drake.human.semg import (
     sos_to_state_space,
     synthetic_semg,
 )
+from exo_drake.human.semg_source import ExcitationSemg, sample_row
 from exo_drake.human.stiffness_transfer import EndpointStiffnessEstimator
 
 FS = 1024.0
@@ -193,3 +195,64 @@ def test_processing_step_kernel_is_the_two_stages_with_the_rectifier_between():
         C1 @ x_pre_next)))
     got = semg_processing_step_kernel(raw, x_pre, x_env, A1, B1, C1, A2, B2, C2, D2)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+
+
+def _raw_update(system, u, t):
+    """``system``'s next held sample for the excitations u at the sample time t (s)."""
+    ctx = system.CreateDefaultContext()
+    system.get_input_port().FixValue(ctx, u)
+    ctx.SetTime(t)
+    return system.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+
+
+def test_excitation_semg_samples_the_tables_from_a_faults_onset_to_past_their_end():
+    """raw = clip(u, 0, 1) carrier[k] + additive[k] at k = round(t fs); a saturating electrode
+    clips its channel to +-magnitude from the onset's sample on; after the tables' last row
+    (duration 0.05 s: 54 rows) that row serves."""
+    from exo_drake.faults import Fault
+    from exo_drake.human.semg import semg_components
+    fault = Fault("electrode_saturation", channel=1, onset_s=20 / FS, magnitude=0.05)
+    block = ExcitationSemg(2, FS, 0.05, 3, fault=fault)
+    carrier, additive = semg_components(54, 2, FS, 3)
+    u = np.array([0.5, 1.4])                                # u_2 saturates to 1
+    assert sample_row(np.array([10 / FS]), FS, 54) == 10
+    assert sample_row(np.array([1.0]), FS, 54) == 53
+    before = _raw_update(block, u, 19 / FS)
+    np.testing.assert_array_equal(before, [0.5, 1.0] * carrier[19] + additive[19])
+    assert abs(before[1]) > 0.5                             # not clipped before the onset
+    for k in (20, 25):                                      # 1.52 and -2.46 mV unclipped
+        after = _raw_update(block, u, k / FS)
+        assert after[0] == 0.5 * carrier[k, 0] + additive[k, 0]
+        assert after[1] == np.clip(carrier[k, 1] + additive[k, 1], -0.05, 0.05)
+        assert abs(after[1]) == 0.05
+    np.testing.assert_array_equal(_raw_update(block, u, 1.0),
+                                  _raw_update(block, u, 53 / FS))
+    np.testing.assert_array_equal(block.get_output_port().Eval(block.CreateDefaultContext()),
+                                  [0.0, 0.0])               # held sample before the first
+
+
+def test_excitation_semg_converts_to_autodiff_and_refuses_a_symbolic_sample():
+    """AutoDiff: the float samples, d raw / d u = the carrier (u inside (0, 1)); symbolic: the
+    system converts, its update raises (a symbolic time has no sample row)."""
+    from exo_drake.human.semg import semg_components
+    block = ExcitationSemg(2, FS, 0.05, 3)
+    carrier, _ = semg_components(54, 2, FS, 3)
+    u, t = np.array([0.5, 0.2]), 12 / FS
+    ad = _raw_update(block.ToAutoDiffXd(), InitializeAutoDiff(u).reshape(-1), t)
+    np.testing.assert_array_equal([v.value() for v in ad], _raw_update(block, u, t))
+    np.testing.assert_array_equal(ExtractGradient(ad), np.diag(carrier[12]))
+    with pytest.raises(TypeError):
+        _raw_update(block.ToSymbolic(), u, t)
+
+
+@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
+    "the compiler does not read TIME yet (ExcitationSemg indexes its tables by the sample's "
+    "time): compile_diagram raises ValueError 'time' is not in list"))
+def test_excitation_semg_compiles_to_the_same_logs():
+    builder = DiagramBuilder()
+    excitation = builder.AddNamedSystem("excitation", Sine([0.6, 0.9, 0.4, 1.2], [5.0, 7.0, 3.0,
+                                                           11.0], [0.0, 1.0, 2.0, 3.0], 4))
+    source = builder.AddNamedSystem("semg_source", ExcitationSemg(4, FS, 0.05, 3))
+    builder.Connect(excitation.get_output_port(0), source.get_input_port())
+    loggers = {"raw": LogVectorOutput(source.get_output_port(), builder, 1.0 / FS)}
+    assert_compiles_to_the_same_logs(builder.Build(), loggers, ("semg_source",), 0.08)

@@ -189,7 +189,8 @@ def test_coupled_arm_plant_against_closed_form():
 
 def test_excitation_semg_is_the_modulated_carrier_and_applies_electrode_faults():
     from exo_drake.faults import Fault
-    from exo_drake.human.semg import ExcitationSemg, semg_components
+    from exo_drake.human.semg import semg_components
+    from exo_drake.human.semg_source import ExcitationSemg
     fs = 1024.0
     src = ExcitationSemg(2, fs, 1.0, seed=3)
     ctx = src.CreateDefaultContext()

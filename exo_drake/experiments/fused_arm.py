@@ -46,14 +46,13 @@ from exo_drake.human.muscle_control import (
     joint_torque_matrix,
 )
 from exo_drake.human.semg import (
-    ExcitationSemgSamples,
-    raw_semg_kernel,
     SemgFilterParams,
     SyntheticSemgParams,
     activation_kernel,
     semg_processing_matrices,
     semg_processing_step_kernel,
 )
+from exo_drake.human.semg_source import ExcitationSemgSamples, raw_semg_kernel
 from exo_drake.human.stiffness_transfer import (
     endpoint_stiffness_gain,
     endpoint_stiffness_step,

@@ -58,13 +58,13 @@ from exo_drake.human.stiffness_transfer import (
     fit_stiffness_trend,
 )
 from exo_drake.human.semg import (
-    ExcitationSemg,
     MuscleActivation,
     SemgProcessing,
     cocontraction_profile,
     semg_envelope,
     semg_playback_trajectory,
 )
+from exo_drake.human.semg_source import ExcitationSemg
 from exo_drake.robot.observers import (
     HighGainObserver,
     HighGainObserverParams,

@@ -8,7 +8,8 @@ The filters are designed once (``design_semg_filters``) and used both by the off
 ``semg_envelope`` (``scipy.signal.sosfilt``) and by the Drake diagram ``SemgProcessing`` (the same
 second-order sections realised as ``LinearSystem``s), so the two agree sample for sample.
 
-Signals are in millivolts; the envelope divided by the MVC envelope is dimensionless.
+Signals are in millivolts; the envelope divided by the MVC envelope is dimensionless. The raw
+sEMG made online from a simulated human's excitations is ``exo_drake.human.semg_source``.
 """
 
 from __future__ import annotations
@@ -16,13 +17,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
 from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
-from exo_drake.faults import SEMG_FAULTS, apply_semg_fault
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
 from exo_drake.scalar import clip, result_array, row_dot
@@ -266,79 +266,6 @@ def semg_components(n: int, m: int, fs: float, seed: int,
     hum = params.hum_mv * np.sin(2.0 * np.pi * params.hum_hz * t + phase)
     electrode = params.electrode_noise_mv * rng.standard_normal((n, m))
     return params.peak_mv * noise, hum + electrode
-
-
-class ExcitationSemg(LeafSystem):
-    """Raw sEMG made online from the human's own muscle excitations (closed loop).
-
-    raw_i(t_k) = u_i(t_k) carrier_i[k] + additive_i[k] (``semg_components``), sampled at ``fs``
-    and held; u is the input ``excitation`` (n, saturated to [0, 1]). ``fault`` (an electrode
-    fault of ``exo_drake.faults``) acts as it does on a recording (``apply_semg_fault``): dropout
-    leaves only electrode noise from its onset, saturation clips the channel's raw value.
-    Output ``raw_semg`` (n, mV).
-
-    ``params``: the source of carrier and additive, ``params.components(n_samples, n, fs,
-    seed)``: ``SyntheticSemgParams``, or a recording (``emg_files.EmgRecording``: carrier 0,
-    additive the recorded samples) that the electrodes then read instead of the excitations.
-    """
-
-    def __init__(self, n: int, fs: float, duration_s: float, seed: int,
-                 params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
-        super().__init__()
-        self._sample = ExcitationSemgSamples(n, fs, duration_s, seed, params, fault)
-        self._u = self.DeclareVectorInputPort("excitation", n)
-        self._raw = self.DeclareDiscreteState(n)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fs, 0.0, self._update)
-        self.DeclareStateOutputPort("raw_semg", self._raw)
-
-    def _update(self, context, discrete_state):
-        discrete_state.set_value(self._raw, self._sample(self._u.Eval(context),
-                                                         context.get_time()))
-
-
-class ExcitationSemgSamples:
-    """``ExcitationSemg``'s raw sample as a function: ``samples(u, t)`` is raw(t_k) (mV) for the
-    excitations u read at the sample t_k = t (the equation and the faults: ``ExcitationSemg``)."""
-
-    def __init__(self, n: int, fs: float, duration_s: float, seed: int,
-                 params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
-        samples = int(np.ceil(duration_s * fs)) + 2
-        self._carrier, self._additive = params.components(samples, n, fs, seed)
-        clip, clip_from = np.full(n, np.inf), 0.0
-        if fault is not None and fault.kind in SEMG_FAULTS:
-            if fault.channel >= n:
-                raise ValueError(f"fault channel={fault.channel} but there are {n} channels")
-            if fault.kind == "electrode_dropout":   # as offline: electrode noise only
-                self._carrier[min(int(round(fault.onset_s * fs)), samples):, fault.channel] = 0.0
-                self._additive = apply_semg_fault(self._additive, fs, fault)
-            else:                                   # clipping depends on u: applied per sample
-                clip_from, clip[fault.channel] = fault.onset_s, fault.magnitude
-        self._limit = np.where((np.arange(samples) / fs >= clip_from)[:, None], clip, np.inf)
-        self.fs = fs
-
-    def tables(self) -> tuple:
-        """(carrier, additive, limit), one row per sample k (at t = k / fs; the last row serves
-        every later sample): ``row``'s values for all samples at once."""
-        return self._carrier, self._additive, self._limit
-
-    def row(self, t: float) -> tuple:
-        """``raw_semg_kernel``'s (carrier, additive, limit) at the sample t (s)."""
-        k = min(int(round(t * self.fs)), self._carrier.shape[0] - 1)
-        return self._carrier[k], self._additive[k], self._limit[k]
-
-    def __call__(self, u, t: float) -> np.ndarray:
-        return raw_semg_kernel(np.asarray(u, float), *self.row(t))
-
-
-@kernel
-def raw_semg_kernel(u, carrier, additive, limit):
-    """One raw sample (mV): the excitations u saturated to [0, 1] times the carrier, plus the
-    additive hum and noise, clipped to +-limit (a saturating electrode; inf otherwise); one
-    channel at a time."""
-    out = result_array(u.shape[0], u, carrier)
-    for i in range(u.shape[0]):
-        out[i] = clip(clip(u[i], 0.0, 1.0) * carrier[i] + additive[i], -limit[i], limit[i])
-    return out
 
 
 def semg_playback_trajectory(raw, fs: float) -> PiecewisePolynomial:
