@@ -1,16 +1,16 @@
 """Raw sEMG made online from the simulated human's own muscle excitations (closed loop).
 
 Li et al. 2017 record the sEMG of the subject's muscles; with a simulated human the electrodes
-read its excitations u (dimensionless, saturated to [0, 1]), sampled at fs (Hz) and held:
+read its excitations u (dimensionless), sampled at fs (Hz) and held:
 
-    raw_i(t_k) = clip(u_i(t_k) carrier_i[k] + additive_i[k], -limit_i[k], limit_i[k])   (mV)
+    raw_i(t_k) = clip(clip(u_i(t_k), 0, 1) carrier_i[k] + additive_i[k], -limit_i[k], limit_i[k])
 
 with carrier and additive the two parts of a raw source (``SyntheticSemgParams.components``:
 band-limited noise and hum plus electrode noise; or a recording, ``emg_files.EmgRecording``:
-carrier 0, additive the recorded samples) and limit the clip level of a saturating electrode
-(inf otherwise). ``ExcitationSemgSamples`` precomputes the three as tables with one row per
-sample k = round(t fs) (the last row serving every later sample); ``ExcitationSemg`` is the
-block that reads them at each sample.
+carrier 0, additive the recorded samples), all in mV, and limit the clip level of a saturating
+electrode (mV; inf otherwise). ``ExcitationSemgSamples`` precomputes the three as tables with
+one row per sample k = round(t fs) (the last row serving every later sample);
+``ExcitationSemg`` is the block that reads them at each sample.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class ExcitationSemgSamples:
                  params: SyntheticSemgParams = SyntheticSemgParams(), fault=None):
         samples = int(np.ceil(duration_s * fs)) + 2
         self._carrier, self._additive = params.components(samples, n, fs, seed)
-        clip, clip_from = np.full(n, np.inf), 0.0
+        clip_mv, clip_from = np.full(n, np.inf), 0.0
         if fault is not None and fault.kind in SEMG_FAULTS:
             if fault.channel >= n:
                 raise ValueError(f"fault channel={fault.channel} but there are {n} channels")
@@ -54,8 +54,8 @@ class ExcitationSemgSamples:
                 self._carrier[min(int(round(fault.onset_s * fs)), samples):, fault.channel] = 0.0
                 self._additive = apply_semg_fault(self._additive, fs, fault)
             else:                                   # clipping depends on u: applied per sample
-                clip_from, clip[fault.channel] = fault.onset_s, fault.magnitude
-        self._limit = np.where((np.arange(samples) / fs >= clip_from)[:, None], clip, np.inf)
+                clip_from, clip_mv[fault.channel] = fault.onset_s, fault.magnitude
+        self._limit = np.where((np.arange(samples) / fs >= clip_from)[:, None], clip_mv, np.inf)
         self.fs = fs
 
     def tables(self) -> tuple:
