@@ -277,9 +277,10 @@ def test_every_primitive_as_drake_computes_it():
     assert np.ptp(values[0][0][:3]) > 0 and np.max(np.abs(values[0][0][:3])) == 0.5  # clipped
 
 
-def test_blocks_at_another_period_are_named():
-    """The group runs at the period most contract blocks share, or the one asked for; a block
-    at another period is named and stays a Drake system, with the same results."""
+def test_blocks_at_several_periods_or_the_one_asked_for():
+    """The group runs its members at each of their periods (one update event per rate); with
+    ``period_s`` only the members at that period fuse, a block at another period is named and
+    stays a Drake system; the results are the same."""
     builder = DiagramBuilder()
     wave = builder.AddNamedSystem("wave", Sine([1.0, 2.0], [300.0, 500.0], [0.0, 1.0], 2))
     for name, period in (("fast_a", 1e-3), ("fast_b", 1e-3), ("slow", 2e-3)):
@@ -289,12 +290,13 @@ def test_blocks_at_another_period_are_named():
         builder.ExportOutput(pd.GetOutputPort("torque"), name)
     diagram = builder.Build()
     compiled = compile_diagram(diagram)
-    (entry,) = compiled.report.not_compilable
-    assert entry.system.endswith("slow") and "period 0.002 s" in entry.reason
+    assert not compiled.report.not_compilable
+    assert compiled.report.rates == ((1e-3, 0.0), (2e-3, 0.0))
     assert compiled.report.period_s == 1e-3
     chosen = compile_diagram(diagram, period_s=2e-3)
     assert {e.system.rsplit("::", 1)[-1] for e in chosen.report.not_compilable} == {
         "fast_a", "fast_b"}
+    assert "period 0.001 s" in chosen.report.not_compilable[0].reason
     outputs = []
     for d in (diagram, compiled.diagram, chosen.diagram):
         simulator = Simulator(d)

@@ -47,15 +47,23 @@ def test_registered_closed_form_is_the_plant():
                                    rtol=1e-11, atol=1e-11)
 
 
-def test_step_the_error_control_rejects_is_refused():
-    """A 40 times faster observer: Drake's error control would take smaller steps than one
-    per millisecond, and the compiled run stops naming the fix."""
-    diagram, _ = user_loop(observer_params=HighGainObserverParams(epsilon=0.015 / 40))
-    compiled = compile_diagram(diagram)
+def test_error_control_shrinking_the_steps_is_followed():
+    """A 40 times faster observer: Drake's error control rejects steps and takes several per
+    millisecond; the compiled step follows it step for step (rejections, the ideal step carried
+    from update to update) and logs what the modular diagram logs (over 30 ms: the loop with
+    this observer amplifies round-off, so that two runs of the modular diagram, its kernels
+    compiled and not, part by 1e-6 after 50 ms)."""
+    diagram, names = user_loop(observer_params=HighGainObserverParams(epsilon=0.015 / 40))
+    compiled = compile_diagram(diagram, block_s=0.01)
     assert compiled.report.integrates
-    result = simulate(compiled.diagram, 0.2)
-    assert result.status == "error" and "use the uncompiled diagram" in result.message
-    assert simulate(diagram, 0.2).ok
+    result, modular = _run(diagram, _finder(diagram), names, 0.03)
+    fast_result, fast = _run(compiled.diagram, compiled.system, names, 0.03)
+    for name in names:
+        np.testing.assert_allclose(fast[name], modular[name], rtol=1e-9, atol=1e-9,
+                                   err_msg=name)
+    ideal = compiled.group.GetMyContextFromRoot(fast_result.context).get_discrete_state(
+        1).GetAtIndex(1)
+    assert ideal < 1e-3                          # smaller than a period: several steps each
 
 
 def _lag_loop(log_period_s: float, trajectory: bool = False, pushed: bool = False):

@@ -70,21 +70,22 @@ def compile_diagram(diagram: Diagram, *, strict: bool = False, period_s: float |
                     block_s: float | None = None) -> CompiledDiagram:
     """Compiles a built float ``diagram`` (module docstring). ``strict``: raise
     ``NotCompilable`` naming every system that cannot be fused instead of keeping it;
-    ``period_s``: the group's period when the contract blocks run at several; ``max_step_s``,
-    ``accuracy``: those of the simulation (``simulate``'s) that integrated continuous members
-    must equal; ``block_s``: how far a group that integrates advances per update, a whole
-    number of its periods (the loggers' period: then outputs may be read only at its
-    multiples; by default one period; a group that does not integrate ignores it)."""
+    ``period_s``: fuse only the discrete members at that period (by default every period, one
+    multirate group); ``max_step_s``, ``accuracy``: those of the simulation (``simulate``'s)
+    that integrated continuous members must equal; ``block_s``: how far a group that
+    integrates advances per update, a whole number of one of its periods (the loggers' period:
+    then outputs may be read only at its multiples; by default its fastest period; a group that
+    does not integrate ignores it)."""
     if not isinstance(diagram, Diagram):
         raise TypeError(f"compile_diagram takes a built float Diagram, got {type(diagram)}")
     flat = flatten(diagram)
     step = (max_step_s, accuracy)
-    chosen = plan(flat, period_s, step)
+    chosen = plan(flat, period_s)
     if chosen.report.integrates:
         program = build_program(flat, chosen)
         read = [program.inputs[m][0] for m in program.derivative_inputs()]
         if read:
-            chosen = plan(flat, period_s, step, refused=f"the derivatives read {read} from "
+            chosen = plan(flat, period_s, refused=f"the derivatives read {read} from "
                                                         f"outside it, between its events")
     report = chosen.report
     if strict and report.not_compilable:

@@ -2,26 +2,36 @@
 
 The module has three kinds of functions, each ``numba.njit(cache=True)``:
 
-  update(x, u, c)         the next [X, Y] from X and the inputs the update reads (tuple u):
-                          every signal the members' updates read, in topological order, then
-                          each member's own update kernel on its slice of the old X (Drake's
-                          semantics: all updates of an instant read the same state and the
-                          inputs at that instant), then Y = state_outputs(X_next, c)
+  update(t, x, xn, u, c, due)
+                          the next [X, Y] at time t from X and the inputs the update reads
+                          (tuple u): every signal the due members' updates read, in
+                          topological order, then each member whose rate is due (``due[r]``)
+                          its own update kernel on its slice of the old X, the others' slices
+                          taken from xn (Drake's semantics: all updates of an instant read the
+                          same state and the inputs at that instant; xn holds what the updates
+                          of the other rates of that instant wrote), then Y =
+                          state_outputs(X_next, c)
   state_outputs(x, c)     the state outputs (``Program.state_outputs``) of X, one vector Y
-  output_<k>(t, x, u, c)  output k of ``Program.read_outputs`` from X and the inputs it reads
-                          (and the time t, for the sources a group that integrates holds)
+  output_<k>(t, x, u, c)  output k of ``Program.read_outputs`` from X, the inputs it reads and
+                          the time t (blocks that read ``TIME``; the sources a group that
+                          integrates holds)
 
 A group that integrates (``Program.integrates``) has instead
 
   derivative(t, xd, xc, c)
                           d/dt of the continuous states xc with the discrete states xd held:
                           each continuous member's own derivative kernel
-  update(t, h, x, u, c)   X after the periods t[i] -> t[i] + h[i] (i < len(h)) from X, and
-                          the largest RK3 error estimate: in each, the discrete updates at t[i]
-                          as above (u[j][i]: input j at t[i]), then one step of Drake's RK3 of
-                          X[nd:] over h[i] with the new discrete states held (``rk3_stage`` /
-                          ``rk3_combine`` around ``derivative``: what Drake's simulator does
-                          between the events)
+  update(t, due, x, u, c, ideal, max_step, accuracy)
+                          (X at t[-1], the ideal next step, success) from X at t[0]: at each
+                          event t[i] (i < len(t) - 1) the discrete updates of the rates due
+                          then (``due[i, r]``) as above (u[j][i]: input j at t[i]), then Drake's
+                          error-controlled RK3 of X[nd:] to t[i + 1] with the new discrete
+                          states held: ``IntegratorBase::IntegrateNoFurtherThanTime`` and
+                          ``StepOnceErrorControlledAtMost`` step for step (the step attempted
+                          from the ideal one, ``rk3_attempt``; ``rk3_stage`` / ``rk3_combine``
+                          around ``derivative``; accepted or shrunk, and the ideal step kept
+                          or changed, by ``rk3_adjust``). Fails (False) where Drake's step
+                          would fall below its minimum.
 
 ``c`` holds the constants, one tuple per node and per kernel call, passed as arguments (not
 frozen into the code): the source depends only on the diagram's structure, so a diagram with
@@ -48,12 +58,18 @@ from pathlib import Path
 import numpy as np
 
 from exo_drake import kernels
-from exo_drake.block import STATE
+from exo_drake.block import STATE, TIME
 from exo_drake.compiler.program import Program
-from exo_drake.rk3 import rk3_combine, rk3_stage
+from exo_drake.rk3 import rk3_adjust, rk3_attempt, rk3_combine, rk3_stage
 from exo_drake.scalar import matvec
 
-STEPPERS = {"rk3_stage": rk3_stage, "rk3_combine": rk3_combine}
+STEPPERS = {"rk3_stage": rk3_stage, "rk3_combine": rk3_combine, "rk3_attempt": rk3_attempt,
+            "rk3_adjust": rk3_adjust}
+STRETCH = 1.01
+"""Drake's ``IntegratorBase::get_stretch_factor``: a step may stretch by this to an event."""
+SMALLEST_STEP = 1e-14
+"""The step (times max(1, |t|)) below which the generated integration gives up, as Drake's
+error control throws below its working minimum step."""
 
 
 class _Emitter:
@@ -78,6 +94,8 @@ class _Emitter:
         """The expression of a signal or ``STATE`` (emitting what it needs first)."""
         if read == STATE:
             return "x"
+        if read == TIME:
+            return f"np.array([{self.time}])"
         if read[0] == "in":
             return self.inputs[read[1]]
         if read in self.done:
@@ -150,14 +168,17 @@ def generate(program: Program) -> tuple[str, dict]:
     return "\n".join(code) + "\n", called | (STEPPERS if program.integrates else {})
 
 
-def _discrete_updates(program: Program, emitter: _Emitter) -> list:
-    """``out`` (X and Y) and the lines storing each discrete member's update into it."""
+def _discrete_updates(program: Program, emitter: _Emitter, start: str, size: int) -> list:
+    """``out`` (X, and room for ``size`` more) from ``start`` and the lines storing each due
+    discrete member's update into it."""
     nx = len(program.x0)
-    body = [f"    out = np.empty({nx + sum(o.size for o in program.state_outputs)})"]
+    body = [f"    out = np.empty({nx + size})", f"    out[:{nx}] = {start}"]
     for i, node in enumerate(program.nodes):
         if node.state is not None and not node.continuous:
-            body.append(f"    out[{node.state[0]}:{node.state[1]}] = "
-                        f"{emitter.call(i, len(node.calls) - 1)}")
+            due = "due[i, %d]" % node.rate if program.integrates else "due[%d]" % node.rate
+            body += [f"    if {due}:",
+                     f"        out[{node.state[0]}:{node.state[1]}] = "
+                     f"{emitter.call(i, len(node.calls) - 1)}"]
     return body
 
 
@@ -172,9 +193,10 @@ def _discrete(program: Program, names: dict) -> list:
     code = _function("state_outputs", "x, c", [*y.lines, *body, "    return y"])
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
-    body = _discrete_updates(program, update)
+    body = _discrete_updates(program, update, "xn",
+                             sum(o.size for o in program.state_outputs))
     body += [f"    out[{nx}:] = state_outputs(out[:{nx}], c)", "    return out"]
-    return code + _function("update", "x, u, c", [*update.lines, *body])
+    return code + _function("update", "t, x, xn, u, c, due", [*update.lines, *body])
 
 
 def _integrated(program: Program, names: dict) -> list:
@@ -190,18 +212,33 @@ def _integrated(program: Program, names: dict) -> list:
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)},
                       time="t[i]")
-    body = _discrete_updates(program, update)
-    body += [f"    y = x[{nd}:]", f"    k = np.empty((3, {nc}))",
-             "    for stage in range(3):",
-             "        t_s, y_s = rk3_stage(stage, t[i], h[i], y, k)",
-             f"        k[stage] = derivative(t_s, out[:{nd}], y_s, c)",
-             "    y_1, error = rk3_combine(y, h[i], k)",
-             f"    out[{nd}:] = y_1", "    x = out",
-             "    if error != error or error > worst:   # NaN sticks",
-             "        worst = error"]
-    loop = ["    worst = 0.0", "    for i in range(h.shape[0]):",
-            *["    " + line for line in update.lines + body], "    return x, worst"]
-    return code + _function("update", "t, h, x, u, c", loop)
+    body = _discrete_updates(program, update, "x", 0)
+    body += [f"    y = out[{nd}:].copy()", f"    k = np.empty((3, {nc}))", "    tn = t[i]",
+             "    while tn < t[i + 1]:",
+             "        target = t[i + 1]",
+             f"        if tn + max_step * {STRETCH!r} < target:",
+             "            target = tn + max_step",
+             "        h_max = target - tn",
+             "        attempt = ideal",
+             "        while True:",
+             "            step, limited = rk3_attempt(h_max, attempt, max_step)",
+             f"            if step < {SMALLEST_STEP!r} * max(1.0, abs(tn)):",
+             "                return x, ideal, False",
+             "            for stage in range(3):",
+             "                t_s, y_s = rk3_stage(stage, tn, step, y, k)",
+             f"                k[stage] = derivative(t_s, out[:{nd}], y_s, c)",
+             "            y_1, error = rk3_combine(y, step, k)",
+             "            accepted, attempt = rk3_adjust(error, step, accuracy, max_step)",
+             "            if accepted:",
+             "                if not limited:",
+             "                    ideal = attempt",
+             "                break",
+             "        y = y_1",
+             "        tn = target if step == h_max else tn + step",
+             f"    out[{nd}:] = y", "    x = out"]
+    loop = ["    for i in range(t.shape[0] - 1):",
+            *["    " + line for line in update.lines + body], "    return x, ideal, True"]
+    return code + _function("update", "t, due, x, u, c, ideal, max_step, accuracy", loop)
 
 
 def _cache_root() -> Path:

@@ -1,14 +1,16 @@
 """Which leaves of a flattened diagram are fused, and why each other one is not.
 
 The compiled group is built around its *members*: the discrete blocks on the block contract
-(``exo_drake.block``) that update at one period and offset (the caller's, or the one most such
-blocks share). Continuous members (contract blocks with a ``ContinuousState``, a continuous
-``LinearSystem``, a plant with a registered ``ClosedForm``) join when the group can be the
-whole loop (``integrates``): every leaf but the loggers and the sources is a member or fused,
-the group runs from t = 0, and Drake's error-controlled RK3 would take one step per period
-(``rk3_attempt`` of the period from ``initial_step_target``). Then nothing outside reads the
-continuous states between the group's events, and the group integrates them there itself.
-Otherwise they stay Drake systems, and the report says why. Stateless nodes (contract blocks
+(``exo_drake.block``, and Drake's ``DiscreteTimeDelay`` and discrete ``LinearSystem`` through
+their translations in ``exo_drake.compiler.primitives``), at every period and offset they
+update at (its *rates*; or only at the caller's ``period_s``). Continuous members (contract
+blocks with a ``ContinuousState``, a continuous ``LinearSystem``, a plant with a registered
+``ClosedForm``) join when the group can be the whole loop (``integrates``): every leaf but the
+loggers, the sources and the stateless systems that feed only loggers (the truth observers:
+Drake evaluates them when the loggers publish, from the group's outputs) is a member or fused,
+and every rate has offset 0. Then nothing outside reads the continuous states between the
+group's events, and the group integrates them there itself, with Drake's error-controlled
+RK3 step by step. Otherwise they stay Drake systems, and the report says why. Stateless nodes (contract blocks
 without state and the primitives of ``exo_drake.compiler.primitives``) join it, until nothing
 changes, when
 
@@ -41,9 +43,13 @@ from pydrake.systems.primitives import VectorLogSink
 
 from exo_drake.block import Block, ClosedForm, ContinuousState, DiscreteState, closed_form
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
-from exo_drake.compiler.primitives import SUPPORTED, describe, linear_system_block, time_source
-from exo_drake.rk3 import rk3_attempt
-from exo_drake.simulation import initial_step_target
+from exo_drake.compiler.primitives import (
+    SUPPORTED,
+    describe,
+    discrete_delay_block,
+    linear_system_block,
+    time_source,
+)
 
 FUSED, KEPT, NOT_COMPILABLE = "fused", "kept", "not compilable"
 
@@ -62,13 +68,15 @@ class ReportEntry:
 
 @dataclasses.dataclass(frozen=True)
 class CompileReport:
-    """Every leaf of the original diagram with its ``ReportEntry``; the group's period."""
+    """Every leaf of the original diagram with its ``ReportEntry``; the group's (fastest)
+    period and its offset, and every (period, offset) its members update at."""
 
     entries: tuple
     period_s: float | None
     offset_s: float | None
     integrates: bool = False
     """Whether the group integrates continuous members (module docstring)."""
+    rates: tuple = ()
 
     def with_disposition(self, disposition: str) -> list:
         return [e for e in self.entries if e.disposition == disposition]
@@ -78,7 +86,7 @@ class CompileReport:
         return self.with_disposition(NOT_COMPILABLE)
 
     def __str__(self) -> str:
-        lines = [f"compiled group: period {self.period_s} s, offset {self.offset_s} s"
+        lines = [f"compiled group: (period, offset) {list(self.rates)} s"
                  + (", continuous states integrated inside" if self.integrates else "")]
         lines += [f"  {e.disposition:>14}  {e.system} ({e.type}): {e.reason}"
                   for e in self.entries]
@@ -102,7 +110,7 @@ def member_form(system) -> ClosedForm | None:
     if block is not None:
         return ClosedForm(block, tuple(range(len(block.inputs))),
                           {k: k for k in range(len(block.outputs))})
-    return linear_system_block(system) or closed_form(system)
+    return linear_system_block(system) or discrete_delay_block(system) or closed_form(system)
 
 
 def _unconnected(flat: FlatDiagram, system, form: ClosedForm | None = None) -> list:
@@ -129,15 +137,14 @@ class Plan:
     report: CompileReport
 
 
-def _choose_period(discrete: list, period_s: float | None):
-    timings = [(b.state.period_s, b.state.offset_s) for _, b in discrete]
+def _choose_rates(discrete: list, period_s: float | None) -> tuple:
+    """The (period, offset) pairs of the group, fastest first: every one of the discrete
+    forms, or those at ``period_s`` (the first offset found at it, else 0)."""
+    timings = sorted({(b.state.period_s, b.state.offset_s) for _, b in discrete})
     if period_s is not None:
         offsets = [o for p, o in timings if p == period_s]
-        return period_s, (offsets[0] if offsets else 0.0)
-    if not timings:
-        return None, None
-    counts = collections.Counter(timings)
-    return min(counts, key=lambda t: (-counts[t], t))
+        return ((period_s, offsets[0] if offsets else 0.0),)
+    return tuple(timings)
 
 
 def _grow(flat: FlatDiagram, members: set, stateless: list) -> set:
@@ -166,38 +173,49 @@ def _source(system) -> bool:
         and not _has_state(system)
 
 
-def _whole_loop_blockers(flat, whole, timing, step) -> list:
+def _log_only(flat: FlatDiagram, whole: set) -> set:
+    """The stateless leaves outside ``whole`` (not loggers, sources or members) whose outputs
+    reach only loggers, through one another, and are not exported."""
+    found = {s for s in flat.leaves if s not in whole and not isinstance(s, VectorLogSink)
+             and not _source(s) and not s.num_continuous_states() and not _has_state(s)
+             and not flat.exported_outputs_of(s)}
+    changed = True
+    while changed:
+        changed = False
+        for s in list(found):
+            if any(c not in found and not isinstance(c, VectorLogSink)
+                   for c, _ in flat.consumers(s)):
+                found.discard(s)
+                changed = True
+    return found
+
+
+def _whole_loop_blockers(flat, whole, rates) -> list:
     """Why the group ``whole`` cannot integrate its continuous members (module docstring)."""
-    period, offset = timing
-    if period is None:
+    if not rates:
         return ["no discrete member gives the group its events"]
-    outside = [s.get_name() for s in flat.leaves if s not in whole
+    log_only = _log_only(flat, whole)
+    outside = [s.get_name() for s in flat.leaves if s not in whole and s not in log_only
                and not isinstance(s, VectorLogSink) and not _source(s)]
     blockers = [f"{', '.join(outside)} stay outside the group"] if outside else []
     if flat.exported_inputs:
         blockers.append(f"the diagram's input ports {list(flat.exported_inputs)} are not "
                         f"known between the group's events")
-    if offset != 0.0:
-        blockers.append(f"the group's offset is {offset} s, not 0")
-    max_step_s, accuracy = step
-    first, _ = rk3_attempt(period, initial_step_target(max_step_s, accuracy), max_step_s)
-    if first != period:
-        blockers.append(f"Drake's RK3 (max step {max_step_s} s, accuracy {accuracy}) would "
-                        f"first step {first} s, not the period {period} s")
+    offsets = sorted({o for _, o in rates if o != 0.0})
+    if offsets:
+        blockers.append(f"members update at offsets {offsets} s, not 0")
     return blockers
 
 
-def plan(flat: FlatDiagram, period_s: float | None, step: tuple,
-         refused: str | None = None) -> Plan:
-    """The compiled group of ``flat`` and the report (module docstring); ``period_s`` picks
-    the group's period when several are present; ``step``: (max step, accuracy) of the
-    simulation the group's integration must equal; ``refused``: a reason not to integrate."""
+def plan(flat: FlatDiagram, period_s: float | None, refused: str | None = None) -> Plan:
+    """The compiled group of ``flat`` and the report (module docstring); ``period_s`` keeps
+    only the members at that period; ``refused``: a reason not to integrate."""
     forms = {s: member_form(s) for s in flat.leaves}
     discrete = [(s, f.block) for s, f in forms.items()
                 if f is not None and isinstance(f.block.state, DiscreteState)]
-    timing = _choose_period(discrete, period_s)
-    members = {s for s, b in discrete if (b.state.period_s, b.state.offset_s) == timing
-               and not _unconnected(flat, s)}
+    rates = _choose_rates(discrete, period_s)
+    members = {s for s, b in discrete if (b.state.period_s, b.state.offset_s) in rates
+               and not _unconnected(flat, s, forms[s])}
     continuous = {s for s, f in forms.items() if f is not None
                   and isinstance(f.block.state, ContinuousState)
                   and not _unconnected(flat, s, f) and not _off_form(flat, s, f)}
@@ -209,18 +227,21 @@ def plan(flat: FlatDiagram, period_s: float | None, step: tuple,
         timed = [s for s in flat.leaves if _source(s) and time_source(s) is not None]
         fused = _grow(flat, members | continuous, stateless + timed)
     blockers = [refused] if refused else (
-        _whole_loop_blockers(flat, fused, timing, step) if continuous else [])
+        _whole_loop_blockers(flat, fused, rates) if continuous else [])
     integrates = bool(continuous) and not blockers
+    log_only = _log_only(flat, fused) if integrates else set()
     if not integrates:
         fused = _grow(flat, members, stateless)
-    entries = tuple(_entry(flat, s, forms[s], s in fused, timing, blockers)
+    entries = tuple(_entry(flat, s, forms[s], s in fused, rates, blockers, s in log_only)
                     for s in flat.leaves)
     chosen = [s for s in flat.leaves if s in fused]
+    timing = rates[0] if rates else (None, None)
     return Plan(chosen, {s: forms[s] for s in chosen},
-                CompileReport(entries, *timing, integrates=integrates))
+                CompileReport(entries, *timing, integrates=integrates, rates=rates))
 
 
-def _entry(flat: FlatDiagram, system, form, fused: bool, timing, blockers) -> ReportEntry:
+def _entry(flat: FlatDiagram, system, form, fused: bool, rates, blockers,
+           log_only: bool) -> ReportEntry:
     name, kind = system.GetSystemPathname(), type(system).__name__
     block = form.block if form is not None else None
 
@@ -229,10 +250,13 @@ def _entry(flat: FlatDiagram, system, form, fused: bool, timing, blockers) -> Re
 
     if fused and isinstance(block.state if block else None, ContinuousState):
         return entry(FUSED, "continuous state, integrated inside the compiled step (Drake's "
-                            "RK3, one step per period)")
+                            "error-controlled RK3, between the group's events)")
     if fused and not system.num_input_ports():
         return entry(FUSED, "source of the time only, its symbolic form evaluated inside the "
                             "compiled step")
+    if log_only:
+        return entry(KEPT, "stateless, feeds only loggers: Drake evaluates it from the compiled "
+                           "group's outputs when they publish")
     if fused:
         return entry(FUSED, "discrete block of the group" if block is not None and block.state
                      else "stateless, between fused blocks")
@@ -244,14 +268,14 @@ def _entry(flat: FlatDiagram, system, form, fused: bool, timing, blockers) -> Re
         else:
             why = "the group integrates only as the whole loop: " + "; ".join(blockers)
         return entry(KEPT, f"continuous state, integrated by Drake ({why})")
-    missing = _unconnected(flat, system)
+    missing = _unconnected(flat, system, form)
     if block is not None and missing:
         return entry(NOT_COMPILABLE, f"input ports {missing} are not connected (a value fixed "
                                      f"in a context cannot be compiled)")
     if block is not None and block.state is not None:  # discrete: continuous is kept above
         return entry(NOT_COMPILABLE, f"discrete at period {block.state.period_s} s offset "
                                      f"{block.state.offset_s} s; the compiled group runs at "
-                                     f"period {timing[0]} s offset {timing[1]} s")
+                                     f"(period, offset) {list(rates)} s (period_s=)")
     if isinstance(system, VectorLogSink):
         return entry(KEPT, "logger, rewired to the compiled outputs")
     if isinstance(system, SceneGraph):

@@ -16,11 +16,19 @@ primitive's equation (Drake's C++ is the other):
   Saturation (constant limits)
                        y = min(max(u, low), high)  (limits read at u = -inf, +inf)
 
-A continuous ``LinearSystem`` (x' = A x + B u, y = C x + D u) becomes a contract block
-(``linear_system_block``) whose derivative and output are the kernels ``linear_derivative``
-and ``linear_output`` (``linear_state_output`` when D = 0, as Drake then declares no
-feedthrough; ``scalar.matvec``) on its matrices, so the compiler integrates it as it
-integrates any block with a ``ContinuousState``.
+A ``LinearSystem`` with state becomes a contract block (``linear_system_block``): continuous
+(x' = A x + B u, y = C x + D u), its derivative the kernel ``linear_derivative``, so the
+compiler integrates it as it integrates any block with a ``ContinuousState``; discrete
+(``time_period`` > 0: x[n+1] = A x + B u at its period, offset 0, as Drake declares it), the
+same kernel as its update. Its output is ``linear_output`` (``linear_state_output`` when D =
+0, as Drake then declares no feedthrough; ``scalar.matvec``) on its matrices.
+
+Drake's ``DiscreteTimeDelay`` (vector form) becomes one too (``discrete_delay_block``), with
+Drake's state layout (``discrete_time_delay.cc``): a buffer of (delay steps + 1) values of the
+input, oldest first; each update drops the oldest and appends the input
+(``delay_update``), and the output is the oldest (a slice of the state: read from state only).
+Its parameters are read from the system: the period of its one periodic update, the input's
+size, and the state's size (n (steps + 1)).
 
 A source that reads only the time (``Sine``, ``ConstantVectorSource``, any that converts to
 symbolic) is, for a group that integrates, its own symbolic form: Drake evaluates its outputs at
@@ -43,6 +51,7 @@ from exo_drake.block import (
     Block,
     ClosedForm,
     ContinuousState,
+    DiscreteState,
     InputPort,
     KernelCall,
     OutputPort,
@@ -52,6 +61,7 @@ from exo_drake.scalar import matvec
 from pydrake.systems.primitives import (
     Adder,
     Demultiplexer,
+    DiscreteTimeDelay,
     Gain,
     LinearSystem,
     Multiplexer,
@@ -75,7 +85,7 @@ class Primitive:
 
 @kernel
 def linear_derivative(u, x, A, B):
-    """x' = A x + B u of a continuous ``LinearSystem``."""
+    """A x + B u of a ``LinearSystem``: x' of a continuous one, x[n+1] of a discrete one."""
     return matvec(A, x) + matvec(B, u)
 
 
@@ -91,21 +101,55 @@ def linear_state_output(x, C):
     return matvec(C, x)
 
 
+def _timing(system) -> tuple:
+    """(period, offset) of the one periodic discrete update of ``system``."""
+    timing = system.GetUniquePeriodicDiscreteUpdateAttribute()
+    return float(timing.period_sec()), float(timing.offset_sec())
+
+
 def linear_system_block(system) -> ClosedForm | None:
-    """A continuous ``LinearSystem`` with state as a contract block (module docstring), or
-    None for any other system."""
-    if not (isinstance(system, LinearSystem) and system.num_continuous_states()
-            and system.time_period() == 0.0):
+    """A ``LinearSystem`` with state as a contract block, continuous or discrete (module
+    docstring), or None for any other system."""
+    if not (isinstance(system, LinearSystem) and system.num_states()):
         return None
     A, B, C, D = (np.array(m, dtype=float) for m in (system.A(), system.B(), system.C(),
                                                      system.D()))
-    initial = system.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
+    context = system.CreateDefaultContext()
+    next_x = KernelCall(linear_derivative, ("u", STATE), (A, B))
+    if system.time_period() == 0.0:
+        initial = context.get_continuous_state_vector().CopyToVector()
+        state = ContinuousState(initial, next_x)
+    else:
+        initial = context.get_discrete_state_vector().CopyToVector()
+        period, offset = _timing(system)
+        state = DiscreteState(initial, period, next_x, offset)
     output = (KernelCall(linear_output, ("u", STATE), (C, D)) if np.any(D)
               else KernelCall(linear_state_output, (STATE,), (C,)))
-    block = Block(inputs=(InputPort("u", B.shape[1]),),
-                  state=ContinuousState(initial, KernelCall(linear_derivative, ("u", STATE),
-                                                            (A, B))),
+    block = Block(inputs=(InputPort("u", B.shape[1]),), state=state,
                   outputs=(OutputPort("y", C.shape[0], call=output),))
+    return ClosedForm(block, (0,), {0: 0})
+
+
+@kernel
+def delay_update(u, x):
+    """Drake's ``DiscreteTimeDelay`` update: the buffer x (oldest value first) without its
+    oldest value, then the input u."""
+    return np.concatenate((x[u.shape[0]:], u))
+
+
+def discrete_delay_block(system) -> ClosedForm | None:
+    """A vector ``DiscreteTimeDelay`` as a contract block (module docstring), or None for any
+    other system."""
+    if not isinstance(system, DiscreteTimeDelay) \
+            or system.get_input_port().get_data_type() != PortDataType.kVectorValued:
+        return None
+    n = system.get_input_port().size()
+    initial = system.CreateDefaultContext().get_discrete_state_vector().CopyToVector()
+    period, offset = _timing(system)
+    block = Block(inputs=(InputPort("u", n),),
+                  state=DiscreteState(initial, period, KernelCall(delay_update, ("u", STATE)),
+                                      offset),
+                  outputs=(OutputPort("delayed_u", n, slice_of=(STATE, 0, n)),))
     return ClosedForm(block, (0,), {0: 0})
 
 

@@ -4,18 +4,20 @@ A ``Program`` is the fused group of a plan as data the code generator and the Dr
 
   - ``nodes``: the fused leaves in the diagram's order, each with its block declaration (a
     contract block, or a system's ``ClosedForm``) or its ``Primitive``, the constants of each
-    of its kernel calls, and its slice of the compiled state X (the members' discrete states,
-    one after the other, then the continuous members' states when the group integrates);
+    of its kernel calls, its slice of the compiled state X (the members' discrete states,
+    one after the other, then the continuous members' states when the group integrates) and,
+    for a discrete member, its rate: the index of its (period, offset) in ``rates``;
   - ``inputs``: one input port per distinct signal the group reads from outside (a leaf output
     or an input of the top diagram), named ``"<system>.<port>"`` or by the diagram input;
   - ``outputs``: one output port per fused signal read outside the group (by a kept system or
     an export), named ``"<system>.<port>"`` after the original. An output that depends only on
     X is a *state output*: the update computes it from the new X and keeps it as discrete
     state (Y), so Drake serves it with no Python. Any other output is computed when read,
-    from the inputs it depends on and X.
+    from the inputs it depends on, X and the time (a block reading ``TIME``).
 
-A signal is ``("out", node, port)`` or ``("in", input index)``; ``depends`` gives the inputs and
-whether X is read, through every stateless node between.
+A signal is ``("out", node, port)``, ``("in", input index)``, ``STATE`` or ``TIME``;
+``depends`` gives the inputs, whether X is read and whether the time is, through every
+stateless node between.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import dataclasses
 
 import numpy as np
 
-from exo_drake.block import STATE, ContinuousState
+from exo_drake.block import STATE, TIME, ContinuousState
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
 from exo_drake.compiler.plan import Plan
 from exo_drake.compiler.primitives import describe, time_source
@@ -45,6 +47,8 @@ class Node:
     sources: tuple = ()
     """The signal each input of the block (or of the primitive) reads."""
     continuous: bool = False
+    rate: int | None = None
+    """The index of a discrete member's (period, offset) in ``Program.rates``."""
 
     @property
     def constants(self) -> tuple:
@@ -54,7 +58,7 @@ class Node:
         return tuple(call.constants for call in self.calls)
 
     def output_reads(self, k: int) -> list:
-        """The signals output ``k`` is computed from (``STATE`` for X)."""
+        """The signals output ``k`` is computed from (``STATE`` for X, ``TIME``)."""
         if self.primitive is not None:
             return list(self.sources)
         out = self.block.outputs[k]
@@ -65,19 +69,27 @@ class Node:
         return [("out", self.index, self.block.output_index(out.slice_of[0]))]
 
     def read(self, name: str):
-        return STATE if name == STATE else self.sources[self.block.input_index(name)]
+        if name in (STATE, TIME):
+            return name
+        return self.sources[self.block.input_index(name)]
 
 
 @dataclasses.dataclass(frozen=True)
 class Output:
     """An output port of the compiled system: ``signal`` it serves, the ``inputs`` (indices)
-    it depends on and whether it reads X; a state output has no inputs."""
+    it depends on, whether it reads X and the time; a state output reads neither inputs nor
+    the time."""
 
     name: str
     size: int
     signal: tuple
     inputs: tuple
     reads_state: bool
+    reads_time: bool = False
+
+    @property
+    def of_state(self) -> bool:
+        return not self.inputs and not self.reads_time
 
 
 @dataclasses.dataclass
@@ -85,8 +97,8 @@ class Program:
     """The compiled group as data (module docstring)."""
 
     name: str
-    period_s: float
-    offset_s: float
+    rates: tuple
+    """The (period, offset) of each rate of the discrete members, fastest first."""
     nodes: list
     inputs: list
     """(port name, size, source): source a (leaf, output index) or ``DiagramInput``."""
@@ -99,17 +111,26 @@ class Program:
     """The size of X's discrete part: the continuous states are X[nd:]."""
 
     @property
+    def period_s(self) -> float:
+        """The fastest period."""
+        return self.rates[0][0]
+
+    @property
     def constants(self) -> tuple:
         return tuple(node.constants for node in self.nodes)
 
     @property
     def state_outputs(self) -> list:
-        return [] if self.integrates else [o for o in self.outputs if not o.inputs]
+        return [] if self.integrates else [o for o in self.outputs if o.of_state]
 
     @property
     def read_outputs(self) -> list:
         """The outputs computed when read."""
-        return self.outputs if self.integrates else [o for o in self.outputs if o.inputs]
+        return self.outputs if self.integrates else [o for o in self.outputs if not o.of_state]
+
+    def rate_slices(self, rate: int) -> list:
+        """The (start, stop) in X of each discrete member at ``rate``."""
+        return [n.state for n in self.nodes if n.rate == rate]
 
     def _inputs_of(self, continuous: bool) -> tuple:
         found = set()
@@ -136,16 +157,20 @@ class Program:
         return node.block.outputs[signal[2]].size
 
     def depends(self, signal) -> tuple:
-        """(frozenset of input indices, reads X) of a signal or ``STATE``."""
-        if signal == STATE:
-            return frozenset(), True
+        """(frozenset of input indices, reads X, reads the time) of a signal, ``STATE`` or
+        ``TIME``."""
+        if signal in (STATE, TIME):
+            return frozenset(), signal == STATE, signal == TIME
         if signal[0] == "in":
-            return frozenset((signal[1],)), False
-        inputs, state = frozenset(), False
-        for read in self.nodes[signal[1]].output_reads(signal[2]):
-            more, reads_state = self.depends(read)
-            inputs, state = inputs | more, state or reads_state
-        return inputs, state
+            return frozenset((signal[1],)), False, False
+        inputs, state, time = frozenset(), False, False
+        node = self.nodes[signal[1]]
+        if node.primitive is not None and "{t}" in node.primitive.outputs[signal[2]][1]:
+            time = True
+        for read in node.output_reads(signal[2]):
+            more, reads_state, reads_time = self.depends(read)
+            inputs, state, time = inputs | more, state or reads_state, time or reads_time
+        return inputs, state, time
 
 
 def _port_name(system, index: int, taken: set) -> str:
@@ -193,7 +218,12 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
         node.state, start = (start, start + size), start + size
         x0.append(np.asarray(node.block.state.initial, dtype=float))
     nd = sum(n.state[1] - n.state[0] for n in stateful if not n.continuous)
-    program = Program(flat.name, plan.report.period_s, plan.report.offset_s, nodes, inputs, [],
+    rates = plan.report.rates
+    for node in stateful:
+        if not node.continuous:
+            state = node.block.state
+            node.rate = rates.index((state.period_s, state.offset_s))
+    program = Program(flat.name, rates, nodes, inputs, [],
                       np.concatenate(x0) if x0 else np.zeros(0), {},
                       plan.report.integrates, nd)
     outputs_taken = set()
@@ -206,10 +236,11 @@ def build_program(flat: FlatDiagram, plan: Plan) -> Program:
         for k in sorted(outside | exported):
             signal = ("out", i, _block_output(plan, system, k))
             if signal not in served:
-                deps, reads_state = program.depends(signal)
+                deps, reads_state, reads_time = program.depends(signal)
                 served[signal] = _port_name(system, k, outputs_taken)
                 program.outputs.append(Output(served[signal], program.output_size(signal),
-                                              signal, tuple(sorted(deps)), reads_state))
+                                              signal, tuple(sorted(deps)), reads_state,
+                                              reads_time))
             program.port_of[(system, k)] = served[signal]
     return program
 

@@ -1,9 +1,11 @@
 """The compiled system: one Drake ``LeafSystem`` (float only) running a generated program.
 
 Discrete state: group 0 is X, the members' states one after the other; then one group per state
-output (Y), which ``DeclareStateOutputPort`` serves from C++. One periodic update at the
-group's period and offset reads X and the inputs the members' updates read, calls the generated
-``update`` once and stores X_next and every Y. The outputs that depend on inputs are Python
+output (Y), which ``DeclareStateOutputPort`` serves from C++. One periodic update per rate
+(period, offset) of the members reads X and the inputs the members' updates read, calls the
+generated ``update`` once for the members of that rate and stores X_next and every Y. Drake
+calls the updates of the rates due at one instant with the same context, each writing into the
+same next state, so every member reads the state and inputs of that instant. The outputs that depend on inputs are Python
 callbacks of the generated ``output_<k>`` functions, with exactly the inputs they read (and X)
 as prerequisites, so Drake sees the same feedthrough as in the original diagram.
 
@@ -11,15 +13,20 @@ A default context holds each block's initial state and the Y of it. Set a member
 ``set_member_state``, which recomputes Y (setting X alone would leave Y stale).
 
 A group that integrates (``Program.integrates``) holds the continuous members' states at the
-end of X. Its update at t advances X over ``block_s`` (a whole number of periods; one period
-by default): in each period t_i -> t_i+1, the discrete updates at t_i and one RK3 step of the
-continuous states to t_i+1, the sources it reads evaluated at t_i by Drake (each through a
-context of its own: a source reads only the time). So X then holds what Drake's modular
-diagram holds at t + block_s before the updates there, where the loggers read it (Drake
-publishes before it updates). A second group holds that time (NaN before the first update: X
-is the initial state); every output is computed when read, and a read at any other time is
-refused with the fix named (the states are not known between). So is a step whose error
-estimate Drake's error control would reject (``rk3_adjust``): Drake would take smaller steps.
+end of X. Its update at T advances X to T' = T + ``block_s`` (as Drake computes its own next
+event; a whole number of one rate's period, the fastest by default) through the events Drake's
+simulator would meet between: from each event time, the next one of every rate as Drake
+computes it (``next_sample``, ``LeafSystem``'s ``GetNextSampleTime``), the earliest of them (or
+T') next, with the rates whose next sample is exactly that time due there (floating point
+times compared exactly, as Drake does). The generated ``update`` takes the discrete updates due
+at each event and Drake's error-controlled RK3 between them, the sources it reads evaluated at
+each event by Drake (each through a context of its own: a source reads only the time). So X
+then holds what Drake's modular diagram holds at T' before the updates there, where the
+loggers read it (Drake publishes before it updates). A second group holds T', the integrator's
+ideal next step and the rates due at T' (NaN before the first update: X is the initial
+state); every output is computed when read, and a read at any other time is refused with the
+fix named (the states are not known between). So is an integration whose step Drake's error
+control would shrink below its minimum.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from exo_drake.compiler.program import Program
-from exo_drake.rk3 import rk3_adjust
+from exo_drake.simulation import initial_step_target
 
 FIX = "use the uncompiled diagram"
 """In the errors of a group that integrates."""
@@ -43,23 +50,22 @@ class CompiledGroup(LeafSystem):
     def __init__(self, program: Program, module, step: tuple, block_s: float | None = None):
         """``step``: (max step, accuracy) of the simulation the integration must equal;
         ``block_s``: the time a group that integrates advances per update (module
-        docstring; another group updates every period)."""
+        docstring; another group updates at each of its rates)."""
         LeafSystem.__init__(self)
         self.program, self.module = program, module
         self._max_step, self._accuracy = step
-        ticks = (block_s if block_s and program.integrates else program.period_s) \
-            / program.period_s
-        if abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1:
-            raise ValueError(f"block_s={block_s!r} must be a whole number of the group's "
-                             f"period {program.period_s} s")
-        self._ticks = int(round(ticks))
+        self._block = block_s if block_s and program.integrates else program.period_s
+        if not any(abs(self._block / p - round(self._block / p)) <= 1e-9
+                   and round(self._block / p) >= 1 for p, _ in program.rates):
+            raise ValueError(f"block_s={block_s!r} must be a whole number of one of the "
+                             f"group's periods {[p for p, _ in program.rates]} s")
         self._constants = program.constants
         self._step = module.update
         self._inputs = [self.DeclareVectorInputPort(name, size)
                         for name, size, _ in program.inputs]
         self._x = self.DeclareDiscreteState(program.x0)
-        if program.integrates:
-            self._valid = self.DeclareDiscreteState(np.full(1, np.nan))
+        if program.integrates:         # [T', ideal step, due at T' per rate]
+            self._clock = self.DeclareDiscreteState(np.full(2 + len(program.rates), np.nan))
         y0 = (np.zeros(0) if program.integrates
               else module.state_outputs(program.x0, self._constants))
         self._nx, self._y, start = len(program.x0), [], 0
@@ -76,9 +82,12 @@ class CompiledGroup(LeafSystem):
                                                                  for m in program.update_inputs())]
             self._sources = [(copy, copy.get_output_port(k), copy.CreateDefaultContext())
                              for copy, k in copies]
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            self._ticks * program.period_s, program.offset_s,
-            self._integrate if program.integrates else self._update)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._block, 0.0, self._integrate)
+            return
+        for r, (period, offset) in enumerate(program.rates):
+            due = np.arange(len(program.rates)) == r
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period, offset, lambda context, state, due=due: self._update(context, state, due))
 
     def _declare_read_output(self, out, function):
         ports = [self._inputs[m] for m in out.inputs]
@@ -93,31 +102,47 @@ class CompiledGroup(LeafSystem):
         tickets = {port.ticket() for port in ports}
         if out.reads_state:
             tickets.add(self.discrete_state_ticket(x))
+        if out.reads_time:
+            tickets.add(self.time_ticket())
         if self.program.integrates:
-            tickets |= {self.discrete_state_ticket(self._valid), self.time_ticket()}
-        self.DeclareVectorOutputPort(out.name, out.size, calc, prerequisites_of_calc=tickets)
+            tickets |= {self.discrete_state_ticket(self._clock), self.time_ticket()}
+        self.DeclareVectorOutputPort(out.name, out.size, calc,
+                                     prerequisites_of_calc=tickets or {self.nothing_ticket()})
 
-    def _update(self, context, discrete_state):
-        out = self._step(context.get_discrete_state(self._x).CopyToVector(),
+    def _update(self, context, discrete_state, due):
+        """The updates of the rates ``due`` (one, Drake calling one per rate due)."""
+        out = self._step(context.get_time(), context.get_discrete_state(self._x).CopyToVector(),
+                         discrete_state.get_vector(self._x).CopyToVector(),
                          tuple(port.Eval(context) for port in self._update_ports),
-                         self._constants)
+                         self._constants, due)
         nx = self._nx
         discrete_state.set_value(self._x, out[:nx])
         for group, lo, hi in self._y:
             discrete_state.set_value(group, out[nx + lo:nx + hi])
 
-    def _next_event(self, t: float) -> float:
-        """The group's next event after t, as Drake computes it."""
-        period, offset = self.program.period_s, self.program.offset_s
-        k = math.ceil((t - offset) / period)
-        after = offset + k * period
-        return after if after > t else offset + (k + 1) * period
+    def _events(self, t: float, due) -> tuple:
+        """(event times from t to the next update, the rates due at each but the last, the
+        rates due at the last) as Drake's simulator meets them (module docstring)."""
+        end = next_sample(self._block, 0.0, t)
+        times, dues = [t], [due]
+        while True:
+            nexts = np.array([next_sample(p, o, times[-1]) for p, o in self.program.rates])
+            first = nexts.min()
+            if first >= end:
+                return np.array(times + [end]), np.array(dues), nexts == end
+            times.append(first)
+            dues.append(nexts == first)
 
     def _integrate(self, context, discrete_state):
-        times = [context.get_time()]
-        for _ in range(self._ticks):
-            times.append(self._next_event(times[-1]))
-        t = np.array(times)
+        t = context.get_time()
+        clock = context.get_discrete_state(self._clock).CopyToVector()
+        if math.isnan(clock[0]):     # the first update: the rates whose first sample is t
+            before = np.nextafter(t, -np.inf)
+            due = np.array([next_sample(p, o, before) == t for p, o in self.program.rates])
+            ideal = initial_step_target(self._max_step, self._accuracy)
+        else:
+            due, ideal = clock[2:] > 0.5, clock[1]
+        times, dues, due_next = self._events(t, due)
         inputs = []
         for _, port, source_context in self._sources:
             values = []
@@ -125,30 +150,27 @@ class CompiledGroup(LeafSystem):
                 source_context.SetTime(t_i)
                 values.append(port.Eval(source_context))
             inputs.append(np.array(values))
-        x, error = self._step(t[:-1], np.diff(t),
-                              context.get_discrete_state(self._x).CopyToVector(),
-                              tuple(inputs), self._constants)
-        accepted, _ = rk3_adjust(error, self.program.period_s, self._accuracy, self._max_step)
-        if not accepted:
+        x, ideal, ok = self._step(times, dues, context.get_discrete_state(self._x).CopyToVector(),
+                                  tuple(inputs), self._constants, ideal, self._max_step,
+                                  self._accuracy)
+        if not ok:
             raise RuntimeError(
-                f"{self.get_name()}: an RK3 step between t={times[0]:.6f} s and "
-                f"{times[-1]:.6f} s has an error estimate of {error:.3g}, above the accuracy "
-                f"{self._accuracy:g}: Drake's simulator would take smaller steps than the "
-                f"compiled group's one per period; {FIX} (or a looser accuracy, given to both "
-                f"compile_diagram and simulate)")
+                f"{self.get_name()}: between t={times[0]:.6f} s and {times[-1]:.6f} s the "
+                f"error-controlled RK3 step (accuracy {self._accuracy:g}) fell below its "
+                f"minimum (a NaN or a stiff state); {FIX}")
         discrete_state.set_value(self._x, x)
-        discrete_state.set_value(self._valid, np.full(1, times[-1]))
+        discrete_state.set_value(self._clock, np.concatenate(([times[-1], ideal], due_next)))
 
     def _check_time(self, context, name: str):
         """Refuses a read of output ``name`` at a time where X is not known (module
         docstring)."""
-        t, valid = context.get_time(), context.get_discrete_state(self._valid).GetAtIndex(0)
+        t, valid = context.get_time(), context.get_discrete_state(self._clock).GetAtIndex(0)
         if not math.isnan(valid) and abs(t - valid) > 1e-9 * self.program.period_s:
             raise RuntimeError(
                 f"{self.get_name()}: output {name!r} read at t={t:.9f} s, but the continuous "
                 f"states it holds are those of t={valid:.9f} s (the group integrates between "
-                f"its updates, every {self._ticks * self.program.period_s} s from 0): read it "
-                f"then (a logger's period a multiple of that), or {FIX}")
+                f"its updates, every {self._block} s from 0): read it then (a logger's period "
+                f"a multiple of that), or {FIX}")
 
     def set_member_state(self, context, name: str, value):
         """Sets the state of the member system ``name`` (its name in the original diagram:
@@ -166,3 +188,13 @@ class CompiledGroup(LeafSystem):
         y = self.module.state_outputs(x, self._constants)
         for group, lo, hi in self._y:
             context.SetDiscreteState(group, y[lo:hi])
+
+
+def next_sample(period: float, offset: float, t: float) -> float:
+    """The first sample time after t of a periodic event, as Drake computes it
+    (``GetNextSampleTime`` of ``leaf_system.cc``)."""
+    if t < offset:
+        return offset
+    k = math.ceil((t - offset) / period)
+    after = offset + k * period
+    return after if after > t else offset + (k + 1) * period
