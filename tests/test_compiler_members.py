@@ -1,0 +1,252 @@
+"""The compiler's members beyond one period of contract blocks: blocks reading ``TIME``, Drake's
+``DiscreteTimeDelay`` and discrete ``LinearSystem``, stateless systems that feed only loggers,
+and members at several periods in one group (the upper-limb loop's 1 ms and 1/1024 s), each
+compiled against the modular diagram."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.systems.framework import DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import (
+    Adder,
+    DiscreteTimeDelay,
+    LinearSystem,
+    LogVectorOutput,
+    Sine,
+)
+from pydrake.systems.scalar_conversion import TemplateSystem
+from test_compiler import DiscretePD, PDParams, _dispositions, _finder, _run
+
+from exo_drake.block import STATE, TIME, Block, DiscreteState, InputPort, KernelCall, OutputPort
+from exo_drake.block import block_system
+from exo_drake.compiler import compile_diagram
+from exo_drake.compiler.primitives import discrete_delay_block, linear_system_block
+from exo_drake.compiler.system import next_sample
+from exo_drake.kernels import kernel
+from exo_drake.simulation import simulate
+
+FS = 1024.0
+"""The sEMG chain's sampling rate (Hz)."""
+
+
+@kernel
+def stamp_update(u, t, x, gain):
+    """x_next = u + gain t (the input plus a ramp in the sample's time)."""
+    return u + gain * t[0] + 0.0 * x
+
+
+@kernel
+def stamp_age(t, x, gain):
+    """t - x / gain: reads the time and the state."""
+    return t[0] - x / gain
+
+
+@block_system("Stamp_")
+def Stamp_(period_s: float = 1e-3, gain: float = 2.0) -> Block:
+    """A discrete block reading TIME in its update and in an output."""
+    return Block(inputs=(InputPort("u", 2),),
+                 state=DiscreteState(np.zeros(2), period_s,
+                                     KernelCall(stamp_update, ("u", TIME, STATE), (gain,))),
+                 outputs=(OutputPort("y", 2, slice_of=(STATE, 0, 2)),
+                          OutputPort("age", 2, call=KernelCall(stamp_age, (TIME, STATE),
+                                                               (gain,)))))
+
+
+@TemplateSystem.define("Slope_")
+def Slope_(T):
+    """d/dy of y sin(y), entry by entry, through AutoDiff: a truth observer's kind of system
+    (stateless, Python, not a kernel)."""
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            y = self.DeclareVectorInputPort("y", 2)
+            self.DeclareVectorOutputPort("slope", 2, self._calc,
+                                         prerequisites_of_calc={y.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter)
+
+        def _calc(self, context, output):
+            y = InitializeAutoDiff(np.asarray(self.get_input_port().Eval(context), float))
+            output.SetFromVector(np.diag(ExtractGradient(y * np.sin(y))))
+    return Impl
+
+
+def _lag(builder, name="lag"):
+    return builder.AddNamedSystem(name, LinearSystem(-3.0 * np.eye(2), np.eye(2), np.eye(2),
+                                                     np.zeros((2, 2))))
+
+
+def _compare(diagram, compiled, names, duration_s, atol):
+    _, modular = _run(diagram, _finder(diagram), names, duration_s)
+    _, fast = _run(compiled.diagram, compiled.system, names, duration_s)
+    for name in names:
+        assert modular[name].shape == fast[name].shape
+        np.testing.assert_allclose(fast[name], modular[name], rtol=0, atol=atol, err_msg=name)
+    return modular
+
+
+def test_time_reads_in_the_update_and_the_outputs():
+    """A block reading TIME in its update and an output: fused in phase 1 (the output computed
+    when read, with the time) and in a whole loop (the update at each event's time)."""
+    builder = DiagramBuilder()
+    stamp = builder.AddNamedSystem("stamp", Stamp_[None]())
+    wave = builder.AddNamedSystem("wave", Sine([1.0, 0.5], [3.0, 7.0], [0.3, 0.0], 2))
+    builder.Connect(wave.get_output_port(0), stamp.get_input_port())
+    LogVectorOutput(stamp.GetOutputPort("age"), builder, 2.5e-3).set_name("log_age")
+    LogVectorOutput(stamp.GetOutputPort("y"), builder, 2.5e-3).set_name("log_y")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert _dispositions(compiled)["stamp"] == "fused"
+    modular = _compare(diagram, compiled, ["log_age", "log_y"], 0.3, 1e-12)
+    assert np.ptp(modular["log_age"]) > 0.1
+
+    builder = DiagramBuilder()                        # the whole loop: lag -> stamp -> lag
+    stamp = builder.AddNamedSystem("stamp", Stamp_[None](gain=-0.5))
+    lag = _lag(builder)
+    builder.Connect(lag.get_output_port(), stamp.get_input_port())
+    builder.Connect(stamp.GetOutputPort("y"), lag.get_input_port())
+    LogVectorOutput(lag.get_output_port(), builder, 1e-3).set_name("log_lag")
+    LogVectorOutput(stamp.GetOutputPort("age"), builder, 1e-3).set_name("log_age")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert compiled.report.integrates
+    modular = _compare(diagram, compiled, ["log_lag", "log_age"], 0.3, 1e-12)
+    assert np.ptp(modular["log_lag"]) > 0.01
+
+
+def test_discrete_time_delay_is_drakes():
+    """Drake's DiscreteTimeDelay as a member: its parameters read from the system, Drake's
+    buffer layout (oldest first), the delayed output equal to Drake's; an initial buffer set
+    through the group by the delay's name gives the run Drake gives from it."""
+    delay = DiscreteTimeDelay(1e-3, 3, 2)
+    form = discrete_delay_block(delay)
+    assert form.block.state.period_s == 1e-3 and len(form.block.state.initial) == 8
+    context = delay.CreateDefaultContext()
+    buffer, u = np.arange(8.0), np.array([-1.0, -2.0])
+    context.SetDiscreteState(buffer)
+    delay.get_input_port().FixValue(context, u)
+    update = form.block.state.update
+    np.testing.assert_array_equal(update.kernel(u, buffer, *update.constants),
+                                  delay.EvalUniquePeriodicDiscreteUpdate(context).value())
+    builder = DiagramBuilder()
+    wave = builder.AddNamedSystem("wave", Sine([1.0, 0.5], [30.0, 70.0], [0.3, 0.0], 2))
+    delay = builder.AddNamedSystem("neural_delay", DiscreteTimeDelay(1e-3, 3, 2))
+    builder.Connect(wave.get_output_port(0), delay.get_input_port())
+    LogVectorOutput(delay.get_output_port(), builder, 1e-3).set_name("log_delayed")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert _dispositions(compiled)["neural_delay"] == "fused"
+    assert compiled.system("neural_delay") is compiled.group
+    logs = []
+    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
+        context = d.CreateDefaultContext()
+        if d is diagram:
+            delay.GetMyMutableContextFromRoot(context).SetDiscreteState(buffer)
+        else:
+            compiled.group.set_member_state(
+                compiled.group.GetMyMutableContextFromRoot(context), "neural_delay", buffer)
+        result = simulate(d, 0.1, context=context)
+        logs.append(find("log_delayed").FindLog(result.context).data())
+    np.testing.assert_array_equal(logs[1], logs[0])
+    np.testing.assert_array_equal(logs[0][:, :4], [[0, 2, 4, 6], [1, 3, 5, 7]])
+
+
+def test_discrete_linear_system_is_drakes():
+    """A discrete LinearSystem (x[n+1] = A x + B u at 1/1024 s, as the sEMG filters) as a
+    member, with feedthrough (D != 0)."""
+    A = np.array([[0.9, 0.05], [-0.1, 0.8]])
+    B = np.array([[0.1, 0.0], [0.02, 0.2]])
+    C, D = np.array([[1.0, 0.5], [0.0, 1.0]]), np.array([[0.0, 0.1], [0.3, 0.0]])
+    fir = LinearSystem(A, B, C, D, 1.0 / FS)
+    form = linear_system_block(fir)
+    assert form.block.state.period_s == 1.0 / FS
+    builder = DiagramBuilder()
+    wave = builder.AddNamedSystem("wave", Sine([1.0, 0.5], [30.0, 70.0], [0.3, 0.0], 2))
+    fir = builder.AddNamedSystem("filter", LinearSystem(A, B, C, D, 1.0 / FS))
+    builder.Connect(wave.get_output_port(0), fir.get_input_port())
+    LogVectorOutput(fir.get_output_port(), builder, 1.0 / FS).set_name("log_filtered")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert _dispositions(compiled)["filter"] == "fused"
+    modular = _compare(diagram, compiled, ["log_filtered"], 0.2, 1e-14)
+    assert np.ptp(modular["log_filtered"]) > 0.1
+
+
+def two_rate_loop(exported_push: bool = False):
+    """A continuous lag closed through a discrete filter at 1/1024 s (the sEMG chain's rate), a
+    DiscreteTimeDelay and the user's PD at 1 ms; a stateless AutoDiff system of the lag's
+    output feeds only a logger. ``exported_push``: the lag's input also adds a diagram input
+    (so the group cannot integrate: phase 1)."""
+    builder = DiagramBuilder()
+    lag = _lag(builder)
+    fir = builder.AddNamedSystem("filter", LinearSystem(0.8 * np.eye(2), 0.2 * np.eye(2),
+                                                        np.eye(2), np.zeros((2, 2)), 1.0 / FS))
+    delay = builder.AddNamedSystem("neural_delay", DiscreteTimeDelay(1e-3, 2, 2))
+    pd = builder.AddNamedSystem("pd", DiscretePD(PDParams(kp=(40.0, 30.0), kd=(0.5, 0.4))))
+    wave = builder.AddNamedSystem("wave", Sine([1.0, 0.5], [3.0, 7.0], [0.3, 0.0], 2))
+    error = builder.AddNamedSystem("error", Adder(2, 2))
+    builder.Connect(lag.get_output_port(), fir.get_input_port())
+    builder.Connect(fir.get_output_port(), error.get_input_port(0))
+    builder.Connect(wave.get_output_port(0), error.get_input_port(1))
+    builder.Connect(error.get_output_port(), delay.get_input_port())
+    builder.Connect(delay.get_output_port(), pd.GetInputPort("error"))
+    builder.Connect(fir.get_output_port(), pd.GetInputPort("error_rate"))
+    torque = pd.GetOutputPort("torque")
+    if exported_push:
+        push = builder.AddNamedSystem("push", Adder(2, 2))
+        builder.Connect(torque, push.get_input_port(0))
+        builder.ExportInput(push.get_input_port(1), "push")
+        torque = push.get_output_port()
+    builder.Connect(torque, lag.get_input_port())
+    slope = builder.AddNamedSystem("slope", Slope_[None]())
+    builder.Connect(lag.get_output_port(), slope.get_input_port())
+    for name, port in (("lag", lag.get_output_port()), ("slope", slope.get_output_port()),
+                       ("filter", fir.get_output_port())):
+        LogVectorOutput(port, builder, 1e-2).set_name(f"log_{name}")
+    return builder.Build(), ["log_lag", "log_slope", "log_filter"]
+
+
+def test_two_rates_in_one_whole_loop():
+    """Members at 1 ms and 1/1024 s in one group that integrates: the events are the union of
+    both rates' sample times as Drake computes each, the updates due at one instant read the
+    same state, Drake's RK3 steps between; the AutoDiff system feeding only a logger stays a
+    Drake system and does not keep the plant out; the logs equal the modular ones."""
+    diagram, names = two_rate_loop()
+    compiled = compile_diagram(diagram, block_s=1e-2)
+    assert compiled.report.integrates
+    assert compiled.report.rates == ((1.0 / FS, 0.0), (1e-3, 0.0))
+    slope, = [e for e in compiled.report.entries if e.system.endswith("::slope")]
+    assert slope.disposition == "kept" and "feeds only loggers" in slope.reason
+    dispositions = _dispositions(compiled)
+    for name in ("lag", "filter", "neural_delay", "pd", "error", "wave"):
+        assert dispositions[name] == "fused", name
+    modular = _compare(diagram, compiled, names, 0.5, 1e-9)
+    assert np.ptp(modular["log_lag"]) > 0.05
+    # 0.125 s is a sample of both; 125 * 1e-3 is exactly 0.125 in floating point
+    assert next_sample(1e-3, 0.0, 0.124) == next_sample(1.0 / FS, 0.0, 0.1249) == 0.125
+
+
+def test_two_rates_in_phase_one():
+    """The same loop with a diagram input pushing the lag: the lag stays with Drake, the
+    discrete members at both rates are one group with an update event per rate."""
+    diagram, names = two_rate_loop(exported_push=True)
+    compiled = compile_diagram(diagram)
+    assert not compiled.report.integrates
+    assert compiled.report.rates == ((1.0 / FS, 0.0), (1e-3, 0.0))
+    dispositions = _dispositions(compiled)
+    assert dispositions["lag"] == "kept"
+    for name in ("filter", "neural_delay", "pd"):
+        assert dispositions[name] == "fused", name
+    logs = []
+    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
+        context = d.CreateDefaultContext()
+        d.get_input_port().FixValue(context, [0.2, -0.1])
+        result = simulate(d, 0.5, context=context)
+        assert result.ok
+        logs.append({n: find(n).FindLog(result.context).data() for n in names})
+    for name in names:
+        np.testing.assert_allclose(logs[1][name], logs[0][name], rtol=0, atol=1e-12,
+                                   err_msg=name)
