@@ -1,7 +1,9 @@
 """The compiler's members beyond one period of contract blocks: blocks reading ``TIME``, Drake's
 ``DiscreteTimeDelay`` and discrete ``LinearSystem``, stateless systems that feed only loggers,
 and members at several periods in one group (the upper-limb loop's 1 ms and 1/1024 s), each
-compiled against the modular diagram."""
+compiled against the modular diagram. ``python tests/test_compiler_members.py [seconds]
+[rounds]`` prints the real-time factors of the modular and compiled two-rate loop (not a
+test)."""
 
 from __future__ import annotations
 
@@ -250,3 +252,26 @@ def test_two_rates_in_phase_one():
     for name in names:
         np.testing.assert_allclose(logs[1][name], logs[0][name], rtol=0, atol=1e-12,
                                    err_msg=name)
+
+
+def _speed(duration_s: float, rounds: int):
+    """The real-time factors of the modular and compiled two-rate loops, alternated."""
+    import os
+    diagram, names = two_rate_loop()
+    compiled = compile_diagram(diagram, block_s=1e-2)
+    forms = (("modular", diagram, _finder(diagram)),
+             ("compiled", compiled.diagram, compiled.system))
+    for _, d, _ in forms:
+        simulate(d, 0.05)                                     # warm: kernels loaded
+    for _ in range(rounds):
+        for label, d, find in forms:
+            load = os.getloadavg()[0]
+            result, _ = _run(d, find, names, duration_s)
+            print(f"{label:>9}: {result.realtime_factor:6.2f} x real time over {duration_s} s "
+                  f"(load average {load:.2f})")
+
+
+if __name__ == "__main__":
+    import sys
+    _speed(float(sys.argv[1]) if len(sys.argv) > 1 else 3.0,
+           int(sys.argv[2]) if len(sys.argv) > 2 else 3)

@@ -37,6 +37,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from exo_drake.compiler.program import Program
+from exo_drake.kernels import kernel
 from exo_drake.simulation import initial_step_target
 
 FIX = "use the uncompiled diagram"
@@ -82,6 +83,8 @@ class CompiledGroup(LeafSystem):
                                                                  for m in program.update_inputs())]
             self._sources = [(copy, copy.get_output_port(k), copy.CreateDefaultContext())
                              for copy, k in copies]
+            self._periods = np.array([p for p, _ in program.rates])
+            self._offsets = np.array([o for _, o in program.rates])
             self.DeclarePeriodicDiscreteUpdateEvent(self._block, 0.0, self._integrate)
             return
         for r, (period, offset) in enumerate(program.rates):
@@ -120,19 +123,6 @@ class CompiledGroup(LeafSystem):
         for group, lo, hi in self._y:
             discrete_state.set_value(group, out[nx + lo:nx + hi])
 
-    def _events(self, t: float, due) -> tuple:
-        """(event times from t to the next update, the rates due at each but the last, the
-        rates due at the last) as Drake's simulator meets them (module docstring)."""
-        end = next_sample(self._block, 0.0, t)
-        times, dues = [t], [due]
-        while True:
-            nexts = np.array([next_sample(p, o, times[-1]) for p, o in self.program.rates])
-            first = nexts.min()
-            if first >= end:
-                return np.array(times + [end]), np.array(dues), nexts == end
-            times.append(first)
-            dues.append(nexts == first)
-
     def _integrate(self, context, discrete_state):
         t = context.get_time()
         clock = context.get_discrete_state(self._clock).CopyToVector()
@@ -142,7 +132,8 @@ class CompiledGroup(LeafSystem):
             ideal = initial_step_target(self._max_step, self._accuracy)
         else:
             due, ideal = clock[2:] > 0.5, clock[1]
-        times, dues, due_next = self._events(t, due)
+        times, dues, due_next = event_times(t, next_sample(self._block, 0.0, t), self._periods,
+                                            self._offsets, due)
         inputs = []
         for _, port, source_context in self._sources:
             values = []
@@ -190,7 +181,8 @@ class CompiledGroup(LeafSystem):
             context.SetDiscreteState(group, y[lo:hi])
 
 
-def next_sample(period: float, offset: float, t: float) -> float:
+@kernel
+def next_sample(period, offset, t):
     """The first sample time after t of a periodic event, as Drake computes it
     (``GetNextSampleTime`` of ``leaf_system.cc``)."""
     if t < offset:
@@ -198,3 +190,28 @@ def next_sample(period: float, offset: float, t: float) -> float:
     k = math.ceil((t - offset) / period)
     after = offset + k * period
     return after if after > t else offset + (k + 1) * period
+
+
+@kernel
+def event_times(t, end, periods, offsets, due):
+    """(the event times from t to the group's next update ``end``, the rates due at each but
+    the last, the rates due at ``end``) as Drake's simulator meets them (module docstring):
+    ``due`` the rates due at t."""
+    n = 2
+    for r in range(periods.shape[0]):
+        n += int(math.ceil((end - t) / periods[r])) + 1
+    times = np.empty(n)
+    dues = np.zeros((n, periods.shape[0]), dtype=np.bool_)
+    nexts = np.empty(periods.shape[0])
+    times[0], dues[0] = t, due
+    i = 0
+    while True:
+        for r in range(periods.shape[0]):
+            nexts[r] = next_sample(periods[r], offsets[r], times[i])
+        first = nexts.min()
+        if first >= end:
+            times[i + 1] = end
+            return times[:i + 2].copy(), dues[:i + 1].copy(), nexts == end
+        i += 1
+        times[i] = first
+        dues[i] = nexts == first
