@@ -10,9 +10,9 @@ loggers, the sources and the stateless systems that feed only loggers (the truth
 Drake evaluates them when the loggers publish, from the group's outputs) is a member or fused,
 and every rate has offset 0. Then nothing outside reads the continuous states between the
 group's events, and the group integrates them there itself, with Drake's error-controlled
-RK3 step by step. Otherwise they stay Drake systems, and the report says why. Stateless nodes (contract blocks
-without state and the primitives of ``exo_drake.compiler.primitives``) join it, until nothing
-changes, when
+RK3 step by step. Otherwise they stay Drake systems, and the report says why. Stateless nodes
+(contract blocks without state and the primitives of ``exo_drake.compiler.primitives``) join
+it, until nothing changes, when
 
   - every input comes from the group (downstream of it: a deadzone after a controller, a
     demultiplexer of a fused output), or
@@ -28,14 +28,14 @@ the time inside (``primitives.time_source``) when only the group and loggers rea
 
 Every leaf gets a ``ReportEntry``: ``fused``; ``kept`` (continuous systems Drake integrates;
 loggers, rewired to the compiled outputs; sources and stateless nodes outside the group; the
-``SceneGraph``), each with the reason; or ``not compilable`` (discrete systems off the contract
-or at another period, unsupported systems, blocks with an unconnected input), which the caller
+``SceneGraph``; stateless systems feeding only loggers in a group that integrates), each with
+the reason; or ``not compilable`` (discrete systems off the contract or at a period other
+than ``period_s``, unsupported systems, blocks with an unconnected input), which the caller
 may accept (they stay Drake systems, results unchanged) or refuse (``strict``).
 """
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 
 from pydrake.geometry import SceneGraph

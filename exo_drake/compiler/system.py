@@ -5,9 +5,10 @@ output (Y), which ``DeclareStateOutputPort`` serves from C++. One periodic updat
 (period, offset) of the members reads X and the inputs the members' updates read, calls the
 generated ``update`` once for the members of that rate and stores X_next and every Y. Drake
 calls the updates of the rates due at one instant with the same context, each writing into the
-same next state, so every member reads the state and inputs of that instant. The outputs that depend on inputs are Python
-callbacks of the generated ``output_<k>`` functions, with exactly the inputs they read (and X)
-as prerequisites, so Drake sees the same feedthrough as in the original diagram.
+same next state, so every member reads the state and inputs of that instant. The outputs that
+depend on inputs or the time are Python callbacks of the generated ``output_<k>`` functions,
+with exactly the inputs they read (and X, the time) as prerequisites, so Drake sees the same
+feedthrough as in the original diagram.
 
 A default context holds each block's initial state and the Y of it. Set a member's state with
 ``set_member_state``, which recomputes Y (setting X alone would leave Y stale).
