@@ -18,6 +18,7 @@ from pydrake.systems.primitives import (
     Sine,
 )
 from pydrake.systems.scalar_conversion import TemplateSystem
+from test_block import Lag
 from test_compiler import DiscretePD, PDParams, _dispositions, _finder, _run
 
 from exo_drake.block import STATE, TIME, Block, DiscreteState, InputPort, KernelCall, OutputPort
@@ -252,6 +253,38 @@ def test_two_rates_in_phase_one():
     for name in names:
         np.testing.assert_allclose(logs[1][name], logs[0][name], rtol=0, atol=1e-12,
                                    err_msg=name)
+
+
+def test_a_rate_with_an_offset_in_a_whole_loop():
+    """A block at 10 ms from 5 ms beside the PD at 1 ms, closing a continuous lag: their samples
+    0.005 + 0.03 and 35 * 0.001 differ by an ulp, two events Drake takes an ulp apart (a
+    step of 7e-18 s between), as the compiled step does."""
+    builder = DiagramBuilder()
+    cont = _lag(builder, "cont")
+    lag = builder.AddNamedSystem("offset_lag", Lag())          # period 0.01 s, offset 0.005 s
+    pd = builder.AddNamedSystem("pd", DiscretePD())
+    builder.Connect(cont.get_output_port(), lag.get_input_port())
+    builder.Connect(lag.GetOutputPort("y"), pd.GetInputPort("error"))
+    builder.Connect(lag.GetOutputPort("lead"), pd.GetInputPort("error_rate"))
+    builder.Connect(pd.GetOutputPort("torque"), cont.get_input_port())
+    LogVectorOutput(cont.get_output_port(), builder, 1e-2).set_name("log_cont")
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram, block_s=1e-2)
+    assert compiled.report.integrates and compiled.report.rates == ((1e-3, 0.0), (1e-2, 5e-3))
+    assert 0.005 + 3 * 0.01 != 35 * 0.001
+    logs, y0 = [], [0.4, -0.2]
+    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
+        context = d.CreateDefaultContext()
+        if d is diagram:
+            cont.GetMyMutableContextFromRoot(context).SetContinuousState(y0)
+        else:
+            compiled.group.set_member_state(
+                compiled.group.GetMyMutableContextFromRoot(context), "cont", y0)
+        result = simulate(d, 0.5, context=context)
+        assert result.ok, result.message
+        logs.append(find("log_cont").FindLog(result.context).data())
+    np.testing.assert_allclose(logs[1], logs[0], rtol=0, atol=1e-12)
+    assert np.ptp(logs[0]) > 0.1
 
 
 def _speed(duration_s: float, rounds: int):

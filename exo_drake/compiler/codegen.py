@@ -30,8 +30,8 @@ A group that integrates (``Program.integrates``) has instead
                           ``StepOnceErrorControlledAtMost`` step for step (the step attempted
                           from the ideal one, ``rk3_attempt``; ``rk3_stage`` / ``rk3_combine``
                           around ``derivative``; accepted or shrunk, and the ideal step kept
-                          or changed, by ``rk3_adjust``). Fails (False) where Drake's step
-                          would fall below its minimum.
+                          or changed, by ``rk3_adjust``). Fails (False) where Drake's error
+                          control would shrink a rejected step below its minimum.
 
 ``c`` holds the constants, one tuple per node and per kernel call, passed as arguments (not
 frozen into the code): the source depends only on the diagram's structure, so a diagram with
@@ -68,8 +68,10 @@ STEPPERS = {"rk3_stage": rk3_stage, "rk3_combine": rk3_combine, "rk3_attempt": r
 STRETCH = 1.01
 """Drake's ``IntegratorBase::get_stretch_factor``: a step may stretch by this to an event."""
 SMALLEST_STEP = 1e-14
-"""The step (times max(1, |t|)) below which the generated integration gives up, as Drake's
-error control throws below its working minimum step."""
+"""Drake's working minimum step, times max(1, |t|) (``get_working_minimum_step_size``): a
+rejected step that error control would shrink below it stops the run, as Drake's
+``ValidateSmallerStepSize`` throws (an event a few ulps after another is a step that small,
+which Drake takes)."""
 
 
 class _Emitter:
@@ -222,8 +224,6 @@ def _integrated(program: Program, names: dict) -> list:
              "        attempt = ideal",
              "        while True:",
              "            step, limited = rk3_attempt(h_max, attempt, max_step)",
-             f"            if step < {SMALLEST_STEP!r} * max(1.0, abs(tn)):",
-             "                return x, ideal, False",
              "            for stage in range(3):",
              "                t_s, y_s = rk3_stage(stage, tn, step, y, k)",
              f"                k[stage] = derivative(t_s, out[:{nd}], y_s, c)",
@@ -233,6 +233,8 @@ def _integrated(program: Program, names: dict) -> list:
              "                if not limited:",
              "                    ideal = attempt",
              "                break",
+             f"            if attempt < {SMALLEST_STEP!r} * max(1.0, abs(tn)):",
+             "                return x, ideal, False",
              "        y = y_1",
              "        tn = target if step == h_max else tn + step",
              f"    out[{nd}:] = y", "    x = out"]

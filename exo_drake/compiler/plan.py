@@ -7,8 +7,8 @@ update at (its *rates*; or only at the caller's ``period_s``). Continuous member
 blocks with a ``ContinuousState``, a continuous ``LinearSystem``, a plant with a registered
 ``ClosedForm``) join when the group can be the whole loop (``integrates``): every leaf but the
 loggers, the sources and the stateless systems that feed only loggers (the truth observers:
-Drake evaluates them when the loggers publish, from the group's outputs) is a member or fused,
-and every rate has offset 0. Then nothing outside reads the continuous states between the
+Drake evaluates them when the loggers publish, from the group's outputs) is a member or
+fused. Then nothing outside reads the continuous states between the
 group's events, and the group integrates them there itself, with Drake's error-controlled
 RK3 step by step. Otherwise they stay Drake systems, and the report says why. Stateless nodes
 (contract blocks without state and the primitives of ``exo_drake.compiler.primitives``) join
@@ -201,9 +201,6 @@ def _whole_loop_blockers(flat, whole, rates) -> list:
     if flat.exported_inputs:
         blockers.append(f"the diagram's input ports {list(flat.exported_inputs)} are not "
                         f"known between the group's events")
-    offsets = sorted({o for _, o in rates if o != 0.0})
-    if offsets:
-        blockers.append(f"members update at offsets {offsets} s, not 0")
     return blockers
 
 
