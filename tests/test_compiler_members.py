@@ -91,6 +91,27 @@ def _compare(diagram, compiled, names, duration_s, atol):
     return modular
 
 
+def _logs_from(diagram, compiled, member, state, logger: str, duration_s: float) -> list:
+    """The data of ``logger`` in the modular and the compiled run from ``state`` of the
+    ``member`` system, set in the original's context and through the group by its name."""
+    logs = []
+    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
+        context = d.CreateDefaultContext()
+        if d is diagram:
+            own = member.GetMyMutableContextFromRoot(context)
+            if member.num_continuous_states():
+                own.SetContinuousState(state)
+            else:
+                own.SetDiscreteState(state)
+        else:
+            compiled.group.set_member_state(compiled.group.GetMyMutableContextFromRoot(context),
+                                            member.get_name(), state)
+        result = simulate(d, duration_s, context=context)
+        assert result.ok, result.message
+        logs.append(find(logger).FindLog(result.context).data())
+    return logs
+
+
 def test_time_reads_in_the_update_and_the_outputs():
     """A block reading TIME in its update and an output: fused in phase 1 (the output computed
     when read, with the time) and in a whole loop (the update at each event's time)."""
@@ -143,16 +164,7 @@ def test_discrete_time_delay_is_drakes():
     compiled = compile_diagram(diagram)
     assert _dispositions(compiled)["neural_delay"] == "fused"
     assert compiled.system("neural_delay") is compiled.group
-    logs = []
-    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
-        context = d.CreateDefaultContext()
-        if d is diagram:
-            delay.GetMyMutableContextFromRoot(context).SetDiscreteState(buffer)
-        else:
-            compiled.group.set_member_state(
-                compiled.group.GetMyMutableContextFromRoot(context), "neural_delay", buffer)
-        result = simulate(d, 0.1, context=context)
-        logs.append(find("log_delayed").FindLog(result.context).data())
+    logs = _logs_from(diagram, compiled, delay, buffer, "log_delayed", 0.1)
     np.testing.assert_array_equal(logs[1], logs[0])
     np.testing.assert_array_equal(logs[0][:, :4], [[0, 2, 4, 6], [1, 3, 5, 7]])
 
@@ -272,17 +284,7 @@ def test_a_rate_with_an_offset_in_a_whole_loop():
     compiled = compile_diagram(diagram, block_s=1e-2)
     assert compiled.report.integrates and compiled.report.rates == ((1e-3, 0.0), (1e-2, 5e-3))
     assert 0.005 + 3 * 0.01 != 35 * 0.001
-    logs, y0 = [], [0.4, -0.2]
-    for d, find in ((diagram, _finder(diagram)), (compiled.diagram, compiled.system)):
-        context = d.CreateDefaultContext()
-        if d is diagram:
-            cont.GetMyMutableContextFromRoot(context).SetContinuousState(y0)
-        else:
-            compiled.group.set_member_state(
-                compiled.group.GetMyMutableContextFromRoot(context), "cont", y0)
-        result = simulate(d, 0.5, context=context)
-        assert result.ok, result.message
-        logs.append(find("log_cont").FindLog(result.context).data())
+    logs = _logs_from(diagram, compiled, cont, [0.4, -0.2], "log_cont", 0.5)
     np.testing.assert_allclose(logs[1], logs[0], rtol=0, atol=1e-12)
     assert np.ptp(logs[0]) > 0.1
 
