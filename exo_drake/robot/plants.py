@@ -9,32 +9,24 @@ each link the human segment and the exoskeleton link as one rigid body (the huma
 also the controllers' model of the coupled system). The motors' rotor inertia, reflected through
 the gear (rotor_inertia x gear_ratio^2), adds to each exoskeleton joint's inertia.
 
-Closed form (the check of Drake's plant in the tests), with m_i, c_i (joint to centre of mass),
-I_i (about the centre of mass), l1 (link 1 length), J_i (reflected rotor inertia), g = 9.81:
-
-  M11 = I1 + m1 c1^2 + I2 + m2 (l1^2 + c2^2 + 2 l1 c2 cos q2) + J1
-  M12 = I2 + m2 (c2^2 + l1 c2 cos q2),       M22 = I2 + m2 c2^2 + J2
-  C(q, v) v = [-h (2 v1 v2 + v2^2), h v1^2],  h = m2 l1 c2 sin q2
-  G = [(m1 c1 + m2 l1) g sin q1 + m2 c2 g sin(q1 + q2), m2 c2 g sin(q1 + q2)]
-
-Corrections to Zhang et al. 2022 eq (3) (OCR and typesetting): the term "l_h theta1''" is
-I_eh theta1''; "m_k" is m_ek; the cross term is m_ek l_h l_ck (2 theta1'' + theta2'') cos theta2
-- m_ek l_h l_ck (2 theta1' theta2' + theta2'^2) sin theta2 (the printed 2 m_k ... and
-m_ek ... (theta2'' cos - theta2'^2 sin) are this split in two); m_ek l_h^2 theta1'' belongs to
-tau_1; the two "m_ek l_ck^2 theta''" terms are one. Eq (4) as printed is right up to its
-Coriolis term, which simplifies to m_ek l_h l_ck theta1'^2 sin theta2. Paper 2 measures theta2 as
-the angle between calf and thigh with counterclockwise positive, the same convention as here; knee
-*flexion* in gait data is therefore -theta2 (``exo_drake.human.gait``).
-
 Continuous plant (time_step = 0): Drake linearises a continuous MultibodyPlant (AutoDiff) and
 converts it to symbolic form; a discrete plant cannot be handed to ``Linearize`` in a loop with
 the 1 kHz controllers. The integrator stops at every controller sample anyway.
+
+The chains' dynamics in closed form (M, C, G, the corrections to Zhang et al. 2022 eq (3)) are
+``exo_drake.robot.two_link``'s, imported here. Both plants register their closed form with
+``exo_drake.block.register_closed_form``, so ``exo_drake.compiler`` can integrate them inside a
+compiled loop: ``add_plant``'s chain (``two_link_state_derivative_kernel``) and
+``add_coupled_plant``'s two chains (``coupled_two_link_state_derivative_kernel``), each chain's
+actuation clamped to its URDF effort limits as the continuous MultibodyPlant clamps it. A plant
+wired to a ``SceneGraph`` has ports its closed form does not serve (``geometry_query``,
+``geometry_pose``, ``deformable_body_configuration``: geometry, not vectors): build it with
+``with_scene_graph=False`` to have it fused (``add_coupled_geometry`` draws it from its state).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 from pathlib import Path
 
 import numpy as np
@@ -51,12 +43,21 @@ from exo_drake.human.anthropometry import (
 )
 from exo_drake.block import (STATE, Block, ClosedForm, ContinuousState, InputPort, KernelCall,
                              OutputPort, register_closed_form)
-from exo_drake.kernels import kernel
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import check_choice, check_positive, check_range, check_size
-from exo_drake.scalar import clip
-
-GRAVITY = 9.81
+from exo_drake.robot.two_link import (  # noqa: F401 (the closed form, imported from here too)
+    GRAVITY,
+    coriolis_vector,
+    coupled_instance_states_kernel,
+    coupled_two_link_state_derivative_kernel,
+    gravity_torque,
+    inverse_dynamics,
+    mass_matrix,
+    two_link_acceleration_kernel,
+    two_link_coefficients,
+    two_link_inverse_dynamics_kernel,
+    two_link_state_derivative_kernel,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -313,22 +314,30 @@ def add_plant(builder, p: TwoLinkParams, *, with_scene_graph: bool = True):
     return plant, scene_graph
 
 
-def add_coupled_plant(builder, exo: TwoLinkParams, human: TwoLinkParams):
+def add_coupled_plant(builder, exo: TwoLinkParams, human: TwoLinkParams, *,
+                      with_scene_graph: bool = True):
     """The exoskeleton and the human limb as two model instances of one continuous plant.
 
     Both chains hinge at the same point about the same axes (the exoskeleton's joints are aligned
     with the human's, as Zhang et al. Section 2.2 assume); nothing joins them inside the plant:
     the straps or cuffs are added by the caller (``exo_drake.robot.straps``). Each instance has its
     own state output [q, v] and actuation input (the exoskeleton's motors; the human's joint
-    torques). Returns (plant, scene_graph, exo_instance, human_instance).
+    torques); the plant's state is x = [q_e, q_h, v_e, v_h]. Returns (plant, scene_graph,
+    exo_instance, human_instance); without ``with_scene_graph`` the scene graph is None (and
+    the plant has its registered closed form's ports only, so ``exo_drake.compiler`` can fuse
+    it; ``add_coupled_geometry`` draws the chains from their positions instead).
     """
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    if with_scene_graph:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    else:
+        plant, scene_graph = builder.AddSystem(MultibodyPlant(0.0)), None
     parser = Parser(plant)
     exo_instance = parser.AddModelsFromString(two_link_urdf(exo, "exo"), "urdf")[0]
     human_instance = parser.AddModelsFromString(two_link_urdf(human, "human"), "urdf")[0]
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY])
     plant.Finalize()
     plant.set_name(f"{exo.name}_and_{human.name}")
+    plant._coupled_two_link_params = (exo, human)     # its closed form, for exo_drake.compiler
     return plant, scene_graph, exo_instance, human_instance
 
 
@@ -352,88 +361,6 @@ def add_ghost(builder, scene_graph, p: TwoLinkParams, positions):
     return ghost
 
 
-def mass_matrix(p: TwoLinkParams, q) -> np.ndarray:
-    """Closed-form M(q) (module docstring), any scalar type; with q of shape (2, N), M of shape
-    (2, 2, N)."""
-    m1, m2 = p.mass
-    c1, c2 = p.com
-    i1, i2 = p.inertia
-    l1 = p.length[0]
-    j1, j2 = p.reflected_inertia
-    cq2 = np.cos(q[1])
-    m12 = i2 + m2 * (c2 * c2 + l1 * c2 * cq2)
-    return np.array([[i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2 + 2 * l1 * c2 * cq2) + j1,
-                      m12], [m12, i2 + m2 * c2 * c2 + j2 + 0.0 * cq2]])
-
-
-def coriolis_vector(p: TwoLinkParams, q, v) -> np.ndarray:
-    """Closed-form C(q, v) v (module docstring)."""
-    h = p.mass[1] * p.length[0] * p.com[1] * np.sin(q[1])
-    return np.array([-h * (2 * v[0] * v[1] + v[1] * v[1]), h * v[0] * v[0]])
-
-
-def gravity_torque(p: TwoLinkParams, q) -> np.ndarray:
-    """Closed-form G(q) (module docstring): the torque gravity demands, M v' + C v + G = tau."""
-    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
-    m1, m2 = p.mass
-    c1, c2 = p.com
-    return GRAVITY * np.array([(m1 * c1 + m2 * p.length[0]) * s1 + m2 * c2 * s12, m2 * c2 * s12])
-
-
-def inverse_dynamics(p: TwoLinkParams, q, v, vdot) -> np.ndarray:
-    """tau = M(q) vdot + C(q, v) v + G(q): a controller's (possibly wrong) model of the limb;
-    q, v, vdot of shape (2,) or (2, N) (N instants at once), any scalar type
-    (``two_link_inverse_dynamics_kernel``)."""
-    if np.ndim(q) == 2:       # N instants: the same equations on rows of N (NumPy, not compiled)
-        return two_link_inverse_dynamics_kernel.generic(q, v, vdot, *two_link_coefficients(p))
-    return two_link_inverse_dynamics_kernel(q, v, vdot, *two_link_coefficients(p))
-
-
-@functools.lru_cache(maxsize=64)
-def two_link_coefficients(p: TwoLinkParams) -> tuple:
-    """``two_link_acceleration_kernel``'s constants (a11, a12, a22, b, g1, g2) of the closed form
-    (module docstring): M = [[a11 + 2 b cos q2, a12 + b cos q2], [a12 + b cos q2, a22]],
-    C v = b sin q2 [-(2 v1 v2 + v2^2), v1^2], G = [g1 sin q1 + g2 sin(q1 + q2), g2 sin(q1 + q2)]."""
-    m1, m2 = p.mass
-    c1, c2 = p.com
-    i1, i2 = p.inertia
-    l1 = p.length[0]
-    j1, j2 = p.reflected_inertia
-    return (float(i1 + m1 * c1 * c1 + i2 + m2 * (l1 * l1 + c2 * c2) + j1),
-            float(i2 + m2 * c2 * c2), float(i2 + m2 * c2 * c2 + j2), float(m2 * l1 * c2),
-            float(GRAVITY * (m1 * c1 + m2 * l1)), float(GRAVITY * m2 * c2))
-
-
-@kernel
-def two_link_inverse_dynamics_kernel(q, v, vdot, a11, a12, a22, b, g1, g2):
-    """tau = M(q) vdot + C(q, v) v + G(q) in closed form (constants from
-    ``two_link_coefficients``), any scalar type."""
-    cq, h = np.cos(q[1]), b * np.sin(q[1])
-    m12, s12 = a12 + b * cq, np.sin(q[0] + q[1])
-    return np.array([(a11 + 2.0 * b * cq) * vdot[0] + m12 * vdot[1]
-                     - h * (2.0 * v[0] * v[1] + v[1] * v[1]) + g1 * np.sin(q[0]) + g2 * s12,
-                     m12 * vdot[0] + a22 * vdot[1] + h * v[0] * v[0] + g2 * s12])
-
-
-@kernel
-def two_link_acceleration_kernel(q, v, tau, a11, a12, a22, b, g1, g2):
-    """The forward dynamics v' = M(q)^-1 (tau - C(q, v) v - G(q)) in closed form (2 x 2
-    inverse; constants from ``two_link_coefficients``), any scalar type."""
-    cq, sq = np.cos(q[1]), np.sin(q[1])
-    m11, m12, h = a11 + 2.0 * b * cq, a12 + b * cq, b * sq
-    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
-    r1 = tau[0] + h * (2.0 * v[0] * v[1] + v[1] * v[1]) - g1 * s1 - g2 * s12
-    r2 = tau[1] - h * v[0] * v[0] - g2 * s12
-    det = m11 * a22 - m12 * m12
-    return np.array([(a22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
-
-
-@kernel
-def two_link_state_derivative_kernel(tau, x, limit, a11, a12, a22, b, g1, g2):
-    """d/dt [q, v] of the limb in closed form with the actuation ``tau`` clamped to
-    [-limit, limit], as the continuous MultibodyPlant clamps it to its effort limits."""
-    return np.concatenate((x[2:4], two_link_acceleration_kernel(
-        x[:2], x[2:4], clip(tau, -limit, limit), a11, a12, a22, b, g1, g2)))
 
 
 def _is_add_plant_limb(system) -> bool:
@@ -464,6 +391,66 @@ def _two_link_closed_form(plant) -> ClosedForm:
 
 
 register_closed_form(_is_add_plant_limb, _two_link_closed_form)
+
+
+
+
+def _coupled_layout(plant) -> tuple | None:
+    """(exo instance, human instance) of a plant of ``add_coupled_plant`` whose state is
+    [q_e, q_h, v_e, v_h] with each chain's actuators on its joints in order (what
+    ``coupled_two_link_state_derivative_kernel`` assumes), else None."""
+    instances = tuple(plant.GetModelInstanceByName(p.name)
+                      for p in plant._coupled_two_link_params)
+    for chain, (instance, p) in enumerate(zip(instances, plant._coupled_two_link_params)):
+        for k, name in enumerate(p.joint_names):
+            joint = plant.GetJointByName(name, instance)
+            if (joint.position_start(), joint.velocity_start()) != (2 * chain + k, 2 * chain + k):
+                return None
+        actuated = [plant.get_joint_actuator(a).joint().name()
+                    for a in plant.GetJointActuatorIndices(instance)]
+        if actuated != list(p.joint_names):
+            return None
+    return instances
+
+
+def _is_coupled_plant(system) -> bool:
+    """A plant of ``add_coupled_plant`` with the gravity it set and the state layout of its
+    closed form (``_is_add_plant_limb`` says why gravity)."""
+    return (isinstance(system, MultibodyPlant) and hasattr(system, "_coupled_two_link_params")
+            and np.array_equal(system.gravity_field().gravity_vector(), [0.0, 0.0, -GRAVITY])
+            and _coupled_layout(system) is not None)
+
+
+def _coupled_closed_form(plant) -> ClosedForm:
+    """The plant of ``add_coupled_plant`` as a contract block: inputs ``exo_actuation`` and
+    ``human_actuation`` (its model instances' actuation ports), outputs ``state`` x =
+    [q_e, q_h, v_e, v_h] (its ``state`` port), ``exo_state`` and ``human_state`` [q, v] (its
+    instances' state ports), its default state, the closed form with the plant's own effort
+    limits."""
+    instances = _coupled_layout(plant)
+    limits = [np.array([plant.get_joint_actuator(a).effort_limit()
+                        for a in plant.GetJointActuatorIndices(i)]) for i in instances]
+    coefficients = [np.array(two_link_coefficients(p)) for p in plant._coupled_two_link_params]
+    derivative = KernelCall(coupled_two_link_state_derivative_kernel,
+                            ("exo_actuation", "human_actuation", STATE),
+                            (*limits, *coefficients))
+    initial = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+    block = Block(inputs=(InputPort("exo_actuation", 2), InputPort("human_actuation", 2)),
+                  state=ContinuousState(initial, derivative),
+                  outputs=(OutputPort("state", 8, slice_of=(STATE, 0, 8)),
+                           OutputPort("instance_states", 8, call=KernelCall(
+                               coupled_instance_states_kernel, (STATE,))),
+                           OutputPort("exo_state", 4, slice_of=("instance_states", 0, 4)),
+                           OutputPort("human_state", 4, slice_of=("instance_states", 4, 8))))
+    index = lambda port: int(port.get_index())  # noqa: E731
+    outputs = {index(plant.get_state_output_port()): 0,
+               index(plant.get_state_output_port(instances[0])): 2,
+               index(plant.get_state_output_port(instances[1])): 3}
+    return ClosedForm(block, tuple(index(plant.get_actuation_input_port(i)) for i in instances),
+                      outputs)
+
+
+register_closed_form(_is_coupled_plant, _coupled_closed_form)
 
 
 def add_coupled_geometry(builder, scene_graph, exo: TwoLinkParams, human: TwoLinkParams,
