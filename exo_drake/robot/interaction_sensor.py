@@ -26,7 +26,11 @@ in the straps) is the alternative for such controllers.
 The output is computed from the inputs at the sample (direct feed-through of ``joint_state`` and
 ``motor_torque``) and the velocity of the previous sample (discrete state), so a controller
 sampling at the same instants reads the estimate without lag. The previous velocity starts at 0;
-a run starting in motion sets it with ``set_previous_velocity``.
+a run starting in motion sets it with ``set_previous_velocity``. The noise of the sample at time
+t is row round(t / T) of the table (its last row past its end): the block reads the time
+(``exo_drake.block.TIME``), so its output between samples is that of the nearest sample's row.
+With noise the block converts to AutoDiff but not to symbolic form (a symbolic time cannot pick
+a row); without noise it reads no time and converts to both.
 """
 
 from __future__ import annotations
@@ -34,13 +38,14 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from exo_drake.params import check_choice, check_integer, check_positive, check_range
+from exo_drake.block import (STATE, TIME, Block, DiscreteState, InputPort, KernelCall,
+                             OutputPort, block_system)
 from exo_drake.kernels import kernel
+from exo_drake.params import check_choice, check_integer, check_positive, check_range
 from exo_drake.robot.plants import (
     TwoLinkParams,
+    lower_limb_exo_params,
     two_link_coefficients,
     two_link_inverse_dynamics_kernel,
 )
@@ -76,9 +81,9 @@ def interaction_estimate(model: TwoLinkParams, period_s: float, noise, t: float,
                          tau):
     """The estimate (module docstring) at time ``t`` from the measured state ``x`` = [q, v], the
     previous sample's velocity and the motor torque ``tau`` the sensor reads (plus ``noise``'s
-    row of this sample)."""
+    row of this sample, ``noise_row_kernel``)."""
     if noise is not None:
-        tau = tau + noise[min(int(round(t / period_s)), noise.shape[0] - 1)]
+        tau = tau + noise_row_kernel(np.array([t]), noise, period_s)
     return interaction_estimate_kernel(x, v_prev, tau, period_s, *two_link_coefficients(model))
 
 
@@ -92,47 +97,74 @@ def interaction_estimate_kernel(x, v_prev, tau, period_s, a11, a12, a22, b, g1, 
                                             g1, g2) - tau
 
 
-@TemplateSystem.define("InteractionTorqueEstimator_")
-def InteractionTorqueEstimator_(T):
-    class Impl(LeafSystem_[T]):
-        """Interaction torque from the joint torque sensor and the robot's model (module doc).
+@kernel
+def noise_row_kernel(t, noise, period_s):
+    """Row min(round(t / period_s), last) of the noise table (N m), ``t`` = [time] (s); rounding
+    half to even as Python's ``round``, found by comparisons (bisection), so an AutoDiff time
+    picks it too."""
+    r = t[0] / period_s
+    lo, hi = 0, noise.shape[0] - 1
+    while lo < hi:               # the largest row k with round(r) >= k
+        mid = (lo + hi + 1) // 2
+        if r > mid - 0.5 or (r == mid - 0.5 and mid % 2 == 0):
+            lo = mid
+        else:
+            hi = mid - 1
+    return noise[lo]
 
-        Inputs ``joint_state`` (4: q rad, v rad/s, measured) and ``motor_torque`` (2, N m).
-        Output ``interaction_torque`` (2, N m). ``model``: the robot links' model (with the
-        scenario's model error); ``duration_s`` sizes the pre-drawn noise.
-        """
 
-        def _construct(self, model: TwoLinkParams, params=InteractionSensorParams(),
-                       duration_s: float = 1.0, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.model, self.params, self.duration_s = model, params, duration_s
-            self._noise = sensor_noise(params, duration_s)
-            self._x = self.DeclareVectorInputPort("joint_state", 4)
-            self._tau = self.DeclareVectorInputPort("motor_torque", 2)
-            self._v_prev = self.DeclareDiscreteState(2)
-            self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
-            self.DeclareVectorOutputPort(
-                "interaction_torque", 2, self._calc, prerequisites_of_calc={
-                    self._x.ticket(), self._tau.ticket(), self.xd_ticket()})
+@kernel
+def noisy_interaction_estimate_kernel(x, v_prev, tau, t, noise, period_s, a11, a12, a22, b, g1,
+                                      g2):
+    """``interaction_estimate_kernel`` with the sensor's torque plus the noise of the sample at
+    time ``t`` = [time] (``noise_row_kernel``)."""
+    return interaction_estimate_kernel(x, v_prev, tau + noise_row_kernel(t, noise, period_s),
+                                       period_s, a11, a12, a22, b, g1, g2)
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.params, other.duration_s,
-                            converter=converter)
 
-        def _update(self, context, discrete_state):
-            discrete_state.set_value(self._v_prev, self._x.Eval(context)[2:])
+@kernel
+def previous_velocity_kernel(x):
+    """The next state: the measured velocity v of x = [q, v] at this sample (rad/s)."""
+    return x[2:4].copy()
 
-        def set_previous_velocity(self, context, v):
-            """Sets the velocity the first sample differences against (the initial one)."""
-            context.SetDiscreteState(self._v_prev, np.asarray(v, float))
 
-        def _calc(self, context, output):
-            output.SetFromVector(interaction_estimate(
-                self.model, self.params.period_s, self._noise, context.get_time(),
-                self._x.Eval(context), context.get_discrete_state(self._v_prev).CopyToVector(),
-                self._tau.Eval(context)))
+class EstimatorViews:
+    """What ``InteractionTorqueEstimator`` shows besides its ports."""
 
-    return Impl
+    @property
+    def model(self) -> TwoLinkParams:
+        return self.arguments["model"]
+
+    @property
+    def sensor(self) -> InteractionSensorParams:
+        return self.arguments["params"]
+
+    def set_previous_velocity(self, context, v):
+        """Sets the velocity the first sample differences against (the initial one)."""
+        context.SetDiscreteState(0, np.asarray(v, float))
+
+
+@block_system("InteractionTorqueEstimator_", views=EstimatorViews)
+def InteractionTorqueEstimator_(model: TwoLinkParams = lower_limb_exo_params(),
+                                params: InteractionSensorParams = InteractionSensorParams(),
+                                duration_s: float = 1.0) -> Block:
+    """Interaction torque from the joint torque sensor and the robot's model (module doc).
+
+    Inputs ``joint_state`` (4: q rad, v rad/s, measured) and ``motor_torque`` (2, N m).
+    Output ``interaction_torque`` (2, N m). Discrete state: the previous sample's velocity
+    (2, rad/s), every ``params.period_s``. ``model``: the robot links' model (with the
+    scenario's model error); ``duration_s`` sizes the pre-drawn noise. ``params`` of the system
+    is its first argument, ``model``; ``sensor`` is ``params`` here.
+    """
+    noise = sensor_noise(params, duration_s)
+    reads = ("joint_state", STATE, "motor_torque")
+    constants = (params.period_s, *two_link_coefficients(model))
+    estimate = (KernelCall(interaction_estimate_kernel, reads, constants) if noise is None else
+                KernelCall(noisy_interaction_estimate_kernel, (*reads, TIME), (noise, *constants)))
+    return Block(inputs=(InputPort("joint_state", 4), InputPort("motor_torque", 2)),
+                 state=DiscreteState(np.zeros(2), params.period_s,
+                                     KernelCall(previous_velocity_kernel, ("joint_state",))),
+                 outputs=(OutputPort("interaction_torque", 2, call=estimate),))
 
 
 InteractionTorqueEstimator = InteractionTorqueEstimator_[None]
