@@ -222,8 +222,8 @@ def _coupled_loop(builder, plant, exo_i, human_i):
     return builder.Build(), list(names)
 
 
-def _logs(diagram, names, duration_s=1.0):
-    result = simulate(diagram, duration_s)
+def _logs(diagram, names, duration_s=1.0, context=None):
+    result = simulate(diagram, duration_s, context=context)
     assert result.ok, result.status
     find = {s.get_name(): s for s in diagram.GetSystems()}
     return {n: find[n].FindLog(result.context).data() for n in names}
@@ -232,7 +232,8 @@ def _logs(diagram, names, duration_s=1.0):
 def test_coupled_plant_compiles_inside_the_loop():
     """In a loop with a discrete block, the coupled plant is integrated inside the compiled step
     (its closed form) and the logs of all three of its state outputs equal the modular loop's
-    within 1e-9 rad over 1 s, the exoskeleton's actuation clamped at its effort limit."""
+    within 1e-9 rad over 1 s, the exoskeleton's actuation clamped at its effort limit; the
+    start x = [q_e, q_h, v_e, v_h] set in the compiled group as in the plant."""
     builder = DiagramBuilder()
     plant, _, exo_i, human_i = add_coupled_plant(builder, *COUPLED[0], with_scene_graph=False)
     diagram, names = _coupled_loop(builder, plant, exo_i, human_i)
@@ -240,7 +241,14 @@ def test_coupled_plant_compiles_inside_the_loop():
     dispositions = {e.system.rsplit("::", 1)[-1]: e.disposition for e in compiled.report.entries}
     assert compiled.report.integrates and dispositions[plant.get_name()] == "fused"
     assert {n for n, d in dispositions.items() if d != "fused"} == set(names)
-    modular, fused = _logs(diagram, names), _logs(compiled.diagram, names)
+    x0 = np.array([0.3, 0.5, 0.35, 0.45, 0.1, -0.2, 0.0, 0.3])
+    context, compiled_context = (d.CreateDefaultContext() for d in (diagram, compiled.diagram))
+    plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), x0)
+    compiled.group.set_member_state(compiled.group.GetMyMutableContextFromRoot(compiled_context),
+                                    plant.get_name(), x0)
+    modular = _logs(diagram, names, context=context)
+    fused = _logs(compiled.diagram, names, context=compiled_context)
+    np.testing.assert_array_equal(fused["log_x"][:, 0], x0)
     assert np.ptp(modular["log_x"][0]) > 0.5         # the arms moved
     for name in names:
         np.testing.assert_allclose(fused[name], modular[name], rtol=0, atol=1e-9)
