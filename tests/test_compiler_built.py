@@ -3,13 +3,19 @@ diagram carry over, logs and member states read back by name, and the run is the
 
 from pathlib import Path
 
+import importlib
+
 import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, ZeroOrderHold
 
 from exo_drake.compiler.built import compile_built
-from exo_drake.simulation import SlicedLogger, find_logs, simulate
+from exo_drake.robot.plants import add_plant, upper_limb_params
+from exo_drake.simulation import Built, SlicedLogger, find_logs, simulate
 from exo_drake.studies.loops import load_loop
 
 LOOP = load_loop(f"{Path(__file__).resolve().parent.parent / 'examples' / 'user_loop.py'}:LOOP")
+USER = importlib.import_module(LOOP.build.__module__)
 
 
 def _start(built):
@@ -46,19 +52,32 @@ def test_states_set_on_the_modular_diagram_carry_over_and_read_back():
     np.testing.assert_allclose(m1["rms_error_rad"], m0["rms_error_rad"], rtol=1e-9)
 
 
+def _held_loop():
+    """The user's PD on the arm through a ``ZeroOrderHold`` (not compilable): the plant cannot
+    join the group and stays a Drake system."""
+    builder = DiagramBuilder()
+    plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
+    split = builder.AddNamedSystem("split", Demultiplexer([2, 2]))
+    builder.Connect(plant.get_state_output_port(), split.get_input_port())
+    hold = builder.AddNamedSystem("hold", ZeroOrderHold(1e-3, 2))
+    builder.Connect(split.get_output_port(0), hold.get_input_port())
+    pd = builder.AddNamedSystem("user_pd", USER.DiscretePD())
+    builder.Connect(hold.get_output_port(), pd.GetInputPort("error"))
+    builder.Connect(split.get_output_port(1), pd.GetInputPort("error_rate"))
+    builder.Connect(pd.GetOutputPort("torque"), plant.get_actuation_input_port())
+    log = LogVectorOutput(split.get_output_port(0), builder, 0.01)
+    return Built(builder.Build(), {"plant": plant, "user_pd": pd}, {"q": log})
+
+
 def test_a_kept_plant_gets_its_state_in_its_copy():
-    """With steps shorter than the controller's period the group cannot integrate the plant
-    (Drake would take two steps per period): the plant stays a Drake system, and its state is
-    set in its copy."""
-    s = LOOP.scenario(duration_s=0.05)
-    built = LOOP.build(s)
-    fast = compile_built(built, max_step_s=5e-4)
+    built = _held_loop()
+    fast = compile_built(built)
     assert not fast.compiled.report.integrates
     assert fast.systems["plant"] is not fast.compiled.group
     start = fast.context_from(_start(built))
     np.testing.assert_array_equal(fast.state_of("plant", start), [0.02, 0.05, 0.0, 0.0])
     np.testing.assert_array_equal(fast.state_of("user_pd", start), [0.2, -0.1])
-    modular, compiled = (simulate(built.diagram, 0.05, context=_start(built), max_step_s=5e-4),
-                         simulate(fast.diagram, 0.05, context=start, max_step_s=5e-4))
+    modular, compiled = (simulate(built.diagram, 0.05, context=_start(built)),
+                         simulate(fast.diagram, 0.05, context=start))
     np.testing.assert_allclose(fast.state_of("plant", compiled.context),
                                built.state_of("plant", modular.context), rtol=0, atol=1e-12)
