@@ -3,13 +3,12 @@ import numpy as np
 import pytest
 
 from exo_drake.robot.plants import inverse_dynamics, lower_limb_params
+from exo_drake.control.rbf import RbfNetwork, rbf_gradients, rbf_layer_kernel
 from exo_drake.control.variable_impedance import (
     LegControlLaw,
     LegController,
     LegControllerParams,
-    RbfNetwork,
     inner_gains,
-    rbf_gradients,
 )
 
 MODEL = lower_limb_params().scaled((0.8, 0.8), (0.8, 0.8))
@@ -173,8 +172,6 @@ def test_bad_parameters(kw, name):
 def test_rbf_layer_packs_both_joints_networks_and_steps_eqs_20_22():
     """The layer kernel against the networks taken one by one: outputs [y_K, y_B, y_f] per joint
     and new = clip(now - eta grad + alpha (now - before), low, high)."""
-    from exo_drake.control.variable_impedance import rbf_layer_kernel
-
     p = LegControllerParams()
     law = LegControlLaw(p, MODEL)
     nk, nb = law.net_k, law.net_b

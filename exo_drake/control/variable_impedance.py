@@ -63,15 +63,16 @@ its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of 
    the networks' outputs: E = 1/2 (s + g . (y - y_now))^2, with the static sensitivities
    g = -lam Kp / (Kp + K_imp) [dK_max theta_ref/K, dB_max theta_ref'/K, tau_ref/Kp] of s to y_K,
    y_B and y_f (from the impedance's statics and the inner loop's stiffness against the straps).
-   Its gradient at y = y_now is s g dy/dparams (``rbf_gradients``). Documented saturation: the
-   parameters stay in a box (centres within twice the outermost initial centre, widths in
-   [0.05, 5], output weights within +-1, i.e. one range unit per node), so the descent stays
-   bounded when the loop it learns from is open: without it, a stopped exoskeleton's networks
-   kept learning at eta = 30 and diverged (measured: a limp leg, a range stop at 2.8 s, state
-   > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as FVI). Measured consequence of
-   Section 4.1's eta = 30, alpha = 0.8: the parameters' heavy-ball (momentum) dynamics oscillate
-   at ~25 Hz, chattering the knee torque (0.81 N m RMS above 5 Hz against FVI's 0.07; momentum
-   0: 0.09, Section 3.3.2's constants: 0.08); kept, as the paper's constants.
+   Its gradient at y = y_now is s g dy/dparams (the networks: ``exo_drake.control.rbf``).
+   Documented saturation: the parameters stay in a box (centres within twice the outermost
+   initial centre, widths in [0.05, 5], output weights within +-1, i.e. one range unit per
+   node), so the descent stays bounded when the loop it learns from is open: without it, a
+   stopped exoskeleton's networks kept learning at eta = 30 and diverged (measured: a limp leg,
+   a range stop at 2.8 s, state > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as
+   FVI). Measured consequence of Section 4.1's eta = 30, alpha = 0.8: the parameters'
+   heavy-ball (momentum) dynamics oscillate at ~25 Hz, chattering the knee torque (0.81 N m RMS
+   above 5 Hz against FVI's 0.07; momentum 0: 0.09, Section 3.3.2's constants: 0.08); kept, as
+   the paper's constants.
 
 Every controller records its impedance and PID gains and compensation torque at each sample
 (output ``gains``: K, B, M, Kp, Ki, Kd, f per joint), so a run reports how far they moved.
@@ -86,7 +87,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference, fuzzy_kernel
-from exo_drake.control.rbf import gaussian_per_node
+from exo_drake.control.rbf import RbfNetwork, rbf_layer_kernel
 from exo_drake.kernels import kernel
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.robot.plants import (
@@ -102,8 +103,6 @@ CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
 TF_DERIVATIVES = ("filtered", "raw")
 K_IMP = 17.0
 GAIN_NAMES = ("K", "B", "M", "Kp", "Ki", "Kd", "f")
-N_NODES = 5
-"""Nodes per RBF network (Section 4.1)."""
 GAINS_AT = 11
 """Where ``LegControlLaw``'s state records the gains."""
 N_FIXED = GAINS_AT + 2 * len(GAIN_NAMES)
@@ -188,96 +187,6 @@ def inner_gains(model: TwoLinkParams, bandwidth_hz: float):
     w = 2.0 * np.pi * bandwidth_hz
     m = np.diag(mass_matrix(model, np.zeros(2)))
     return m * w * w, 2.0 * m * w
-
-
-class RbfNetwork:
-    """One network of Section 3.3.2 with ``n_out`` outputs: parameters packed [c (5), b (5),
-    w (5 x n_out)]; the input weights w_ij are fixed (module docstring)."""
-
-    n_nodes = N_NODES
-
-    def __init__(self, p: LegControllerParams, n_out: int):
-        self.p, self.n_out = p, n_out
-        self.input_weights = np.full((self.n_nodes, 2), p.rbf_input_weight)
-
-    @property
-    def size(self) -> int:
-        return self.n_nodes * (2 + self.n_out)
-
-    def initial(self) -> np.ndarray:
-        return np.concatenate([np.asarray(self.p.rbf_centres, float),
-                               np.full(self.n_nodes, self.p.rbf_width),
-                               np.zeros(self.n_nodes * self.n_out)])
-
-    def bounds(self):
-        """(low, high) of the packed parameters: centres within twice the outermost initial
-        centre, widths in [0.05, 5], output weights within +-1 (module docstring)."""
-        n, c = self.n_nodes, 2.0 * float(np.max(np.abs(self.p.rbf_centres)))
-        low = np.concatenate([np.full(n, -c), np.full(n, 0.05), np.full(n * self.n_out, -1.0)])
-        high = np.concatenate([np.full(n, c), np.full(n, 5.0), np.full(n * self.n_out, 1.0)])
-        return low, high
-
-    def output(self, theta, inputs):
-        """Eq (18): y_m = w^T d(x), with eqs (13)-(16)'s node inputs x_j = w_j . inputs."""
-        return rbf_network_kernel(theta, np.asarray(inputs, float), self.input_weights, 0.0,
-                                  np.zeros(self.n_out))[:self.n_out]
-
-
-@kernel
-def rbf_network_kernel(theta, inputs, input_weights, s, g):
-    """One network (``RbfNetwork``; 5 nodes, n_out = len(g) outputs, theta packed [c (5), b (5),
-    w (5 x n_out) row-major]) at ``inputs``: [y (n_out), gradient of
-    E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)].
-
-    Eqs (13)-(18): node inputs x_j = w_j . inputs, activations d_j = exp(-(x_j - c_j)^2 /
-    (2 b_j^2)), y = w^T d; dE/dy = s g, so dE/dw_jk = d_j s g_k, dE/dc_j = (w_j . s g) d_j
-    (x_j - c_j) / b_j^2 and dE/db_j = (w_j . s g) d_j (x_j - c_j)^2 / b_j^3."""
-    n, n_out = N_NODES, g.shape[0]
-    c, b = theta[:n], theta[n:2 * n]
-    d, diff = gaussian_per_node(input_weights @ inputs, c, b)
-    out = np.zeros(n_out + theta.shape[0])
-    for j in range(n):
-        de_dd = 0.0
-        for k in range(n_out):
-            w = theta[2 * n + j * n_out + k]
-            out[k] += w * d[j]
-            de_dd += w * (s * g[k])
-            out[n_out + 2 * n + j * n_out + k] = d[j] * (s * g[k])
-        out[n_out + j] = de_dd * d[j] * diff[j] / (b[j] * b[j])
-        out[n_out + n + j] = de_dd * d[j] * diff[j] * diff[j] / (b[j] ** 3)
-    return out
-
-
-def rbf_gradients(net: RbfNetwork, theta, inputs, s: float, g) -> np.ndarray:
-    """Gradient of E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)."""
-    return rbf_network_kernel(np.asarray(theta, float), np.asarray(inputs, float),
-                              net.input_weights, float(s), np.asarray(g, float))[net.n_out:]
-
-
-@kernel
-def rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, input_weights, low, high, rate,
-                     momentum):
-    """Both joints' stiffness and damping networks, one step (module docstring, item 4):
-    [parameters after eqs (20)-(22) (2 x n_net, row-major), outputs (2 x 3: y_K, y_B, y_f)].
-
-    Per joint j: ``now`` / ``before`` (2 x n_net) the packed parameters [stiffness network (inputs
-    force error ``f_n``, position error ``e_n``; outputs y_K, y_f), damping network (``f_n``,
-    velocity error ``ec_n``; y_B)], ``s`` the filtered error, ``g`` (2 x 3) the sensitivities of
-    s to [y_K, y_B, y_f]; new = now - rate grad + momentum (now - before), clipped to
-    [low, high]."""
-    n_k = N_NODES * (2 + 2)                # the stiffness network's parameters
-    out = np.zeros(2 * now.shape[1] + 6)
-    for j in range(2):
-        k = rbf_network_kernel(now[j, :n_k], np.array([f_n[j], e_n[j]]), input_weights, s[j],
-                               np.array([g[j, 0], g[j, 2]]))
-        b = rbf_network_kernel(now[j, n_k:], np.array([f_n[j], ec_n[j]]), input_weights, s[j],
-                               np.array([g[j, 1]]))
-        grad = np.concatenate((k[2:], b[1:]))
-        step = now[j] - rate * grad + momentum * (now[j] - before[j])
-        out[j * now.shape[1]:(j + 1) * now.shape[1]] = np.minimum(np.maximum(step, low), high)
-        base = 2 * now.shape[1] + 3 * j
-        out[base], out[base + 1], out[base + 2] = k[0], b[0], k[1]
-    return out
 
 
 class LegControlLaw:
