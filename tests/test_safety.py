@@ -150,7 +150,7 @@ def test_rules_kernel_compiled_equals_plain_python_and_ranks_the_causes():
 def test_safe_torque_kernel_at_hand_computed_latch_states():
     """Free: the command (a non-finite entry cut to zero); held: the brake
     1000 (q_latched - q) - 30 v clipped to 200 N m; after an emergency stop: zero."""
-    from exo_drake.robot.safety import brake_gain, holding, safe_torque_kernel
+    from exo_drake.robot.safety import brake_gain, safe_torque_kernel
 
     p = SafetyParams()
     brake, limit = brake_gain(p), p.torque_limit_Nm
@@ -160,7 +160,6 @@ def test_safe_torque_kernel_at_hand_computed_latch_states():
     estop = held.copy()
     estop[4:6] = 3.0
     tau = np.array([12.0, -3.0])
-    assert not holding(free) and holding(held)
     np.testing.assert_array_equal(safe_torque_kernel(free, tau, x, brake, limit), tau)
     np.testing.assert_array_equal(safe_torque_kernel(free, np.array([np.nan, 2.0]), x, brake,
                                                      limit), [0.0, 2.0])
@@ -172,3 +171,69 @@ def test_safe_torque_kernel_at_hand_computed_latch_states():
     np.testing.assert_array_equal(safe_torque_kernel(held, tau, np.array([np.nan, 0.3, 0, 0]),
                                                      brake, limit), [0.0, 0.0])
     np.testing.assert_array_equal(safe_torque_kernel(estop, tau, x, brake, limit), [0.0, 0.0])
+
+
+def test_the_block_latches_at_the_sample_time_and_brakes_from_its_state():
+    """One update at t = 0.051 s with the knee past its range (hand-computed): every joint
+    latches at that time with the angles then, cause 1 on the knee; then the outputs from that
+    state: the brake 1000 (q_latched - q) - 30 v, its current |tau| / 50, latched."""
+    sup = SafetySupervisor()
+    context = sup.CreateDefaultContext()
+    context.SetTime(0.051)
+    x = np.array([0.2, np.deg2rad(3.0), 1.0, 2.0])
+    for name, value in (("torque_command", [10.0, -20.0]), ("joint_state", x),
+                        ("estop", [0.0])):
+        sup.GetInputPort(name).FixValue(context, value)
+    np.testing.assert_array_equal(sup.GetOutputPort("safe_torque").Eval(context), [10, -20])
+    state = sup.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    np.testing.assert_array_equal(state[:8], [1, 1, 0.051, 0.051, 0, 1, x[0], x[1]])
+    np.testing.assert_array_equal(state[8:], np.zeros(8))         # the window rule is off
+    context.SetDiscreteState(state)
+    sup.GetInputPort("joint_state").FixValue(context, [0.25, 0.0, -0.5, 1.0])
+    brake = [1000.0 * (0.2 - 0.25) + 30.0 * 0.5, 1000.0 * (x[1] - 0.0) - 30.0 * 1.0]
+    np.testing.assert_allclose(sup.GetOutputPort("safe_torque").Eval(context), brake,
+                               rtol=1e-14)
+    np.testing.assert_allclose(sup.GetOutputPort("motor_current").Eval(context),
+                               np.abs(brake) / 50.0, rtol=1e-14)
+    np.testing.assert_array_equal(sup.GetOutputPort("latched").Eval(context), [1.0, 1.0])
+    assert sup.events(context) == [{"time_s": 0.051, "joint": 1, "cause": "joint range"}]
+
+
+def test_the_supervisor_refuses_scalar_conversion_by_name():
+    for convert in (SafetySupervisor().ToAutoDiffXd, SafetySupervisor().ToSymbolic):
+        with pytest.raises(ValueError, match="supervisor_update_kernel: .*double only"):
+            convert()
+
+
+@pytest.mark.xfail(strict=True, reason="the compiler does not yet fuse a block that reads "
+                                       "TIME (the supervisor's update); another helper adds it")
+def test_the_supervisor_compiles_and_equals_the_modular_diagram():
+    """Sine sources drive the knee out of its range at 0.132 s: the compiler fuses the
+    supervisor and its three logged outputs equal the modular diagram's through the stop."""
+    from pydrake.systems.primitives import LogVectorOutput, Sine
+
+    from exo_drake.compiler import compile_diagram
+    from exo_drake.simulation import simulate
+
+    builder = DiagramBuilder()
+    sup = builder.AddNamedSystem("safety", SafetySupervisor())
+    sources = {"torque_command": Sine([60.0, 40.0], [20.0, 30.0], [0.0, 1.0], 2),
+               "joint_state": Sine([0.5, 0.3, 1.0, 1.0], np.full(4, 10.0),
+                                   [0.0, -1.2, 1.57, 0.37], 4),
+               "estop": ConstantVectorSource([0.0])}
+    for name, source in sources.items():
+        builder.Connect(builder.AddNamedSystem(name, source).get_output_port(0),
+                        sup.GetInputPort(name))
+    logs = [LogVectorOutput(sup.GetOutputPort(p), builder, 1e-3)
+            for p in ("safe_torque", "motor_current", "latched")]
+    diagram = builder.Build()
+    modular = simulate(diagram, 0.3)
+    assert sup.events(modular.context) == [{"time_s": 0.132, "joint": 1,
+                                            "cause": "joint range"}]
+    compiled = compile_diagram(diagram)
+    entry, = [e for e in compiled.report.entries if e.system.endswith("safety")]
+    assert entry.disposition == "fused"
+    fast = simulate(compiled.diagram, 0.3)
+    for log in logs:
+        np.testing.assert_allclose(compiled.system(log.get_name()).FindLog(fast.context).data(),
+                                   log.FindLog(modular.context).data(), rtol=0, atol=1e-12)

@@ -44,9 +44,17 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
-
-from exo_drake.kernels import kernel
+from exo_drake.block import (
+    STATE,
+    TIME,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
+from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range
 
 CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop",
@@ -188,11 +196,6 @@ def torque_parts_kernel(latch, tau, torque_limit):
     return out
 
 
-def holding(latch) -> bool:
-    """Whether a latch state holds the joints (any joint latched)."""
-    return bool(np.any(np.asarray(latch)[:len(latch) // 4] > 0.0))
-
-
 @kernel
 def safe_torque_kernel(latch, tau, x, brake, torque_limit):
     """The safe torque (module docstring) of the command ``tau`` under a latch state: the
@@ -221,7 +224,13 @@ def brake_gain(p: SafetyParams) -> np.ndarray:
 
 def motor_current(p: SafetyParams, tau) -> np.ndarray:
     """The motor current (A) that torque ``tau`` (N m) draws, eq (37)'s reading."""
-    return np.abs(tau) / p.torque_per_amp_Nm
+    return motor_current_kernel(as_array(tau), p.torque_per_amp_Nm)
+
+
+@kernel
+def motor_current_kernel(tau, torque_per_amp):
+    """Eq (37)'s reading: the current |tau| / (torque per amp) (A) of the torque tau (N m)."""
+    return np.abs(tau) / torque_per_amp
 
 
 def stop_events(s) -> list[dict]:
@@ -231,59 +240,91 @@ def stop_events(s) -> list[dict]:
             for j in range(n) if s[j] > 0 and s[2 * n + j] > 0]
 
 
-class SafetySupervisor(LeafSystem):
-    """Section 5's range, current and emergency-stop rules in front of any torque controller.
+def double_only(reason: str):
+    """Decorator of a kernel ``k`` (above ``@kernel``): ``k`` refuses Drake's other scalar types
+    where a block declares it (``exo_drake.block`` takes ``k.for_scalar(T)`` for its
+    ``LeafSystem_[T]``), so the block's ``ToAutoDiffXd`` and ``ToSymbolic`` raise ValueError
+    naming ``k`` and ``reason`` instead of failing inside the kernel at its first evaluation."""
+    def mark(k):
+        of_scalar = k.for_scalar
 
-    Inputs: ``torque_command`` (n, N m), ``joint_state`` (2n: angles rad, velocities rad/s),
-    ``estop`` (1; > 0.5 = pressed). Outputs: ``safe_torque`` (n, N m), ``motor_current``
-    (n, A, of the safe torque),
-    ``latched`` (n; 1 = stopped). The rules and readings are in the module docstring.
-    """
+        def for_scalar(T):
+            if T is not float:
+                raise ValueError(f"{k.__name__}: {reason}")
+            return of_scalar(T)
+        k.for_scalar = for_scalar
+        return k
+    return mark
 
-    def __init__(self, params: SafetyParams = SafetyParams()):
-        super().__init__()
-        self.params = p = params
-        n = len(p.lower_rad)
-        self._n = n
-        self._tau = self.DeclareVectorInputPort("torque_command", n)
-        self._x = self.DeclareVectorInputPort("joint_state", 2 * n)
-        self._stop = self.DeclareVectorInputPort("estop", 1)
-        self._state = self.DeclareDiscreteState(4 * n)
-        # consistency rule: [angle at window start (n), integral of velocity (n),
-        #                    previous velocity (n), window start time, started flag]
-        self._window = self.DeclareDiscreteState(3 * n + 2)
-        self.DeclarePeriodicDiscreteUpdateEvent(p.period_s, 0.0, self._update)
-        reads = {self._tau.ticket(), self._x.ticket(), self.discrete_state_ticket(self._state)}
-        safe = self.DeclareVectorOutputPort("safe_torque", n, self._calc_torque,
-                                            prerequisites_of_calc=reads)
-        self.DeclareVectorOutputPort("motor_current", n, lambda c, o: o.SetFromVector(
-            motor_current(p, safe.Eval(c))), prerequisites_of_calc=reads)
-        self.DeclareVectorOutputPort("latched", n, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._state).get_value()[:n]),
-            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
-        self._brake = brake_gain(p)
-        self._limits = supervise_limits(p)
-        self._no_state = np.zeros(2 * n)
 
-    def _update(self, context, discrete_state):
-        out = supervise_kernel(
-            context.get_discrete_state(self._state).get_value(),
-            context.get_discrete_state(self._window).get_value(), context.get_time(),
-            self._tau.Eval(context), self._x.Eval(context), self._stop.Eval(context)[0],
-            self._limits)
-        n = self._n
-        discrete_state.set_value(self._state, out[:4 * n])
-        discrete_state.set_value(self._window, out[4 * n:])
+RULES_IN_DOUBLE = ("Section 5's rules branch on the signals and run in double only; leave the "
+                   "supervisor out of a diagram to convert (with_safety=False)")
 
-    def _calc_torque(self, context, output):
-        s = context.get_discrete_state(self._state).get_value()
-        tau = self._tau.Eval(context)
-        # the joint state is read only while holding: it costs a call
-        x = self._x.Eval(context) if holding(s) else self._no_state
-        output.SetFromVector(safe_torque_kernel(s, tau, x, self._brake,
-                                                self.params.torque_limit_Nm))
+
+@double_only(RULES_IN_DOUBLE)
+@kernel
+def supervisor_update_kernel(state, t, tau, x, estop, limits):
+    """``SafetySupervisor``'s next state [latch (4n), consistency window (3n + 2)]: the rules
+    (``supervise_kernel``) on the sample at time t (s, one entry) of the command tau (N m), the
+    measured x = [q, v] (rad, rad/s) and the estop signal (one entry)."""
+    n = tau.shape[0]
+    return supervise_kernel(state[:4 * n], state[4 * n:], t[0], tau, x, estop[0], limits)
+
+
+@double_only(RULES_IN_DOUBLE)
+@kernel
+def supervisor_torque_kernel(state, tau, x, brake, torque_limit):
+    """``SafetySupervisor``'s ``safe_torque`` (N m): ``safe_torque_kernel`` under the latch
+    state, the first 4n entries of its state."""
+    return safe_torque_kernel(state[:4 * tau.shape[0]], tau, x, brake, torque_limit)
+
+
+@double_only(RULES_IN_DOUBLE)
+@kernel
+def supervisor_current_kernel(state, tau, x, brake, torque_limit, torque_per_amp):
+    """``SafetySupervisor``'s ``motor_current`` (A): that of its safe torque
+    (``supervisor_torque_kernel``, ``motor_current_kernel``)."""
+    return motor_current_kernel(supervisor_torque_kernel(state, tau, x, brake, torque_limit),
+                                torque_per_amp)
+
+
+class SupervisorViews:
+    """What ``SafetySupervisor`` shows besides its ports: its stops."""
 
     def events(self, root_context) -> list[dict]:
         """The latched stops recorded in the diagram's root context: time, joint, cause."""
-        return stop_events(self.GetMyContextFromRoot(root_context).get_discrete_state(
-            self._state).get_value())
+        state = self.GetMyContextFromRoot(root_context).get_discrete_state_vector()
+        return stop_events(state.CopyToVector()[:4 * len(self.params.lower_rad)])
+
+
+@block_system("SafetySupervisor_", views=SupervisorViews)
+def SafetySupervisor_(params: SafetyParams = SafetyParams()) -> Block:
+    """Section 5's range, current and emergency-stop rules in front of any torque controller,
+    discrete at ``period_s``; the rules and readings are in the module docstring.
+
+    Inputs: ``torque_command`` (n, N m), ``joint_state`` (2n: angles rad, velocities rad/s),
+    ``estop`` (1; > 0.5 = pressed). Outputs: ``safe_torque`` (n, N m), ``motor_current``
+    (n, A, of the safe torque), ``latched`` (n; 1 = stopped). State, zero at the start:
+    [latch (4n: latched, latch time s, cause, latched angle rad; n each), consistency window
+    (3n + 2: angle at the window's start (n, rad), integral of the velocity since (n, rad),
+    previous velocity (n, rad/s), the window's start time (s), started flag)]. The update reads
+    the time (the latch time, the window). Double only (the rules branch on the signals).
+    """
+    n = len(params.lower_rad)
+    reads = (STATE, "torque_command", "joint_state")
+    torque = (brake_gain(params), float(params.torque_limit_Nm))
+    update = KernelCall(supervisor_update_kernel, (STATE, TIME, "torque_command", "joint_state",
+                                                   "estop"), (supervise_limits(params),))
+    return Block(
+        inputs=(InputPort("torque_command", n), InputPort("joint_state", 2 * n),
+                InputPort("estop", 1)),
+        state=DiscreteState(np.zeros(4 * n + 3 * n + 2), params.period_s, update),
+        outputs=(OutputPort("safe_torque", n, call=KernelCall(supervisor_torque_kernel, reads,
+                                                              torque)),
+                 OutputPort("motor_current", n, call=KernelCall(
+                     supervisor_current_kernel, reads,
+                     (*torque, float(params.torque_per_amp_Nm)))),
+                 OutputPort("latched", n, slice_of=(STATE, 0, n))))
+
+
+SafetySupervisor = SafetySupervisor_[None]
