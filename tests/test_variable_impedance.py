@@ -153,11 +153,6 @@ def test_torque_feedback_derivative_converts(form, slope):
                                ctrl.law.step(state[2:], Q, V, DESIRED, TAU_INT)[0], rtol=1e-12)
 
 
-def test_fuzzy_controllers_refuse_conversion_clearly():
-    with pytest.raises(ValueError, match="double only"):
-        LegController(LegControllerParams(kind="fvi"), MODEL).ToAutoDiffXd()
-
-
 @pytest.mark.parametrize("kw, name", [({"kind": "pid"}, "kind"), ({"imp_K": 0.0}, "imp_K"),
                                       ({"momentum": 1.0}, "momentum"),
                                       ({"e_range": (1.0, -1.0)}, "e_range"),
@@ -195,3 +190,95 @@ def test_rbf_layer_packs_both_joints_networks_and_steps_eqs_20_22():
         np.testing.assert_allclose(layer[j * law.n_net:(j + 1) * law.n_net],
                                    np.clip(step, law.rbf_low, law.rbf_high), rtol=1e-14,
                                    atol=1e-15)
+
+
+def _update(system, state, inputs):
+    """The next state of ``system`` (a ``LegController`` of any scalar type) from ``state``
+    with the inputs fixed to ``inputs`` (joint_state, desired_state, interaction_torque)."""
+    context = system.CreateDefaultContext()
+    context.SetDiscreteState(state)
+    for k, value in enumerate(inputs):
+        system.get_input_port(k).FixValue(context, value)
+    return system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+
+
+def test_the_block_holds_the_impedance_law_and_serves_its_outputs_from_state():
+    """The update at a hand-set state, against eqs (9)-(12) computed here: the next state is
+    [tau, the law's state], and the outputs are its slices (the held torque, the gains)."""
+    from exo_drake.control.variable_impedance import GAINS_AT, N_FIXED
+
+    p = LegControllerParams(kind="impedance")
+    ctrl = LegController(p, MODEL)
+    state = ctrl.CreateDefaultContext().get_discrete_state_vector().CopyToVector()
+    state[:2] = [3.0, -4.0]                         # the torque held from the last sample
+    state[2 + 4:2 + 8] = [0.01, -0.02, 0.1, 0.05]   # theta_ref, theta_ref'
+    x1 = _update(ctrl, state, [np.concatenate([Q, V]), DESIRED, TAU_INT])
+    ref, ref_dot = state[6:8], state[8:10]
+    ref_ddot = (-TAU_INT - 0.5 * ref_dot - 100.0 * ref) / 2.0                        # (9)
+    qt, qt_dot, qt_ddot = DESIRED[:2] - ref, DESIRED[2:4] - ref_dot, DESIRED[4:] - ref_ddot
+    kp, kd = inner_gains(MODEL, p.inner_bandwidth_hz)
+    tau = inverse_dynamics(MODEL, qt, qt_dot, qt_ddot) + kp * (qt - Q) + kd * (qt_dot - V)
+    np.testing.assert_allclose(x1[:2], tau, rtol=1e-12)
+    np.testing.assert_allclose(x1[2:], ctrl.law.step(state[2:], Q, V, DESIRED, TAU_INT)[1],
+                               rtol=1e-14)
+    np.testing.assert_allclose(x1[2 + 6:2 + 8], ref_dot + 1e-3 * ref_ddot, rtol=1e-12)
+    context = ctrl.CreateDefaultContext()
+    context.SetDiscreteState(x1)
+    np.testing.assert_array_equal(ctrl.GetOutputPort("torque_command").Eval(context), x1[:2])
+    gains = ctrl.GetOutputPort("gains").Eval(context).reshape(7, 2)
+    np.testing.assert_array_equal(gains, x1[2 + GAINS_AT:2 + N_FIXED].reshape(7, 2))
+    np.testing.assert_allclose(gains[:, 0], [100.0, 0.5, 2.0, kp[0], 0.0, kd[0], 0.0])
+
+
+@pytest.mark.parametrize("kind", ["torque_feedback", "impedance"])
+def test_smooth_controllers_convert_with_their_equations(kind, scalar_conversion):
+    """The outputs in AutoDiff and symbolic form (``scalar_conversion``), and the AutoDiff
+    update from a state past the first sample equal to the double one."""
+    ctrl = LegController(LegControllerParams(kind=kind), MODEL)
+    inputs = [np.concatenate([Q, V]), DESIRED, TAU_INT]
+    scalar_conversion(ctrl, inputs)
+    state = ctrl.CreateDefaultContext().get_discrete_state_vector().CopyToVector()
+    state[2:2 + 11] = [0.1, -0.2, 0.2, 0.1, 0.01, -0.02, 0.1, 0.05, 1.0, 0.3, -0.1]
+    ad = _update(ctrl.ToAutoDiffXd(), state, inputs)
+    np.testing.assert_allclose([v.value() for v in ad], _update(ctrl, state, inputs),
+                               rtol=1e-14)
+
+
+@pytest.mark.parametrize("kind", ["fvi", "rbf_fvi"])
+def test_fuzzy_controllers_refuse_both_conversions_by_name(kind):
+    ctrl = LegController(LegControllerParams(kind=kind), MODEL)
+    for convert in (ctrl.ToAutoDiffXd, ctrl.ToSymbolic):
+        with pytest.raises(ValueError, match="fuzzy_leg_controller_kernel: .*double only"):
+            convert()
+
+
+@pytest.mark.parametrize("kind", ["torque_feedback", "impedance", "fvi", "rbf_fvi"])
+def test_the_controller_compiles_and_equals_the_modular_diagram(kind):
+    """Sine sources into the controller, loggers on both outputs: the compiler fuses the
+    controller and the logs equal the modular diagram's."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput, Sine
+
+    from exo_drake.compiler import compile_diagram
+    from exo_drake.simulation import simulate
+
+    builder = DiagramBuilder()
+    ctrl = builder.AddNamedSystem("controller", LegController(LegControllerParams(kind=kind),
+                                                              MODEL))
+    for name, n, amplitude in (("joint_state", 4, 0.3), ("desired_state", 6, 0.4),
+                               ("interaction_torque", 2, 5.0)):
+        source = builder.AddNamedSystem(name, Sine(np.full(n, amplitude), np.linspace(1, 3, n),
+                                                   np.linspace(0, 1, n), n))
+        builder.Connect(source.get_output_port(0), ctrl.GetInputPort(name))
+    logs = [LogVectorOutput(ctrl.GetOutputPort(p), builder, 1e-3)
+            for p in ("torque_command", "gains")]
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    entry, = [e for e in compiled.report.entries if e.system.endswith("controller")]
+    assert entry.disposition == "fused"
+    modular, fast = simulate(diagram, 0.2), simulate(compiled.diagram, 0.2)
+    for log in logs:
+        expected = log.FindLog(modular.context).data()
+        assert expected.shape[1] == 201 and np.ptp(expected) > 0
+        np.testing.assert_allclose(compiled.system(log.get_name()).FindLog(fast.context).data(),
+                                   expected, rtol=0, atol=1e-12)

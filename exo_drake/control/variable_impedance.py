@@ -81,11 +81,19 @@ Every controller records its impedance and PID gains and compensation torque at 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
 from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference, fuzzy_kernel
 from exo_drake.control.rbf import RbfNetwork, rbf_layer_kernel
 from exo_drake.kernels import kernel
@@ -97,6 +105,7 @@ from exo_drake.robot.plants import (
     two_link_coefficients,
     two_link_inverse_dynamics_kernel,
 )
+from exo_drake.robot.safety import double_only
 from exo_drake.scalar import clip
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
@@ -347,56 +356,70 @@ def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_l
     return tau, x_next
 
 
-@TemplateSystem.define("LegController_")
-def LegController_(T):
-    class Impl(LeafSystem_[T]):
-        """One of Zhang et al.'s four controllers (``params.kind``), discrete at ``period_s``.
+@kernel
+def leg_controller_kernel(joint_state, desired_state, interaction_torque, x, law):
+    """``LegController``'s next state [tau (2, N m), ``LegControlLaw``'s state] from its state x
+    (the same layout) and the inputs: ``leg_law_kernel`` on the measured joint_state [theta,
+    theta'] (rad, rad/s), the desired [theta_d, theta_d', theta_d''] and tau_int (N m), with
+    ``law`` = ``LegControlLaw.kernel_arguments``. Any scalar type (the torque feedback and
+    impedance controllers)."""
+    tau, law_next = leg_law_kernel(x[2:], joint_state[:2], joint_state[2:], desired_state,
+                                   interaction_torque, *law)
+    return np.concatenate((tau, law_next))
 
-        Inputs: ``joint_state`` (4: theta rad, theta' rad/s), ``desired_state`` (6: theta_d,
-        theta_d', theta_d''), ``interaction_torque`` (2, N m). Outputs ``torque_command`` (2,
-        N m), held between samples, and ``gains`` (14: the (7, 2) array of
-        ``GAIN_NAMES`` by joint, row-major). Torque feedback and impedance are smooth and convert to
-        AutoDiff and symbolic form; FVI and RBF-FVI contain the fuzzy min/max and run in double
-        only.
-        """
 
-        def _construct(self, params: LegControllerParams = LegControllerParams(),
-                       model: TwoLinkParams | None = None, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = params
-            self.model = model if model is not None else lower_limb_params()
-            self.law = LegControlLaw(params, self.model)
-            self._x = self.DeclareVectorInputPort("joint_state", 4)
-            self._d = self.DeclareVectorInputPort("desired_state", 6)
-            self._f = self.DeclareVectorInputPort("interaction_torque", 2)
-            self._state = self.DeclareDiscreteState(
-                np.concatenate([np.zeros(2), self.law.initial_state()]))
-            self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
-            ticket = {self.discrete_state_ticket(self._state)}
-            self.DeclareVectorOutputPort(
-                "torque_command", 2, lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._state).CopyToVector()[:2]),
-                prerequisites_of_calc=ticket)
-            self.DeclareVectorOutputPort(
-                "gains", 2 * len(GAIN_NAMES), lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._state).CopyToVector()[
-                        2 + LegControlLaw.gains_at:2 + LegControlLaw.n_fixed]),
-                prerequisites_of_calc=ticket)
+@double_only("the fvi and rbf_fvi controllers' fuzzy inference runs in double only; "
+             "linearise the torque_feedback or impedance loops")
+@kernel
+def fuzzy_leg_controller_kernel(joint_state, desired_state, interaction_torque, x, law):
+    """``leg_controller_kernel`` for FVI and RBF-FVI, whose fuzzy min/max and network bounds
+    run in double only."""
+    return leg_controller_kernel(joint_state, desired_state, interaction_torque, x, law)
 
-        def _construct_copy(self, other, converter=None):
-            if other.params.kind in ("fvi", "rbf_fvi"):
-                raise ValueError(f"the {other.params.kind} controller's fuzzy inference runs in "
-                                 f"double only; linearise the torque_feedback or impedance loops")
-            Impl._construct(self, other.params, other.model, converter=converter)
 
-        def _update(self, context, discrete_state):
-            s = context.get_discrete_state(self._state).CopyToVector()
-            xs = self._x.Eval(context)
-            tau, law_next = self.law.step(s[2:], xs[:2], xs[2:], self._d.Eval(context),
-                                          self._f.Eval(context))
-            discrete_state.set_value(self._state, np.concatenate([tau, law_next]))
+class LegControllerViews:
+    """What ``LegController`` shows besides its ports: its model and its law."""
 
-    return Impl
+    @property
+    def model(self) -> TwoLinkParams:
+        return _model(self.arguments["model"])
+
+    @functools.cached_property
+    def law(self) -> LegControlLaw:
+        return LegControlLaw(self.params, self.model)
+
+
+def _model(model: TwoLinkParams | None) -> TwoLinkParams:
+    """The controller's model: the given one, else the nominal leg's."""
+    return model if model is not None else lower_limb_params()
+
+
+@block_system("LegController_", views=LegControllerViews)
+def LegController_(params: LegControllerParams = LegControllerParams(),
+                   model: TwoLinkParams | None = None) -> Block:
+    """One of Zhang et al.'s four controllers (``params.kind``; module docstring), discrete at
+    ``period_s``, with its ``model`` of the exoskeleton and the leg (M_hat, C_hat, G_hat of eq
+    (3); default ``lower_limb_params()``).
+
+    Inputs: ``joint_state`` (4: theta rad, theta' rad/s), ``desired_state`` (6: theta_d,
+    theta_d', theta_d''), ``interaction_torque`` (2, N m). State: [tau (2, N m),
+    ``LegControlLaw``'s state]. Outputs ``torque_command`` (2, N m), held between samples, and
+    ``gains`` (14: the (7, 2) array of ``GAIN_NAMES`` by joint, row-major), slices of the state.
+    Torque feedback and impedance are smooth and convert to AutoDiff and symbolic form; FVI and
+    RBF-FVI contain the fuzzy min/max and run in double only (their conversion raises).
+    """
+    law = LegControlLaw(params, _model(model))
+    step = leg_controller_kernel if params.kind in ("torque_feedback", "impedance") else (
+        fuzzy_leg_controller_kernel)
+    update = KernelCall(step, ("joint_state", "desired_state", "interaction_torque", STATE),
+                        (law.kernel_arguments,))
+    gains = (STATE, 2 + GAINS_AT, 2 + N_FIXED)
+    return Block(inputs=(InputPort("joint_state", 4), InputPort("desired_state", 6),
+                         InputPort("interaction_torque", 2)),
+                 state=DiscreteState(np.concatenate([np.zeros(2), law.initial_state()]),
+                                     params.period_s, update),
+                 outputs=(OutputPort("torque_command", 2, slice_of=(STATE, 0, 2)),
+                          OutputPort("gains", 2 * len(GAIN_NAMES), slice_of=gains)))
 
 
 LegController = LegController_[None]
