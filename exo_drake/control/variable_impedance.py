@@ -63,15 +63,16 @@ its own model of the exoskeleton plus the estimated leg (M_hat, C_hat, G_hat of 
    the networks' outputs: E = 1/2 (s + g . (y - y_now))^2, with the static sensitivities
    g = -lam Kp / (Kp + K_imp) [dK_max theta_ref/K, dB_max theta_ref'/K, tau_ref/Kp] of s to y_K,
    y_B and y_f (from the impedance's statics and the inner loop's stiffness against the straps).
-   Its gradient at y = y_now is s g dy/dparams (``rbf_gradients``). Documented saturation: the
-   parameters stay in a box (centres within twice the outermost initial centre, widths in
-   [0.05, 5], output weights within +-1, i.e. one range unit per node), so the descent stays
-   bounded when the loop it learns from is open: without it, a stopped exoskeleton's networks
-   kept learning at eta = 30 and diverged (measured: a limp leg, a range stop at 2.8 s, state
-   > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as FVI). Measured consequence of
-   Section 4.1's eta = 30, alpha = 0.8: the parameters' heavy-ball (momentum) dynamics oscillate
-   at ~25 Hz, chattering the knee torque (0.81 N m RMS above 5 Hz against FVI's 0.07; momentum
-   0: 0.09, Section 3.3.2's constants: 0.08); kept, as the paper's constants.
+   Its gradient at y = y_now is s g dy/dparams (the networks: ``exo_drake.control.rbf``).
+   Documented saturation: the parameters stay in a box (centres within twice the outermost
+   initial centre, widths in [0.05, 5], output weights within +-1, i.e. one range unit per
+   node), so the descent stays bounded when the loop it learns from is open: without it, a
+   stopped exoskeleton's networks kept learning at eta = 30 and diverged (measured: a limp leg,
+   a range stop at 2.8 s, state > 1e6 at 3.3 s). Output weights start at 0 (RBF-FVI starts as
+   FVI). Measured consequence of Section 4.1's eta = 30, alpha = 0.8: the parameters'
+   heavy-ball (momentum) dynamics oscillate at ~25 Hz, chattering the knee torque (0.81 N m RMS
+   above 5 Hz against FVI's 0.07; momentum 0: 0.09, Section 3.3.2's constants: 0.08); kept, as
+   the paper's constants.
 
 Every controller records its impedance and PID gains and compensation torque at each sample
 (output ``gains``: K, B, M, Kp, Ki, Kd, f per joint), so a run reports how far they moved.
@@ -80,13 +81,21 @@ Every controller records its impedance and PID gains and compensation torque at 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
 from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference, fuzzy_kernel
-from exo_drake.control.rbf import gaussian_per_node
+from exo_drake.control.rbf import RbfNetwork, rbf_layer_kernel
 from exo_drake.kernels import kernel
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.robot.plants import (
@@ -96,14 +105,13 @@ from exo_drake.robot.plants import (
     two_link_coefficients,
     two_link_inverse_dynamics_kernel,
 )
+from exo_drake.robot.safety import double_only
 from exo_drake.scalar import clip
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")
 TF_DERIVATIVES = ("filtered", "raw")
 K_IMP = 17.0
 GAIN_NAMES = ("K", "B", "M", "Kp", "Ki", "Kd", "f")
-N_NODES = 5
-"""Nodes per RBF network (Section 4.1)."""
 GAINS_AT = 11
 """Where ``LegControlLaw``'s state records the gains."""
 N_FIXED = GAINS_AT + 2 * len(GAIN_NAMES)
@@ -188,96 +196,6 @@ def inner_gains(model: TwoLinkParams, bandwidth_hz: float):
     w = 2.0 * np.pi * bandwidth_hz
     m = np.diag(mass_matrix(model, np.zeros(2)))
     return m * w * w, 2.0 * m * w
-
-
-class RbfNetwork:
-    """One network of Section 3.3.2 with ``n_out`` outputs: parameters packed [c (5), b (5),
-    w (5 x n_out)]; the input weights w_ij are fixed (module docstring)."""
-
-    n_nodes = N_NODES
-
-    def __init__(self, p: LegControllerParams, n_out: int):
-        self.p, self.n_out = p, n_out
-        self.input_weights = np.full((self.n_nodes, 2), p.rbf_input_weight)
-
-    @property
-    def size(self) -> int:
-        return self.n_nodes * (2 + self.n_out)
-
-    def initial(self) -> np.ndarray:
-        return np.concatenate([np.asarray(self.p.rbf_centres, float),
-                               np.full(self.n_nodes, self.p.rbf_width),
-                               np.zeros(self.n_nodes * self.n_out)])
-
-    def bounds(self):
-        """(low, high) of the packed parameters: centres within twice the outermost initial
-        centre, widths in [0.05, 5], output weights within +-1 (module docstring)."""
-        n, c = self.n_nodes, 2.0 * float(np.max(np.abs(self.p.rbf_centres)))
-        low = np.concatenate([np.full(n, -c), np.full(n, 0.05), np.full(n * self.n_out, -1.0)])
-        high = np.concatenate([np.full(n, c), np.full(n, 5.0), np.full(n * self.n_out, 1.0)])
-        return low, high
-
-    def output(self, theta, inputs):
-        """Eq (18): y_m = w^T d(x), with eqs (13)-(16)'s node inputs x_j = w_j . inputs."""
-        return rbf_network_kernel(theta, np.asarray(inputs, float), self.input_weights, 0.0,
-                                  np.zeros(self.n_out))[:self.n_out]
-
-
-@kernel
-def rbf_network_kernel(theta, inputs, input_weights, s, g):
-    """One network (``RbfNetwork``; 5 nodes, n_out = len(g) outputs, theta packed [c (5), b (5),
-    w (5 x n_out) row-major]) at ``inputs``: [y (n_out), gradient of
-    E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)].
-
-    Eqs (13)-(18): node inputs x_j = w_j . inputs, activations d_j = exp(-(x_j - c_j)^2 /
-    (2 b_j^2)), y = w^T d; dE/dy = s g, so dE/dw_jk = d_j s g_k, dE/dc_j = (w_j . s g) d_j
-    (x_j - c_j) / b_j^2 and dE/db_j = (w_j . s g) d_j (x_j - c_j)^2 / b_j^3."""
-    n, n_out = N_NODES, g.shape[0]
-    c, b = theta[:n], theta[n:2 * n]
-    d, diff = gaussian_per_node(input_weights @ inputs, c, b)
-    out = np.zeros(n_out + theta.shape[0])
-    for j in range(n):
-        de_dd = 0.0
-        for k in range(n_out):
-            w = theta[2 * n + j * n_out + k]
-            out[k] += w * d[j]
-            de_dd += w * (s * g[k])
-            out[n_out + 2 * n + j * n_out + k] = d[j] * (s * g[k])
-        out[n_out + j] = de_dd * d[j] * diff[j] / (b[j] * b[j])
-        out[n_out + n + j] = de_dd * d[j] * diff[j] * diff[j] / (b[j] ** 3)
-    return out
-
-
-def rbf_gradients(net: RbfNetwork, theta, inputs, s: float, g) -> np.ndarray:
-    """Gradient of E = 1/2 (s + g.(y(theta) - y(theta_now)))^2 at theta_now (packed like theta)."""
-    return rbf_network_kernel(np.asarray(theta, float), np.asarray(inputs, float),
-                              net.input_weights, float(s), np.asarray(g, float))[net.n_out:]
-
-
-@kernel
-def rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, input_weights, low, high, rate,
-                     momentum):
-    """Both joints' stiffness and damping networks, one step (module docstring, item 4):
-    [parameters after eqs (20)-(22) (2 x n_net, row-major), outputs (2 x 3: y_K, y_B, y_f)].
-
-    Per joint j: ``now`` / ``before`` (2 x n_net) the packed parameters [stiffness network (inputs
-    force error ``f_n``, position error ``e_n``; outputs y_K, y_f), damping network (``f_n``,
-    velocity error ``ec_n``; y_B)], ``s`` the filtered error, ``g`` (2 x 3) the sensitivities of
-    s to [y_K, y_B, y_f]; new = now - rate grad + momentum (now - before), clipped to
-    [low, high]."""
-    n_k = N_NODES * (2 + 2)                # the stiffness network's parameters
-    out = np.zeros(2 * now.shape[1] + 6)
-    for j in range(2):
-        k = rbf_network_kernel(now[j, :n_k], np.array([f_n[j], e_n[j]]), input_weights, s[j],
-                               np.array([g[j, 0], g[j, 2]]))
-        b = rbf_network_kernel(now[j, n_k:], np.array([f_n[j], ec_n[j]]), input_weights, s[j],
-                               np.array([g[j, 1]]))
-        grad = np.concatenate((k[2:], b[1:]))
-        step = now[j] - rate * grad + momentum * (now[j] - before[j])
-        out[j * now.shape[1]:(j + 1) * now.shape[1]] = np.minimum(np.maximum(step, low), high)
-        base = 2 * now.shape[1] + 3 * j
-        out[base], out[base + 1], out[base + 2] = k[0], b[0], k[1]
-    return out
 
 
 class LegControlLaw:
@@ -438,56 +356,70 @@ def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_l
     return tau, x_next
 
 
-@TemplateSystem.define("LegController_")
-def LegController_(T):
-    class Impl(LeafSystem_[T]):
-        """One of Zhang et al.'s four controllers (``params.kind``), discrete at ``period_s``.
+@kernel
+def leg_controller_kernel(joint_state, desired_state, interaction_torque, x, law):
+    """``LegController``'s next state [tau (2, N m), ``LegControlLaw``'s state] from its state x
+    (the same layout) and the inputs: ``leg_law_kernel`` on the measured joint_state [theta,
+    theta'] (rad, rad/s), the desired [theta_d, theta_d', theta_d''] and tau_int (N m), with
+    ``law`` = ``LegControlLaw.kernel_arguments``. Any scalar type (the torque feedback and
+    impedance controllers)."""
+    tau, law_next = leg_law_kernel(x[2:], joint_state[:2], joint_state[2:], desired_state,
+                                   interaction_torque, *law)
+    return np.concatenate((tau, law_next))
 
-        Inputs: ``joint_state`` (4: theta rad, theta' rad/s), ``desired_state`` (6: theta_d,
-        theta_d', theta_d''), ``interaction_torque`` (2, N m). Outputs ``torque_command`` (2,
-        N m), held between samples, and ``gains`` (14: the (7, 2) array of
-        ``GAIN_NAMES`` by joint, row-major). Torque feedback and impedance are smooth and convert to
-        AutoDiff and symbolic form; FVI and RBF-FVI contain the fuzzy min/max and run in double
-        only.
-        """
 
-        def _construct(self, params: LegControllerParams = LegControllerParams(),
-                       model: TwoLinkParams | None = None, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = params
-            self.model = model if model is not None else lower_limb_params()
-            self.law = LegControlLaw(params, self.model)
-            self._x = self.DeclareVectorInputPort("joint_state", 4)
-            self._d = self.DeclareVectorInputPort("desired_state", 6)
-            self._f = self.DeclareVectorInputPort("interaction_torque", 2)
-            self._state = self.DeclareDiscreteState(
-                np.concatenate([np.zeros(2), self.law.initial_state()]))
-            self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
-            ticket = {self.discrete_state_ticket(self._state)}
-            self.DeclareVectorOutputPort(
-                "torque_command", 2, lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._state).CopyToVector()[:2]),
-                prerequisites_of_calc=ticket)
-            self.DeclareVectorOutputPort(
-                "gains", 2 * len(GAIN_NAMES), lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._state).CopyToVector()[
-                        2 + LegControlLaw.gains_at:2 + LegControlLaw.n_fixed]),
-                prerequisites_of_calc=ticket)
+@double_only("the fvi and rbf_fvi controllers' fuzzy inference runs in double only; "
+             "linearise the torque_feedback or impedance loops")
+@kernel
+def fuzzy_leg_controller_kernel(joint_state, desired_state, interaction_torque, x, law):
+    """``leg_controller_kernel`` for FVI and RBF-FVI, whose fuzzy min/max and network bounds
+    run in double only."""
+    return leg_controller_kernel(joint_state, desired_state, interaction_torque, x, law)
 
-        def _construct_copy(self, other, converter=None):
-            if other.params.kind in ("fvi", "rbf_fvi"):
-                raise ValueError(f"the {other.params.kind} controller's fuzzy inference runs in "
-                                 f"double only; linearise the torque_feedback or impedance loops")
-            Impl._construct(self, other.params, other.model, converter=converter)
 
-        def _update(self, context, discrete_state):
-            s = context.get_discrete_state(self._state).CopyToVector()
-            xs = self._x.Eval(context)
-            tau, law_next = self.law.step(s[2:], xs[:2], xs[2:], self._d.Eval(context),
-                                          self._f.Eval(context))
-            discrete_state.set_value(self._state, np.concatenate([tau, law_next]))
+class LegControllerViews:
+    """What ``LegController`` shows besides its ports: its model and its law."""
 
-    return Impl
+    @property
+    def model(self) -> TwoLinkParams:
+        return _model(self.arguments["model"])
+
+    @functools.cached_property
+    def law(self) -> LegControlLaw:
+        return LegControlLaw(self.params, self.model)
+
+
+def _model(model: TwoLinkParams | None) -> TwoLinkParams:
+    """The controller's model: the given one, else the nominal leg's."""
+    return model if model is not None else lower_limb_params()
+
+
+@block_system("LegController_", views=LegControllerViews)
+def LegController_(params: LegControllerParams = LegControllerParams(),
+                   model: TwoLinkParams | None = None) -> Block:
+    """One of Zhang et al.'s four controllers (``params.kind``; module docstring), discrete at
+    ``period_s``, with its ``model`` of the exoskeleton and the leg (M_hat, C_hat, G_hat of eq
+    (3); default ``lower_limb_params()``).
+
+    Inputs: ``joint_state`` (4: theta rad, theta' rad/s), ``desired_state`` (6: theta_d,
+    theta_d', theta_d''), ``interaction_torque`` (2, N m). State: [tau (2, N m),
+    ``LegControlLaw``'s state]. Outputs ``torque_command`` (2, N m), held between samples, and
+    ``gains`` (14: the (7, 2) array of ``GAIN_NAMES`` by joint, row-major), slices of the state.
+    Torque feedback and impedance are smooth and convert to AutoDiff and symbolic form; FVI and
+    RBF-FVI contain the fuzzy min/max and run in double only (their conversion raises).
+    """
+    law = LegControlLaw(params, _model(model))
+    step = leg_controller_kernel if params.kind in ("torque_feedback", "impedance") else (
+        fuzzy_leg_controller_kernel)
+    update = KernelCall(step, ("joint_state", "desired_state", "interaction_torque", STATE),
+                        (law.kernel_arguments,))
+    gains = (STATE, 2 + GAINS_AT, 2 + N_FIXED)
+    return Block(inputs=(InputPort("joint_state", 4), InputPort("desired_state", 6),
+                         InputPort("interaction_torque", 2)),
+                 state=DiscreteState(np.concatenate([np.zeros(2), law.initial_state()]),
+                                     params.period_s, update),
+                 outputs=(OutputPort("torque_command", 2, slice_of=(STATE, 0, 2)),
+                          OutputPort("gains", 2 * len(GAIN_NAMES), slice_of=gains)))
 
 
 LegController = LegController_[None]
