@@ -2,14 +2,21 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    Sine,
+    VectorLogSink,
+)
 
+from exo_drake.compiler import compile_diagram
 from exo_drake.human.muscle import MuscleSetParams
 from exo_drake.human.muscle_control import (
     ActivationDynamics,
     ActivationDynamicsParams,
     MuscleExcitation,
     TrueJointStiffness,
+    activation_rates,
     excitations,
     inverse_activation,
     joint_torque_matrix,
@@ -17,6 +24,7 @@ from exo_drake.human.muscle_control import (
     true_joint_stiffness,
 )
 from exo_drake.human.semg import activation
+from exo_drake.simulation import simulate
 
 MUSCLES = MuscleSetParams()
 Q = np.array([0.3, 1.0])
@@ -84,9 +92,79 @@ def test_activation_dynamics_match_their_time_constants_on_a_step():
         assert abs(abs(a[k] - (1.0 - level)) - (1 - np.exp(-1))) < 0.03
 
 
-def test_smooth_blocks_convert():
-    for sys in (MuscleExcitation(MUSCLES), ActivationDynamics(4)):
-        assert sys.ToAutoDiffXd() is not None and sys.ToSymbolic() is not None
+def test_activation_dynamics_step_hand_computed():
+    """One update: u_n + (1 - exp(-T / tau)) (u - u_n), with tau = 15 ms rising, 50 ms
+    falling; on the block's AutoDiff and symbolic forms too."""
+    u, u_n = np.array([0.8, 0.1]), np.array([0.2, 0.5])
+    want = u_n + (1.0 - np.exp(-1e-3 / np.array([0.015, 0.050]))) * (u - u_n)
+    assert activation_rates(ActivationDynamicsParams()) == pytest.approx(
+        (1.0 - np.exp(-1 / 15), 1.0 - np.exp(-1 / 50)), rel=1e-15)
+    dyn = ActivationDynamics(2)
+    for system in (dyn, dyn.ToAutoDiffXd(), dyn.ToSymbolic()):
+        context = system.CreateDefaultContext()
+        context.SetDiscreteState(u_n)
+        system.get_input_port().FixValue(context, u)
+        got = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+        value = [x.value() if hasattr(x, "value") else x.Evaluate() if hasattr(
+            x, "Evaluate") else x for x in got]
+        np.testing.assert_allclose(value, want, rtol=1e-15, atol=0)
+
+
+def test_muscle_excitation_converts(scalar_conversion):
+    """AutoDiff and symbolic equal double; d u / d tau* against central differences."""
+    demand, c = np.array([2.0, 1.0]), 0.3
+    values, grads = scalar_conversion(MuscleExcitation(MUSCLES), [demand, [c], Q])
+    np.testing.assert_allclose(values[0], excitations(demand, c, Q, MUSCLES, -1.5), rtol=1e-15)
+    h = 1e-6
+    for j in range(2):
+        step = np.eye(2)[j] * h
+        fd = (excitations(demand + step, c, Q, MUSCLES, -1.5)
+              - excitations(demand - step, c, Q, MUSCLES, -1.5)) / (2 * h)
+        np.testing.assert_allclose(grads[0][:, j], fd, rtol=1e-5, atol=1e-8)
+    assert np.max(np.abs(grads[0][:, :2])) > 0.01
+
+
+def assert_compiles_to_the_same_logs(builder, fused, duration_s=0.05):
+    """Builds ``builder``'s diagram and compiles it: the systems named ``fused`` are fused, and
+    every logger's data equals the modular diagram's to 1e-12. Returns the report."""
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    disposition = {e.system.rsplit("::", 1)[-1]: e.disposition for e in compiled.report.entries}
+    assert {name: disposition[name] for name in fused} == dict.fromkeys(fused, "fused"), str(
+        compiled.report)
+    modular, fast = simulate(diagram, duration_s), simulate(compiled.diagram, duration_s)
+    loggers = [s for s in diagram.GetSystems() if isinstance(s, VectorLogSink)]
+    assert loggers
+    for logger in loggers:
+        want = logger.FindLog(modular.context).data()
+        got = compiled.system(logger.GetSystemPathname()).FindLog(fast.context).data()
+        assert got.shape == want.shape and np.max(np.abs(want)) > 0
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, err_msg=logger.get_name())
+    return compiled.report
+
+
+def add_sine(builder, name, amplitude, frequency, phase):
+    """A ``Sine`` source named ``name`` (vectors of equal size); returns its value port."""
+    sine = builder.AddNamedSystem(name, Sine(amplitude, frequency, phase, len(amplitude)))
+    return sine.get_output_port(0)
+
+
+def test_excitation_and_activation_dynamics_compile():
+    """Sources -> MuscleExcitation -> ActivationDynamics: both fused (the excitation upstream
+    of the dynamics), logs equal to the modular diagram's."""
+    builder = DiagramBuilder()
+    excite = builder.AddNamedSystem("excitation", MuscleExcitation(MUSCLES))
+    dyn = builder.AddNamedSystem("dynamics", ActivationDynamics(4))
+    builder.Connect(add_sine(builder, "demand", [3.0, 2.0], [20.0, 30.0], [0.3, 2.0]),
+                    excite.GetInputPort("torque_demand"))
+    cocontraction = builder.AddNamedSystem("cocontraction", ConstantVectorSource([0.2]))
+    builder.Connect(cocontraction.get_output_port(), excite.GetInputPort("cocontraction"))
+    builder.Connect(add_sine(builder, "angle", [0.4, 0.5], [10.0, 15.0], [0.1, 0.8]),
+                    excite.GetInputPort("joint_angle"))
+    builder.Connect(excite.get_output_port(), dyn.get_input_port())
+    LogVectorOutput(excite.get_output_port(), builder, 1e-3)
+    LogVectorOutput(dyn.get_output_port(), builder, 1e-3)
+    assert_compiles_to_the_same_logs(builder, ("excitation", "dynamics"))
 
 
 @pytest.mark.parametrize("kw, name", [({"activation_time_s": 0.0}, "activation_time_s"),

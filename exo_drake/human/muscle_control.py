@@ -31,9 +31,17 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
+from pydrake.systems.framework import LeafSystem
 
+from exo_drake.block import (
+    STATE,
+    Block,
+    DiscreteState,
+    InputPort,
+    KernelCall,
+    OutputPort,
+    block_system,
+)
 from exo_drake.human.muscle import (
     MuscleSetParams,
     hill_constants,
@@ -98,6 +106,10 @@ def toward_point(error, side, cap):
     return select(greater(e, 0.0), e, 0.0 * e) / cap
 
 
+CORRECTIONS = 2
+"""The correction passes of ``excitations`` that ``MuscleExcitation`` makes."""
+
+
 @kernel
 def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
                        continuous, g, partner, side, shape_factor, corrections):
@@ -128,7 +140,7 @@ def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f
 
 
 def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
-                shape_factor: float, corrections: int = 2):
+                shape_factor: float, corrections: int = CORRECTIONS):
     """The excitation of every muscle for a joint-torque demand (module docstring).
 
     After the first split, ``corrections`` passes add the remaining torque error (the Hill model
@@ -140,38 +152,29 @@ def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
                               int(corrections))
 
 
-@TemplateSystem.define("MuscleExcitation_")
-def MuscleExcitation_(T):
-    class Impl(LeafSystem_[T]):
-        """Excitations for a joint-torque demand with co-contraction (module docstring).
+@kernel
+def excitation_port_kernel(demand, cocontraction, q, constants):
+    """``excitations_kernel`` on the block's ports: ``cocontraction`` is a vector of one entry,
+    ``constants`` the tuple of ``excitations_kernel``'s arguments after its three signals."""
+    return excitations_kernel(demand, cocontraction[0], q, *constants)
 
-        Inputs ``torque_demand`` (n_joints, N m), ``cocontraction`` (1, in [0, 1]),
-        ``joint_angle`` (n_joints, rad, the human's). Output ``excitation`` (n_muscles).
-        """
 
-        def _construct(self, muscles: MuscleSetParams | None = None, shape_factor: float = -1.5,
-                       converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.muscles = muscles if muscles is not None else MuscleSetParams()
-            self.shape_factor = shape_factor
-            nj, n = self.muscles.n_joints, len(self.muscles.names)
-            self._constants = excitation_constants(self.muscles)
-            self._excitations = excitations_kernel.for_scalar(T)
-            self._tau = self.DeclareVectorInputPort("torque_demand", nj)
-            self._c = self.DeclareVectorInputPort("cocontraction", 1)
-            self._q = self.DeclareVectorInputPort("joint_angle", nj)
-            self.DeclareVectorOutputPort("excitation", n, self._calc, prerequisites_of_calc={
-                self._tau.ticket(), self._c.ticket(), self._q.ticket()})
+@block_system("MuscleExcitation_")
+def MuscleExcitation_(muscles: MuscleSetParams = MuscleSetParams(),
+                      shape_factor: float = -1.5) -> Block:
+    """Excitations for a joint-torque demand with co-contraction (module docstring).
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.muscles, other.shape_factor, converter=converter)
-
-        def _calc(self, context, output):
-            output.SetFromVector(self._excitations(
-                self._tau.Eval(context), self._c.Eval(context)[0], self._q.Eval(context),
-                *self._constants, float(self.shape_factor), 2))
-
-    return Impl
+    Inputs ``torque_demand`` (n_joints, N m), ``cocontraction`` (1, in [0, 1]),
+    ``joint_angle`` (n_joints, rad, the human's). Output ``excitation`` (n_muscles, in [0, 1]),
+    with ``CORRECTIONS`` passes (``excitations``); ``shape_factor``: A of eq (1). Stateless.
+    """
+    nj = muscles.n_joints
+    constants = (*excitation_constants(muscles), float(shape_factor), CORRECTIONS)
+    return Block(inputs=(InputPort("torque_demand", nj), InputPort("cocontraction", 1),
+                         InputPort("joint_angle", nj)),
+                 outputs=(OutputPort("excitation", len(muscles.names), call=KernelCall(
+                     excitation_port_kernel, ("torque_demand", "cocontraction", "joint_angle"),
+                     (constants,))),))
 
 
 MuscleExcitation = MuscleExcitation_[None]
@@ -195,33 +198,19 @@ def activation_step_kernel(u, a, rise, fall):
     return out
 
 
-@TemplateSystem.define("ActivationDynamics_")
-def ActivationDynamics_(T):
-    class Impl(LeafSystem_[T]):
-        """First-order activation dynamics, discrete (module docstring).
+@block_system("ActivationDynamics_")
+def ActivationDynamics_(n: int = 4, params: ActivationDynamicsParams = ActivationDynamicsParams()
+                        ) -> Block:
+    """First-order activation dynamics of ``n`` muscles, discrete (module docstring).
 
-        Input ``excitation`` (n); output ``neural_activation`` (n, the state).
-        """
-
-        def _construct(self, n: int = 4, params=ActivationDynamicsParams(), converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.n, self.params = n, params
-            self._u = self.DeclareVectorInputPort("excitation", n)
-            self._a = self.DeclareDiscreteState(n)
-            self._step = activation_step_kernel.for_scalar(T)
-            self._rise, self._fall = activation_rates(params)
-            self.DeclarePeriodicDiscreteUpdateEvent(params.period_s, 0.0, self._update)
-            self.DeclareStateOutputPort("neural_activation", self._a)
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.n, other.params, converter=converter)
-
-        def _update(self, context, discrete_state):
-            a = context.get_discrete_state(self._a).CopyToVector()
-            discrete_state.set_value(self._a, self._step(
-                self._u.Eval(context), a, self._rise, self._fall))
-
-    return Impl
+    Input ``excitation`` u (n, in [0, 1]); state and output ``neural_activation`` u_n (n),
+    u_n(0) = 0, updated every ``params.period_s`` (``activation_step_kernel``). The system's
+    ``params`` is its first argument, ``n``; ``arguments["params"]`` holds the time constants.
+    """
+    update = KernelCall(activation_step_kernel, ("excitation", STATE), activation_rates(params))
+    return Block(inputs=(InputPort("excitation", n),),
+                 state=DiscreteState(np.zeros(n), params.period_s, update),
+                 outputs=(OutputPort("neural_activation", n, slice_of=(STATE, 0, n)),))
 
 
 ActivationDynamics = ActivationDynamics_[None]
