@@ -3,6 +3,9 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+from test_muscle_control import add_activation, assert_compiles_to_the_same_logs
 
 from exo_drake.human.muscle import (
     HillMuscles,
@@ -112,7 +115,9 @@ def test_scalar_conversion_and_derivative(scalar_conversion):
     a = np.array([0.2, 0.5, 0.4, 0.6])
     q = np.array([0.3, -0.2])
     values, grads = scalar_conversion(HillMuscles(), [a, q])
-    np.testing.assert_allclose(values[0], hill_muscle(a, q, MuscleSetParams())["force"])
+    want = hill_muscle(a, q, MuscleSetParams())
+    np.testing.assert_allclose(values[0], want["force"], rtol=1e-15)
+    np.testing.assert_allclose(values[1], want["torque"], rtol=1e-15)
     h = 1e-6
     dq = np.array([0.0, h])
     fd = (hill_muscle(a, q + dq, MuscleSetParams())["force"]
@@ -140,3 +145,16 @@ def test_force_slope_is_the_autodiff_derivative_of_the_force(form):
     slack = dataclasses.replace(p, joint_range_rad=(-0.1, 0.1))
     out = hill_muscle(np.full(4, 0.5), np.array([0.0, 20.0]), slack)   # BILH far too short
     assert out["force"][0] == 0.0 and out["force_slope"][0] == 0.0
+
+
+def test_hill_muscles_compile():
+    """The human's chain, demand -> MuscleExcitation -> ActivationDynamics -> HillMuscles, on
+    joint angles low-passed by a second ActivationDynamics: the muscles fuse downstream of both,
+    logs equal to the modular ones."""
+    builder = DiagramBuilder()
+    hill = builder.AddNamedSystem("muscles", HillMuscles())
+    activation = add_activation(builder, hill.GetInputPort("joint_angle"))
+    builder.Connect(activation, hill.GetInputPort("activation"))
+    for port in ("muscle_force", "muscle_torque"):
+        LogVectorOutput(hill.GetOutputPort(port), builder, 1e-3)
+    assert_compiles_to_the_same_logs(builder, ("muscles", "dynamics", "angle_lag"))

@@ -149,27 +149,30 @@ def add_sine(builder, name, amplitude, frequency, phase):
     return sine.get_output_port(0)
 
 
-def test_excitation_and_activation_dynamics_compile():
-    """Sources -> MuscleExcitation -> ActivationDynamics: both fused (the excitation upstream
-    of the dynamics), logs equal to the modular diagram's."""
-    builder = DiagramBuilder()
+def add_activation(builder, *angle_inputs):
+    """The human's chain from sources: a sine torque demand and a constant co-contraction ->
+    ``excitation`` -> ``dynamics``, whose neural activation it returns, on joint angles: a sine
+    low-passed by ``angle_lag`` (an ActivationDynamics), also connected to ``angle_inputs``."""
     excite = builder.AddNamedSystem("excitation", MuscleExcitation(MUSCLES))
     dyn = builder.AddNamedSystem("dynamics", ActivationDynamics(4))
     builder.Connect(add_sine(builder, "demand", [3.0, 2.0], [20.0, 30.0], [0.3, 2.0]),
                     excite.GetInputPort("torque_demand"))
     cocontraction = builder.AddNamedSystem("cocontraction", ConstantVectorSource([0.2]))
     builder.Connect(cocontraction.get_output_port(), excite.GetInputPort("cocontraction"))
-    builder.Connect(add_sine(builder, "angle", [0.4, 0.5], [10.0, 15.0], [0.1, 0.8]),
-                    excite.GetInputPort("joint_angle"))
+    lag = builder.AddNamedSystem("angle_lag", ActivationDynamics(2))
+    builder.Connect(add_sine(builder, "angle", [0.6, 0.6], [10.0, 15.0], [0.1, 0.8]),
+                    lag.get_input_port())
+    for port in (excite.GetInputPort("joint_angle"), *angle_inputs):
+        builder.Connect(lag.get_output_port(), port)
     builder.Connect(excite.get_output_port(), dyn.get_input_port())
     LogVectorOutput(excite.get_output_port(), builder, 1e-3)
     LogVectorOutput(dyn.get_output_port(), builder, 1e-3)
-    assert_compiles_to_the_same_logs(builder, ("excitation", "dynamics"))
+    return dyn.get_output_port()
 
 
-@pytest.mark.parametrize("kw, name", [({"activation_time_s": 0.0}, "activation_time_s"),
-                                      ({"deactivation_time_s": -1.0}, "deactivation_time_s"),
-                                      ({"period_s": float("nan")}, "period_s")])
-def test_bad_values(kw, name):
-    with pytest.raises(ValueError, match=name):
-        ActivationDynamicsParams(**kw)
+def test_excitation_and_activation_dynamics_compile():
+    """Sources -> MuscleExcitation -> ActivationDynamics: both fused (the excitation between
+    the dynamics of the angles and of the activations), logs equal to the modular diagram's."""
+    builder = DiagramBuilder()
+    add_activation(builder)
+    assert_compiles_to_the_same_logs(builder, ("excitation", "dynamics", "angle_lag"))

@@ -31,9 +31,8 @@ import functools
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
+from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
 from exo_drake.kernels import as_array, kernel
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import (
@@ -282,41 +281,35 @@ def hill_muscle_checked(activation, joint_angles, params: MuscleSetParams):
     return hill_muscle(a, q, params)
 
 
-@TemplateSystem.define("HillMuscles_")
-def HillMuscles_(T):
-    class Impl(LeafSystem_[T]):
-        """A set of Hill muscles on the joints of a limb, Li et al. 2017 eqs (2)-(8).
+@kernel
+def muscle_force_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
+    """Eq (2): F_mt of every muscle (N), ``hill_kernel``'s first row (same arguments)."""
+    return hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
 
-        Inputs: ``activation`` (n_muscles, [0, 1]), ``joint_angle`` (n_joints, rad).
-        Outputs: ``muscle_force`` (n_muscles, N), ``muscle_torque`` (n_muscles, N m, tau_i = F r).
-        Both outputs are direct feedthrough of both inputs; the equations and readings are in
-        ``exo_drake.human.muscle``'s module docstring.
-        """
 
-        def _construct(self, params: MuscleSetParams | None = None, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.params = params if params is not None else MuscleSetParams()
-            n = len(self.params.names)
-            self._act = self.DeclareVectorInputPort("activation", n)
-            self._q = self.DeclareVectorInputPort("joint_angle", self.params.n_joints)
-            deps = {self._act.ticket(), self._q.ticket()}
-            self._force = self.DeclareVectorOutputPort(
-                "muscle_force", n, self._calc_force, prerequisites_of_calc=deps)
-            self._hill = hill_kernel.for_scalar(T)
-            self._constants = hill_constants(self.params)
-            b1 = np.asarray(self.params.moment_arm_m, dtype=float)
-            self.DeclareVectorOutputPort(
-                "muscle_torque", n, lambda c, o: o.SetFromVector(b1 * self._force.Eval(c)),
-                prerequisites_of_calc={self._force.cache_entry().ticket()})
+@kernel
+def muscle_torque_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
+    """tau_i = F_mt r (N m) of every muscle, r = b1 by eq (8) (``hill_kernel``'s arguments)."""
+    return b1 * muscle_force_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
+                                    continuous)
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
 
-        def _calc_force(self, context, output):
-            a, q = self._act.Eval(context), self._q.Eval(context)
-            output.SetFromVector(self._hill(a, q, *self._constants)[0])
+@block_system("HillMuscles_")
+def HillMuscles_(params: MuscleSetParams = MuscleSetParams()) -> Block:
+    """A set of Hill muscles on the joints of a limb, Li et al. 2017 eqs (2)-(8).
 
-    return Impl
+    Inputs: ``activation`` (n_muscles, [0, 1]), ``joint_angle`` (n_joints, rad).
+    Outputs: ``muscle_force`` (n_muscles, N), ``muscle_torque`` (n_muscles, N m, tau_i = F r).
+    Stateless; both outputs are direct feedthrough of both inputs; the equations and readings
+    are in ``exo_drake.human.muscle``'s module docstring.
+    """
+    n, reads = len(params.names), ("activation", "joint_angle")
+    constants = hill_constants(params)
+    return Block(inputs=(InputPort("activation", n), InputPort("joint_angle", params.n_joints)),
+                 outputs=(OutputPort("muscle_force", n, call=KernelCall(
+                              muscle_force_kernel, reads, constants)),
+                          OutputPort("muscle_torque", n, call=KernelCall(
+                              muscle_torque_kernel, reads, constants))))
 
 
 HillMuscles = HillMuscles_[None]
