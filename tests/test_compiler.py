@@ -352,7 +352,7 @@ def test_library_eq19_loop_compiles_to_the_same_logs():
     fused = {e.system.rsplit("::", 1)[-1] for e in compiled.report.with_disposition("fused")}
     assert {"reference_model", "controller", "deadzone"} <= fused
     assert {e.type.split("_")[0] for e in compiled.report.not_compilable} == {
-        "MuscleActivation", "JointImpedance"}
+        "MuscleActivation"}
     modular, fast = simulate(built.diagram, 0.3), simulate(compiled.diagram, 0.3)
     for name, logger in built.loggers.items():
         copy = compiled.system(logger.GetSystemPathname())

@@ -147,14 +147,21 @@ def test_force_slope_is_the_autodiff_derivative_of_the_force(form):
     assert out["force"][0] == 0.0 and out["force_slope"][0] == 0.0
 
 
-def test_hill_muscles_compile():
-    """The human's chain, demand -> MuscleExcitation -> ActivationDynamics -> HillMuscles, on
-    joint angles low-passed by a second ActivationDynamics: the muscles fuse downstream of both,
-    logs equal to the modular ones."""
-    builder = DiagramBuilder()
+def add_muscles(builder):
+    """The human's chain, demand -> MuscleExcitation -> ActivationDynamics -> ``muscles``
+    (HillMuscles), on joint angles low-passed by a second ActivationDynamics
+    (``add_activation``); logs both muscle outputs and returns the muscles."""
     hill = builder.AddNamedSystem("muscles", HillMuscles())
     activation = add_activation(builder, hill.GetInputPort("joint_angle"))
     builder.Connect(activation, hill.GetInputPort("activation"))
     for port in ("muscle_force", "muscle_torque"):
         LogVectorOutput(hill.GetOutputPort(port), builder, 1e-3)
+    return hill
+
+
+def test_hill_muscles_compile():
+    """The muscles fuse downstream of the activation and angle dynamics (``add_muscles``),
+    logs equal to the modular ones."""
+    builder = DiagramBuilder()
+    add_muscles(builder)
     assert_compiles_to_the_same_logs(builder, ("muscles", "dynamics", "angle_lag"))

@@ -19,9 +19,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
-
+from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
 from exo_drake.human.muscle import MuscleSetParams
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_positive, check_range, check_size
@@ -82,49 +80,38 @@ def joint_impedance_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu):
     return s_ago - s_anta, sti, stiffness, nu * np.sqrt(stiffness)
 
 
-@TemplateSystem.define("JointImpedance_")
-def JointImpedance_(T):
-    class Impl(LeafSystem_[T]):
-        """Net torque, STI, stiffness and viscosity of each joint, Li et al. 2017 eqs (9)-(12).
+@kernel
+def impedance_all_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu):
+    """Eqs (9)-(12) as one vector [tau_joint, STI, K_l, C_l] (``joint_impedance_kernel``)."""
+    return np.concatenate(joint_impedance_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu))
 
-        Input ``muscle_torque`` (n_muscles, N m). Outputs (n_joints each): ``joint_torque`` (N m),
-        ``sti`` (N m), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l (N m s/rad); all four are
-        slices of ``impedance_all``, computed once per input change.
-        """
 
-        def _construct(self, muscles: MuscleSetParams | None = None,
-                       params: JointImpedanceParams = JointImpedanceParams(), converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.muscles = muscles if muscles is not None else MuscleSetParams()
-            self.params = params
-            nj = self.muscles.n_joints
-            if len(params.alpha_per_rad) != nj:
-                raise ValueError(f"alpha_per_rad={params.alpha_per_rad!r} must have one entry per "
-                                 f"joint ({nj})")
-            self._constants = impedance_constants(*pair_matrices(self.muscles), self.params)
-            self._impedance = joint_impedance_kernel.for_scalar(T)
-            self._tau = self.DeclareVectorInputPort("muscle_torque", len(self.muscles.names))
-            self._all = self.DeclareVectorOutputPort(
-                "impedance_all", 4 * nj, self._calc_all,
-                prerequisites_of_calc={self._tau.ticket()})
-            deps = {self._all.cache_entry().ticket()}
-            for k, name in enumerate(("joint_torque", "sti", "stiffness", "viscosity")):
-                self.DeclareVectorOutputPort(name, nj, self._make_slice(k, nj),
-                                             prerequisites_of_calc=deps)
+def check_joint_count(muscles: MuscleSetParams, params: JointImpedanceParams):
+    """Refuses coefficients for another number of joints than the muscle set's."""
+    if len(params.alpha_per_rad) != muscles.n_joints:
+        raise ValueError(f"alpha_per_rad={params.alpha_per_rad!r} must have one entry per joint "
+                         f"({muscles.n_joints})")
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.muscles, other.params, converter=converter)
 
-        def _calc_all(self, context, output):
-            output.SetFromVector(np.concatenate(self._impedance(
-                self._tau.Eval(context), *self._constants)))
+@block_system("JointImpedance_", check=check_joint_count)
+def JointImpedance_(muscles: MuscleSetParams = MuscleSetParams(),
+                    params: JointImpedanceParams = JointImpedanceParams()) -> Block:
+    """Net torque, STI, stiffness and viscosity of each joint, Li et al. 2017 eqs (9)-(12).
 
-        def _make_slice(self, k, nj):
-            def calc(context, output):
-                output.SetFromVector(self._all.Eval(context)[k * nj:(k + 1) * nj])
-            return calc
-
-    return Impl
+    Input ``muscle_torque`` (n_muscles, N m). Outputs: ``impedance_all`` (4 n_joints, all four
+    below, computed once per input change), then (n_joints each, slices of it)
+    ``joint_torque`` (N m), ``sti`` (N m), ``stiffness`` K_l (N m/rad), ``viscosity`` C_l
+    (N m s/rad). Stateless.
+    """
+    nj = muscles.n_joints
+    every = OutputPort("impedance_all", 4 * nj, call=KernelCall(
+        impedance_all_kernel, ("muscle_torque",),
+        impedance_constants(*pair_matrices(muscles), params)))
+    return Block(inputs=(InputPort("muscle_torque", len(muscles.names)),),
+                 outputs=(every, *(OutputPort(name, nj, slice_of=(every.name, k * nj,
+                                                                  (k + 1) * nj))
+                                   for k, name in enumerate(("joint_torque", "sti", "stiffness",
+                                                             "viscosity")))))
 
 
 JointImpedance = JointImpedance_[None]
