@@ -72,6 +72,38 @@ def test_true_stiffness_agrees_with_finite_differences():
     np.testing.assert_allclose(sys.get_output_port().Eval(ctx), fd, rtol=1e-6)
 
 
+@pytest.mark.parametrize("form", ["paper", "continuous"])
+def test_true_stiffness_is_the_autodiff_derivative(form):
+    """The block's analytic K_j against Drake's AutoDiff of tau_h = G F (eqs 2-8) at random
+    activations and angles over the joint range, to 1e-10 relative; tau_h,j does not depend on
+    the other joint's angle (each muscle spans one joint)."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+    muscles = MuscleSetParams(force_length=form)
+    system = TrueJointStiffness(muscles)
+    context = system.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        a, q = rng.uniform(0.0, 1.0, 4), rng.uniform(*muscles.joint_range_rad, 2)
+        system.GetInputPort("activation").FixValue(context, a)
+        system.GetInputPort("joint_angle").FixValue(context, q)
+        jacobian = ExtractGradient(np.asarray(muscle_joint_torque(
+            a, InitializeAutoDiff(q).reshape(-1), muscles)))
+        np.testing.assert_allclose(system.get_output_port().Eval(context), -np.diag(jacobian),
+                                   rtol=1e-10, atol=0)
+        assert jacobian[0, 1] == 0.0 and jacobian[1, 0] == 0.0
+
+
+def test_true_stiffness_converts(scalar_conversion):
+    a = np.array([0.3, 0.2, 0.4, 0.25])
+    values, grads = scalar_conversion(TrueJointStiffness(MUSCLES), [a, Q])
+    np.testing.assert_allclose(values[0], true_joint_stiffness(a, Q, MUSCLES), rtol=1e-15)
+    h = 1e-6
+    fd = np.array([(true_joint_stiffness(a + h * e, Q, MUSCLES)
+                    - true_joint_stiffness(a - h * e, Q, MUSCLES)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(grads[0][:, :4], fd.T, rtol=1e-6, atol=1e-6)
+    assert np.min(np.abs(fd[[0, 1, 2, 3], [1, 1, 0, 0]])) > 0.1   # each muscle on its joint
+
+
 def test_activation_dynamics_match_their_time_constants_on_a_step():
     p = ActivationDynamicsParams()
     for level, tau in ((1.0, p.activation_time_s), (0.0, p.deactivation_time_s)):
@@ -168,6 +200,16 @@ def add_activation(builder, *angle_inputs):
     LogVectorOutput(excite.get_output_port(), builder, 1e-3)
     LogVectorOutput(dyn.get_output_port(), builder, 1e-3)
     return dyn.get_output_port()
+
+
+def test_true_stiffness_compiles():
+    """The truth observer fuses downstream of the activation and angle dynamics."""
+    builder = DiagramBuilder()
+    truth = builder.AddNamedSystem("truth", TrueJointStiffness(MUSCLES))
+    builder.Connect(add_activation(builder, truth.GetInputPort("joint_angle")),
+                    truth.GetInputPort("activation"))
+    LogVectorOutput(truth.get_output_port(), builder, 1e-3)
+    assert_compiles_to_the_same_logs(builder, ("truth", "dynamics", "angle_lag"))
 
 
 def test_excitation_and_activation_dynamics_compile():

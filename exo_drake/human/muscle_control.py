@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
 from exo_drake.block import (
     STATE,
@@ -232,21 +231,19 @@ def true_joint_stiffness(activation, joint_angles, muscles: MuscleSetParams) -> 
                                        joint_torque_matrix(muscles), *hill_constants(muscles))
 
 
-class TrueJointStiffness(LeafSystem):
-    """The human's true joint stiffness, logged beside the sEMG estimate (double only).
+@block_system("TrueJointStiffness_")
+def TrueJointStiffness_(muscles: MuscleSetParams = MuscleSetParams()) -> Block:
+    """The human's true joint stiffness, logged beside the sEMG estimate (a measurement).
 
-    Inputs ``activation`` (n_muscles), ``joint_angle`` (n_joints). Output ``stiffness``
-    (n_joints, N m/rad, ``true_joint_stiffness_kernel``). A measurement, not part of any loop.
+    Inputs ``activation`` a (n_muscles), ``joint_angle`` q_h (n_joints, rad). Output
+    ``stiffness`` K_j = -d tau_h,j / d q_j (n_joints, N m/rad, ``true_joint_stiffness_kernel``:
+    the analytic derivative of eqs (2)-(8)). Stateless.
     """
+    return Block(inputs=(InputPort("activation", len(muscles.names)),
+                         InputPort("joint_angle", muscles.n_joints)),
+                 outputs=(OutputPort("stiffness", muscles.n_joints, call=KernelCall(
+                     true_joint_stiffness_kernel, ("activation", "joint_angle"),
+                     (joint_torque_matrix(muscles), *hill_constants(muscles)))),))
 
-    def __init__(self, muscles: MuscleSetParams | None = None):
-        super().__init__()
-        self.muscles = muscles if muscles is not None else MuscleSetParams()
-        self._stiffness = true_joint_stiffness_kernel.for_scalar(float)
-        self._constants = (joint_torque_matrix(self.muscles), *hill_constants(self.muscles))
-        self._a = self.DeclareVectorInputPort("activation", len(self.muscles.names))
-        self._q = self.DeclareVectorInputPort("joint_angle", self.muscles.n_joints)
-        self.DeclareVectorOutputPort(
-            "stiffness", self.muscles.n_joints, lambda c, o: o.SetFromVector(self._stiffness(
-                self._a.Eval(c), self._q.Eval(c), *self._constants)),
-            prerequisites_of_calc={self._a.ticket(), self._q.ticket()})
+
+TrueJointStiffness = TrueJointStiffness_[None]
