@@ -12,7 +12,8 @@ A block is a ``Block`` value built from its frozen params dataclass by one *decl
 
 A ``KernelCall(kernel, reads, constants)`` means ``kernel(*[value of r for r in reads],
 *constants)``: each read names an input port of the block, ``STATE`` (the state vector,
-before the update) or ``TIME`` (the time, one entry); ``constants`` are the numbers from the params, fixed for the block's life.
+before the update) or ``TIME`` (the time, one entry); ``constants`` are the numbers from the
+params, fixed for the block's life.
 An output that reads only ``STATE`` (through its call or its slices) is a *state output*: a
 pure function of the state, which a compiler may compute when a discrete state changes.
 
@@ -197,8 +198,8 @@ def block_system(name: str, *, views=None, check=None, continuous: bool = False)
     value}, what a scalar conversion copies) and the first as ``params``. ``views``: a mixin
     class of methods the system adds (reading ``self.params`` and ``self.block``);
     ``check(params, ...)``: called with the same arguments when a user constructs the block
-    (not when Drake converts it), e.g. to warn about its parameters; ``continuous``: the block may declare
-    a ``ContinuousState`` (Drake then calls the system's derivative callback at every
+    (not when Drake converts it), e.g. to warn about its parameters; ``continuous``: the block
+    may declare a ``ContinuousState`` (Drake then calls the system's derivative callback at every
     integration stage, so only such blocks have one)."""
     def decorate(declare):
         signature = inspect.signature(declare)

@@ -7,12 +7,22 @@ local time t - t_i), and ``piecewise_value`` evaluates them as ``PiecewisePolyno
 and its derivatives do: the segment i with t_i <= t < t_i+1 (the last one at the end time), t
 held within the trajectory's span, to round-off (Horner's rule instead of Drake's sum of
 powers).
+
+``trajectory_source`` makes Drake's ``TrajectorySource`` of a trajectory and records its arrays,
+so that ``exo_drake.compiler`` can evaluate it inside a compiled step (its registered closed
+form: a block with no inputs whose output reads the time, ``trajectory_source_kernel``):
+a loop that reads a trajectory between its events (a human's feed-forward torque at every
+integration stage) then still compiles whole. Drake's own source computes the diagram's
+output; Drake exposes no getter for a source's trajectory, hence the record (a later
+``UpdateTrajectory`` is not seen by it: the compiler refuses such a source).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.primitives import TrajectorySource
 
+from exo_drake.block import TIME, Block, ClosedForm, KernelCall, OutputPort, register_closed_form
 from exo_drake.kernels import kernel
 
 
@@ -56,3 +66,40 @@ def piecewise_value(breaks, coefficients, t, derivatives):
                 value = value * tau + factor * coefficients[lo, r, j]
             out[d * rows + r] = value
     return out
+
+
+@kernel
+def trajectory_source_kernel(t, breaks, coefficients, derivatives, zero_beyond):
+    """``TrajectorySource``'s output at the time t[0]: [value, its ``derivatives`` derivatives]
+    (``piecewise_value``), the derivatives zero outside the trajectory's span when
+    ``zero_beyond`` (Drake's ``zero_derivatives_beyond_limits``)."""
+    out = piecewise_value(breaks, coefficients, t[0], derivatives)
+    if zero_beyond and (t[0] < breaks[0] or t[0] > breaks[breaks.shape[0] - 1]):
+        out[coefficients.shape[1]:] = 0.0
+    return out
+
+
+def trajectory_source(trajectory, output_derivative_order: int = 0,
+                      zero_derivatives_beyond_limits: bool = True) -> TrajectorySource:
+    """Drake's ``TrajectorySource`` of the column ``trajectory`` (same arguments), with the
+    record its closed form reads (module docstring)."""
+    source = TrajectorySource(trajectory, output_derivative_order,
+                              zero_derivatives_beyond_limits)
+    source._exo_drake_trajectory = (piecewise_arrays(trajectory), int(output_derivative_order),
+                                    bool(zero_derivatives_beyond_limits))
+    return source
+
+
+def _recorded_source(system) -> bool:
+    return isinstance(system, TrajectorySource) and hasattr(system, "_exo_drake_trajectory")
+
+
+def _source_closed_form(source) -> ClosedForm:
+    (breaks, coefficients), order, zero = source._exo_drake_trajectory
+    call = KernelCall(trajectory_source_kernel, (TIME,), (breaks, coefficients, order, zero))
+    size = coefficients.shape[1] * (order + 1)
+    return ClosedForm(Block(inputs=(), outputs=(OutputPort("y0", size, call=call),)),
+                      inputs=(), outputs={0: 0})
+
+
+register_closed_form(_recorded_source, _source_closed_form)

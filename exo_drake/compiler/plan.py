@@ -221,7 +221,9 @@ def plan(flat: FlatDiagram, period_s: float | None, refused: str | None = None) 
                       or (forms[s] is None and describe(s) is not None))]
     fused = set()
     if continuous:     # the whole loop, with the sources of the time only inside
-        timed = [s for s in flat.leaves if _source(s) and time_source(s) is not None]
+        timed = [s for s in flat.leaves if _source(s) and (
+            (forms[s] is not None and forms[s].block.state is None)   # a closed form
+            or time_source(s) is not None)]
         fused = _grow(flat, members | continuous, stateless + timed)
     blockers = [refused] if refused else (
         _whole_loop_blockers(flat, fused, rates) if continuous else [])
@@ -249,8 +251,9 @@ def _entry(flat: FlatDiagram, system, form, fused: bool, rates, blockers,
         return entry(FUSED, "continuous state, integrated inside the compiled step (Drake's "
                             "error-controlled RK3, between the group's events)")
     if fused and not system.num_input_ports():
-        return entry(FUSED, "source of the time only, its symbolic form evaluated inside the "
-                            "compiled step")
+        return entry(FUSED, "source of the time only, " + (
+            "its registered closed form" if block is not None else "its symbolic form")
+            + " evaluated inside the compiled step")
     if log_only:
         return entry(KEPT, "stateless, feeds only loggers: Drake evaluates it from the compiled "
                            "group's outputs when they publish")
