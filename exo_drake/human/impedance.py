@@ -81,9 +81,10 @@ def joint_impedance_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu):
 
 
 @kernel
-def impedance_all_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu):
-    """Eqs (9)-(12) as one vector [tau_joint, STI, K_l, C_l] (``joint_impedance_kernel``)."""
-    return np.concatenate(joint_impedance_kernel(muscle_torque, ago_t, anta_t, alpha, beta, nu))
+def impedance_all_kernel(muscle_torque, impedance):
+    """Eqs (9)-(12) as one vector [tau_joint, STI, K_l, C_l] (``joint_impedance_kernel``;
+    ``impedance``: the tuple of its arguments after the torques, ``impedance_constants``)."""
+    return np.concatenate(joint_impedance_kernel(muscle_torque, *impedance))
 
 
 def check_joint_count(muscles: MuscleSetParams, params: JointImpedanceParams):
@@ -106,7 +107,7 @@ def JointImpedance_(muscles: MuscleSetParams = MuscleSetParams(),
     nj = muscles.n_joints
     every = OutputPort("impedance_all", 4 * nj, call=KernelCall(
         impedance_all_kernel, ("muscle_torque",),
-        impedance_constants(*pair_matrices(muscles), params)))
+        (impedance_constants(*pair_matrices(muscles), params),)))
     return Block(inputs=(InputPort("muscle_torque", len(muscles.names)),),
                  outputs=(every, *(OutputPort(name, nj, slice_of=(every.name, k * nj,
                                                                   (k + 1) * nj))

@@ -282,16 +282,16 @@ def hill_muscle_checked(activation, joint_angles, params: MuscleSetParams):
 
 
 @kernel
-def muscle_force_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
-    """Eq (2): F_mt of every muscle (N), ``hill_kernel``'s first row (same arguments)."""
-    return hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+def muscle_force_kernel(a, q, hill):
+    """Eq (2): F_mt of every muscle (N), ``hill_kernel``'s first row; ``hill``: the tuple of
+    its arguments after a and q (``hill_constants``)."""
+    return hill_kernel(a, q, *hill)[0]
 
 
 @kernel
-def muscle_torque_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
-    """tau_i = F_mt r (N m) of every muscle, r = b1 by eq (8) (``hill_kernel``'s arguments)."""
-    return b1 * muscle_force_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
-                                    continuous)
+def muscle_torque_kernel(a, q, r, hill):
+    """tau_i = F_mt r (N m) of every muscle, r = b1 its moment arm by eq (8) (m)."""
+    return r * muscle_force_kernel(a, q, hill)
 
 
 @block_system("HillMuscles_")
@@ -303,13 +303,12 @@ def HillMuscles_(params: MuscleSetParams = MuscleSetParams()) -> Block:
     Stateless; both outputs are direct feedthrough of both inputs; the equations and readings
     are in ``exo_drake.human.muscle``'s module docstring.
     """
-    n, reads = len(params.names), ("activation", "joint_angle")
-    constants = hill_constants(params)
+    n, reads, hill = len(params.names), ("activation", "joint_angle"), hill_constants(params)
     return Block(inputs=(InputPort("activation", n), InputPort("joint_angle", params.n_joints)),
                  outputs=(OutputPort("muscle_force", n, call=KernelCall(
-                              muscle_force_kernel, reads, constants)),
+                              muscle_force_kernel, reads, (hill,))),
                           OutputPort("muscle_torque", n, call=KernelCall(
-                              muscle_torque_kernel, reads, constants))))
+                              muscle_torque_kernel, reads, (params.arrays["b1"], hill)))))
 
 
 HillMuscles = HillMuscles_[None]
