@@ -248,16 +248,20 @@ def kernel(fn):
     # compiled code a kernel calls the other kernel's compiled dispatcher, whose disk cache
     # serves it, instead of compiling its source again in every caller (the fused update
     # kernel took 54 s to compile from cold that way on this machine)
-    namespace = {"_all_float": _all_float, "compiled": compiled, "fn": fn, "np": np}
+    # (the overload's implementation is named after the kernel and lives in the kernel's
+    # module: numba names compiled code by module, qualified name and argument types, so two
+    # kernels' implementations of one name and types could link to each other's cached code)
+    namespace = {"_all_float": _all_float, "compiled": compiled, "fn": fn, "np": np,
+                 "__name__": fn.__module__}
     exec(f"def {fn.__name__}({args}):\n"
          f"    if _all_float(({args},)):\n"
          f"        return compiled({args})\n"
          f"    with np.errstate(all='ignore'):\n"
          f"        return fn({args})\n"
          f"def factory({args}):\n"
-         f"    def impl({args}):\n"
+         f"    def {fn.__name__}_overload({args}):\n"
          f"        return compiled({args})\n"
-         f"    return impl\n", namespace)
+         f"    return {fn.__name__}_overload\n", namespace)
     dispatch = namespace[fn.__name__]
     dispatch.__doc__, dispatch.__module__ = fn.__doc__, fn.__module__
     dispatch.__qualname__, dispatch.__wrapped__ = fn.__qualname__, fn
