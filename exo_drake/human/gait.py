@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from exo_drake.piecewise import trajectory_source
 from exo_drake.models import MODELS_DIR
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 
@@ -63,7 +64,7 @@ def gait_trajectory(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1,
 def gait_source(speed: str = "Free", cycle_s: float = 3.5, cycles: int = 1, scale=(1.0, 1.0),
                 name: str = "desired_gait") -> TrajectorySource:
     """Drake source of the desired state [theta (2), theta' (2), theta'' (2)]."""
-    source = TrajectorySource(gait_trajectory(speed, cycle_s, cycles, scale),
-                              output_derivative_order=2)
+    source = trajectory_source(gait_trajectory(speed, cycle_s, cycles, scale),
+                               output_derivative_order=2)
     source.set_name(name)
     return source

@@ -50,10 +50,10 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Multiplexer,
     Saturation,
-    TrajectorySource,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from exo_drake.piecewise import trajectory_source
 from exo_drake.kernels import kernel
 from exo_drake.params import check_positive, check_range, check_size
 from exo_drake.scalar import clip, result_array
@@ -136,9 +136,9 @@ def add_human_motor_control(builder, limb: TwoLinkParams, p: HumanParams,
     ``intent`` (the TrajectorySource of [theta_i, theta_i', theta_i'']) and the output ports
     ``torque`` (tau_h, 2, N m) and ``feedforward`` (ID_h along the intent, before strength).
     """
-    source = builder.AddNamedSystem("human_intent", TrajectorySource(
+    source = builder.AddNamedSystem("human_intent", trajectory_source(
         intent, output_derivative_order=2))
-    ff = builder.AddNamedSystem("human_feedforward", TrajectorySource(
+    ff = builder.AddNamedSystem("human_feedforward", trajectory_source(
         feedforward_trajectory(limb, intent, p.period_s)))
     error_in = builder.AddNamedSystem("human_error_inputs", Multiplexer([6, 4]))
     builder.Connect(source.get_output_port(), error_in.get_input_port(0))

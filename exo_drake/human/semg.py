@@ -22,6 +22,7 @@ from pydrake.systems.primitives import LinearSystem, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from scipy import signal
 
+from exo_drake.piecewise import trajectory_source
 from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
@@ -279,7 +280,7 @@ def semg_playback_trajectory(raw, fs: float) -> PiecewisePolynomial:
 def semg_playback_source(raw, fs: float) -> TrajectorySource:
     """A Drake source that plays back a raw sEMG array (``semg_playback_trajectory``). Output
     port 0 (named "y0" by Drake) has one entry per channel."""
-    source = TrajectorySource(semg_playback_trajectory(raw, fs))
+    source = trajectory_source(semg_playback_trajectory(raw, fs))
     source.set_name("semg_playback")
     return source
 
