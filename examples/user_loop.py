@@ -11,7 +11,9 @@ error per joint) and ``LOOP``, the ``exo_drake.studies.loops.Loop`` a study runs
 
 (or ``--loop user_loop:LOOP`` with ``examples/`` on ``PYTHONPATH``). The study varies any
 numeric field of ``UserLoopScenario`` by its dotted name: ``controller.gamma``,
-``deadzone.b_left[0]``, ``pd.kp[1]``, ``duration_s``.
+``deadzone.b_left[0]``, ``pd.kp[1]``, ``duration_s``. Each run compiles the diagram
+(``exo_drake.compiler``): the whole loop, plant included, becomes one compiled update that
+advances one logging period (``LOOP.block_s``).
 """
 
 from __future__ import annotations
@@ -189,8 +191,13 @@ def metrics(built: Built, result, s: UserLoopScenario) -> dict:
     }, result)
 
 
+def logging_period(s: UserLoopScenario) -> float:
+    """How far the compiled loop advances per update: the loggers' period."""
+    return s.log_period_s
+
+
 LOOP = Loop(name="user_loop", scenario=UserLoopScenario, build=build_user_loop,
-            initial_context=initial_context, metrics=metrics,
+            initial_context=initial_context, metrics=metrics, block_s=logging_period,
             key_metrics=(("rms_error_rad", "RMS tracking error (rad)"),
                          ("max_error_rad", "max tracking error (rad)")),
             joints=("shoulder", "elbow"), fault_channels={"joint": 2})

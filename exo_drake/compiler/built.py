@@ -7,7 +7,9 @@ those handles: every logger to its copy, every kept system to its copy, a fused 
 compiled group. ``CompiledBuilt.context_from`` turns a context of the modular diagram into one
 of the compiled diagram holding the same time and states (each member's in the group's X, each
 kept system's in its copy), and ``state_of`` reads a system's state back by its name, fused or
-not, so a script sets up and reads a run in the modular diagram's terms.
+not, so a script sets up and reads a run in the modular diagram's terms. ``simulate_compiled``
+does all of it for one run, and simulates the modular diagram where the compiled one stops
+because it cannot follow Drake (``compiler.system.FIX``).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from pydrake.systems.framework import Diagram, System
 
 from exo_drake.compiler import CompiledDiagram, compile_diagram
 from exo_drake.compiler.graph import flatten
-from exo_drake.simulation import Built, SlicedLogger, full_state, set_full_state
+from exo_drake.compiler.system import FIX
+from exo_drake.simulation import Built, SlicedLogger, full_state, set_full_state, simulate
 
 
 @dataclasses.dataclass
@@ -88,3 +91,19 @@ def compile_built(built: Built, **options) -> CompiledBuilt:
         systems={k: _mapped(compiled, v) for k, v in built.systems.items()},
         loggers={k: _mapped(compiled, v) for k, v in built.loggers.items()},
         compiled=compiled, original=built)
+
+
+def simulate_compiled(built: Built, duration_s: float, *, context=None,
+                      block_s: float | None = None, **options):
+    """Simulates ``built`` compiled for ``duration_s`` from ``context`` (a context of its
+    modular diagram; default: the default context) with ``simulate``'s ``options``, or the
+    modular diagram where the compiled run stops with ``FIX`` in its message. Returns (the
+    ``Built`` that ran, the ``RunResult``, why the modular diagram ran: that message, or "")."""
+    context = built.diagram.CreateDefaultContext() if context is None else context
+    step = {k: options[k] for k in ("max_step_s", "accuracy") if k in options}
+    fast = compile_built(built, block_s=block_s, **step)
+    result = simulate(fast.diagram, duration_s, context=fast.context_from(context), **options)
+    if result.status == "error" and FIX in result.message:
+        return built, simulate(built.diagram, duration_s, context=context, **options), \
+            result.message
+    return fast, result, ""

@@ -35,19 +35,16 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Multiplexer,
     Sine,
-    TrajectorySource,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from exo_drake.control.fused_leg import add_fused_leg_controller
+from exo_drake.piecewise import trajectory_source
 from exo_drake.control.variable_impedance import (
     CONTROLLERS,
     GAIN_NAMES,
     LegController,
     LegControllerParams,
-    LegControlLaw,
 )
-from exo_drake.experiments.fused_leg_loop import FusedLegLoop
 from exo_drake.faults import SEMG_FAULTS, SENSOR_FAULTS, Fault, SignalFault
 from exo_drake.human.gait import SPEEDS, gait_source, gait_trajectory
 from exo_drake.human.motor_control import HumanParams, add_human_motor_control
@@ -68,7 +65,7 @@ from exo_drake.robot.plants import (
     lower_limb_exo_params,
     lower_limb_params,
 )
-from exo_drake.robot.safety import SafetyParams, SafetySupervisor, motor_current
+from exo_drake.robot.safety import SafetyParams, SafetySupervisor, motor_current, stop_events
 from exo_drake.robot.straps import StrapParams, add_straps
 from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what_was_computed
 from exo_drake.stats import high_frequency_rms
@@ -141,27 +138,23 @@ class LowerLimbScenario:
 
 def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
                      log_period_s: float = 0.005, fault: Fault = Fault(),
-                     desired_posture=None, with_safety: bool = True,
-                     fast: bool = False) -> Built:
-    """The closed loop with controller ``kind`` (one of ``CONTROLLERS``).
+                     desired_posture=None, with_safety: bool = True) -> Built:
+    """The closed loop with controller ``kind`` (one of ``CONTROLLERS``), one system per block:
+    the diagram to inspect and linearise, and the one ``exo_drake.compiler`` compiles into one
+    fast system for a run (``exo_drake.compiler.built.compile_built``).
 
     ``fault``: a joint-sensor or actuator fault (``exo_drake.faults``). ``desired_posture``: the
     gait and the human's intent held at this posture instead of walking. ``with_safety=False``
-    leaves the supervisor out (it is double only; for linearisation). ``fast``: the same run to
-    round-off, faster: the whole loop as one discrete system (``FusedLegLoop``) where
-    ``whole_loop_fusable`` allows, else the controller and the supervisor as one update, the
-    safe torque assembled by Drake's own systems (``exo_drake.control.fused_leg``); the default
-    modular diagram is the one to inspect and linearise.
+    leaves the supervisor out (it is double only; for linearisation). ``meshcat``: draw the
+    loop live there (the plant is then wired to a ``SceneGraph``, which keeps it out of a
+    compiled group; a recording of any run is drawn from its logs instead,
+    ``exo_drake.robot.replay``).
     """
     check_choice("kind", kind, set(CONTROLLERS))
-    if fast and not with_safety:
-        raise ValueError("fast=True fuses the controller with the safety supervisor; "
-                         "with_safety=False needs the modular diagram (fast=False)")
     if fault.kind in SEMG_FAULTS:
         raise ValueError(f"fault kind={fault.kind!r}: the lower-limb scenario has no sEMG")
-    if fast and whole_loop_fusable(s, fault, log_period_s, meshcat):
-        return _build_fused_leg_loop(s, kind, desired_posture, log_period_s)
     builder = DiagramBuilder()
+    drawn = meshcat is not None
     n = 2
     systems = {}
     if desired_posture is None:
@@ -175,7 +168,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     human_torque = strap = None
     if s.human_model == "kinematic":
         plant, scene_graph = add_plant(builder, lower_limb_params().scaled(
-            s.plant_mass_scale, s.plant_mass_scale))
+            s.plant_mass_scale, s.plant_mass_scale), with_scene_graph=drawn)
         exo_state = plant.get_state_output_port()
         exo_actuation = plant.get_actuation_input_port()
         human_state = None
@@ -183,7 +176,8 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         human = human_leg_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
         exo = lower_limb_exo_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
         if s.human_model == "active":
-            plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, human)
+            plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, human,
+                                                                   with_scene_graph=drawn)
             human_state = plant.get_state_output_port(human_i)
             exo_state = plant.get_state_output_port(exo_i)
             exo_actuation = plant.get_actuation_input_port(exo_i)
@@ -196,7 +190,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
             builder.Connect(reaction, human_total.get_input_port(1))
             builder.Connect(human_total.get_output_port(), plant.get_actuation_input_port(human_i))
         else:
-            plant, scene_graph = add_plant(builder, exo)
+            plant, scene_graph = add_plant(builder, exo, with_scene_graph=drawn)
             exo_state = plant.get_state_output_port()
             exo_actuation = plant.get_actuation_input_port()
             human_state = None
@@ -216,19 +210,11 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
     # straps (a load cell, or the kinematic human's coupling read directly)
     estimated = _estimated(s)
     sensor_model = lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale)
-    if fast:
-        ctrl, applied = add_fused_leg_controller(
-            builder, params, model, s.safety, measured,
-            (sensor_model, s.sensor, s.duration_s) if estimated else None)
-        safety = ctrl
-        estop = builder.AddNamedSystem("estop_switch", _estop_source(s))
-        builder.Connect(estop.get_output_port(), ctrl.GetInputPort("estop"))
-    else:
-        ctrl = builder.AddNamedSystem("controller", LegController(params, model))
-        builder.Connect(measured, ctrl.GetInputPort("joint_state"))
-        applied = ctrl.GetOutputPort("torque_command")
+    ctrl = builder.AddNamedSystem("controller", LegController(params, model))
+    builder.Connect(measured, ctrl.GetInputPort("joint_state"))
+    applied = ctrl.GetOutputPort("torque_command")
     builder.Connect(gait.get_output_port(), ctrl.GetInputPort("desired_state"))
-    if with_safety and not fast:
+    if with_safety:
         safety = builder.AddNamedSystem("safety", SafetySupervisor(s.safety))
         estop = builder.AddNamedSystem("estop_switch", _estop_source(s))
         builder.Connect(applied, safety.GetInputPort("torque_command"))
@@ -256,10 +242,6 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         measured_interaction = strap
         if s.sensor.noise_Nm > 0:
             raise ValueError("sensor.noise_Nm > 0 is modelled for sensor.source='estimate' only")
-    elif fast:      # the estimator is part of the fused update
-        builder.Connect(applied, ctrl.GetInputPort("motor_torque"))
-        measured_interaction = ctrl.GetOutputPort("interaction_torque")
-        systems["interaction_sensor"] = ctrl
     else:
         estimator = builder.AddNamedSystem("interaction_sensor", InteractionTorqueEstimator(
             sensor_model, s.sensor, s.duration_s))
@@ -267,8 +249,7 @@ def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
         builder.Connect(applied, estimator.GetInputPort("motor_torque"))
         measured_interaction = estimator.GetOutputPort("interaction_torque")
         systems["interaction_sensor"] = estimator
-    if not (fast and estimated):
-        builder.Connect(measured_interaction, ctrl.GetInputPort("interaction_torque"))
+    builder.Connect(measured_interaction, ctrl.GetInputPort("interaction_torque"))
 
     friction = builder.AddNamedSystem("joint_friction", MatrixGain(-np.diag(s.friction_Nms)))
     builder.Connect(state_split.get_output_port(1), friction.get_input_port())
@@ -338,64 +319,7 @@ def _estop_trajectory(s: LowerLimbScenario):
 def _estop_source(s: LowerLimbScenario):
     """The emergency switch: 0, or a step to 1 at ``estop_at_s``."""
     step = _estop_trajectory(s)
-    return ConstantVectorSource([0.0]) if step is None else TrajectorySource(step)
-
-
-def whole_loop_fusable(s: LowerLimbScenario, fault: Fault, log_period_s: float,
-                       meshcat=None) -> bool:
-    """Whether ``build_lower_limb(..., fast=True)`` can build the loop as one discrete system
-    (``FusedLegLoop``): no fault that switches a signal inside an integration step (joint sensor
-    or actuator faults), the 1 kHz pieces (controller, supervisor, interaction sensor, the
-    human's motor control) at one period, the logging period a whole number of it, no meshcat
-    (it draws the modular plant) and a noiseless sensor when the straps are read directly."""
-    period = s.controller.period_s
-    ticks = log_period_s / period
-    periods = {s.safety.period_s, s.sensor.period_s, period}
-    if s.human_model == "active":
-        periods.add(s.human.period_s)
-    return (fault.kind not in (*SENSOR_FAULTS, "actuator_loss") and meshcat is None
-            and periods == {period} and abs(ticks - round(ticks)) < 1e-9 and round(ticks) >= 1
-            and not (s.human_model == "active" and s.sensor.source == "strap"
-                     and s.sensor.noise_Nm > 0))
-
-
-def _build_fused_leg_loop(s: LowerLimbScenario, kind: str, desired_posture,
-                          log_period_s: float) -> Built:
-    """The loop as one ``FusedLegLoop`` (updated once per logging period), with the same loggers
-    as the modular diagram."""
-    builder = DiagramBuilder()
-    active = s.human_model == "active"
-    if s.human_model == "kinematic":
-        plant, human = lower_limb_params().scaled(s.plant_mass_scale, s.plant_mass_scale), None
-    else:
-        plant = lower_limb_exo_params().scaled(s.plant_mass_scale, s.plant_mass_scale)
-        human = (human_leg_params().scaled(s.plant_mass_scale, s.plant_mass_scale) if active
-                 else None)
-    model = lower_limb_params().scaled(s.model_mass_scale, s.model_inertia_scale)
-    law = LegControlLaw(dataclasses.replace(s.controller, kind=kind, k_imp=s.k_imp), model)
-    sensor = ((lower_limb_exo_params().scaled(s.model_mass_scale, s.model_inertia_scale),
-               s.sensor) if _estimated(s) else None)
-    if desired_posture is None:
-        gait = gait_trajectory(s.speed, s.cycle_s, s.cycles)
-    else:
-        posture = np.asarray(desired_posture, float)[:, None]
-        gait = PiecewisePolynomial.ZeroOrderHold([0.0, s.duration_s + 1.0],
-                                                 np.hstack([posture, posture]))
-    loop = builder.AddNamedSystem("lower_limb_loop", FusedLegLoop(
-        s.human_model, plant, human, law, s.safety, sensor, s.straps,
-        (s.human, _intent(s, desired_posture)) if active else None, gait, s.friction_Nms,
-        ([s.disturbance_amplitude_Nm] * 2, [s.disturbance_frequency_rad_s] * 2, [0.0, 1.0]),
-        _estop_trajectory(s), log_period_s, s.duration_s))
-    names = ["state", "desired", "interaction_torque", "measured_interaction_torque",
-             "exo_torque", "gains", "safe_torque"]
-    if active:
-        names += ["human_state", "human_torque", "intent"]
-    loggers = loop.add_loggers(builder, log_period_s, {name: name for name in names})
-    diagram = builder.Build()
-    diagram.set_name(f"lower_limb_{kind}")
-    systems = {"plant": loop, "loop": loop, "controller": loop, "safety": loop,
-               "safety_params": s.safety, "estop": None, "gait": None, "scene_graph": None}
-    return Built(diagram, systems, loggers)
+    return ConstantVectorSource([0.0]) if step is None else trajectory_source(step)
 
 
 def _estimated(s: LowerLimbScenario) -> bool:
@@ -407,9 +331,6 @@ def _estimated(s: LowerLimbScenario) -> bool:
 
 def set_posture(built: Built, context, q, v=(0.0, 0.0)):
     """Puts the exoskeleton (and the human leg, if any) at joint angles q, velocities v."""
-    if "loop" in built.systems:
-        built.systems["loop"].set_posture(context, q, v)
-        return
     plant = built.systems["plant"]
     pc = plant.GetMyMutableContextFromRoot(context)
     k = plant.num_positions() // 2
@@ -426,11 +347,6 @@ def initial_context(built: Built, s: LowerLimbScenario):
     The human leg starts on its intent; with ``intent_scale`` = 1 that is the same pose.
     """
     ctx = built.diagram.CreateDefaultContext()
-    if "loop" in built.systems:
-        d, i = built.systems["loop"].start()
-        built.systems["loop"].set_posture(ctx, d[:2], d[2:4], *((i[:2], i[2:4]) if i is not None
-                                                               else ()))
-        return ctx
     gait = built.systems["gait"]
     d = gait.get_output_port().Eval(gait.GetMyContextFromRoot(ctx))
     set_posture(built, ctx, d[:2], d[2:4])
@@ -461,8 +377,9 @@ def metrics(built: Built, result) -> dict:
     the compensation torque per joint; ``chatter_rms_Nm`` the exoskeleton torque's above 5 Hz.
     """
     logs = find_logs(built, result.context)
-    safety = built.systems["safety"]
-    events = safety.events(result.context) if safety is not None else []
+    # the supervisor's state is [latch (4 n), consistency window]: the latch records the stops
+    events = (stop_events(built.state_of("safety", result.context)[:8])
+              if built.systems["safety"] is not None else [])
     bookkeeping = {"status": result.status, "message": result.message,
                    "safety_stops": len(events), "safety_events": events,
                    "wall_time_s": result.wall_time_s, "realtime_factor": result.realtime_factor}

@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
@@ -26,22 +25,13 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Multiplexer,
     Sine,
-    TrajectorySource,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from exo_drake.robot.actuators import Deadzone, DeadzoneParams, enforce_assumption3
+from exo_drake.piecewise import trajectory_source
+from exo_drake.robot.actuators import Deadzone, DeadzoneParams
 from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
-from exo_drake.control.fused import FusedUpperLimbController, check_fusable
-from exo_drake.experiments.fused_arm import FusedArmConstants, FusedCoupledArm
-from exo_drake.experiments.fused_loop import (
-    FusedEq19Loop,
-    FusedSectionVLoop,
-    control_instants,
-    section_v_human_tables,
-    semg_instants,
-)
 from exo_drake.human.arm_chain import (
     HumanArmParams,
     add_impedance_estimate,
@@ -61,20 +51,15 @@ from exo_drake.human.semg import (
     MuscleActivation,
     SemgProcessing,
     cocontraction_profile,
-    semg_envelope,
-    semg_playback_trajectory,
 )
 from exo_drake.human.semg_source import ExcitationSemg
 from exo_drake.robot.observers import (
     HighGainObserver,
     HighGainObserverParams,
-    observer_matrices,
 )
 from exo_drake.human.motor_control import (
     HumanParams,
     add_human_motor_control,
-    feedback_matrix,
-    feedforward_trajectory,
 )
 from exo_drake.human.muscle_control import (
     ActivationDynamics,
@@ -93,7 +78,6 @@ from exo_drake.params import (
 )
 from exo_drake.robot.plants import (
     TwoLinkParams,
-    add_coupled_geometry,
     add_coupled_plant,
     add_ghost,
     add_plant,
@@ -216,52 +200,35 @@ def eq19_scenario(**overrides) -> UpperLimbScenario:
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
                      log_period_s: float = 0.01, human_source=None, desired_posture=None,
-                     fault: Fault = Fault(), fast: bool = False,
-                     recording: EmgRecording | None = None) -> Built:
-    """Builds the closed loop; returns the diagram, named systems and loggers.
+                     fault: Fault = Fault(), recording: EmgRecording | None = None) -> Built:
+    """Builds the closed loop, one system per block; returns the diagram, named systems and
+    loggers. It is the diagram to inspect, convert and linearise, and the one
+    ``exo_drake.compiler`` compiles into one fast system for a run
+    (``exo_drake.compiler.built.compile_built``; the scripts and studies do).
 
-    ``meshcat``: a ``pydrake.geometry.Meshcat`` to visualise the arm on. ``human_source``:
-    ``"constant"`` replaces the sEMG chain by constant stiffness ``RELAXED_HUMAN_STIFFNESS``,
-    viscosity nu sqrt(K) (eq 12) and zero torque (the relaxed level; for linearisation, where
-    the sampled sEMG chain is not wanted); default: the full chain. ``desired_posture``: hold
-    q_d at this posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
-    ``fast``: the same trajectories to round-off, many times faster (the default modular
-    diagram is the one to inspect, convert and linearise). Where ``whole_loop_fusable`` allows
-    (nominal runs and sEMG faults, logs every whole number of control periods), the whole loop
-    is one discrete system (``exo_drake.experiments.fused_loop``: ``FusedSectionVLoop`` for the
-    active human, ``FusedEq19Loop`` for eq (19)), which is then ``systems["plant"]`` and
-    ``systems["controller"]``; otherwise the robot's 1 kHz chain (the sEMG impedance estimate,
-    reference model, controller and deadzone) is one fused update
-    (``exo_drake.control.fused``) and, with the active human, the two arms (closed form), the
-    human's muscles and the sEMG chain one ``FusedCoupledArm``
-    (``exo_drake.experiments.fused_arm``, state [q_e, q_h, v_e, v_h]). Not with
-    ``human_source="constant"`` (there is no sEMG chain to fuse). ``recording``: raw sEMG in
-    memory (an ``EmgRecording``, e.g. of an array) in place of the scenario's ``emg.file``
-    (``session_semg``); every form above plays it the same way (the fused systems read the
-    recording through the same ``ExcitationSemgSamples`` or precomputed envelope).
+    ``meshcat``: a ``pydrake.geometry.Meshcat`` to draw the arm on live (the plant is then wired
+    to a ``SceneGraph``, which keeps it out of a compiled group; a recording of any run is drawn
+    from its logs instead, ``exo_drake.robot.replay``). ``human_source``: ``"constant"``
+    replaces the sEMG chain by constant stiffness ``RELAXED_HUMAN_STIFFNESS``, viscosity
+    nu sqrt(K) (eq 12) and zero torque (the relaxed level; for linearisation, where the sampled
+    sEMG chain is not wanted); default: the full chain. ``desired_posture``: hold q_d at this
+    posture instead of 0.5 sin t. ``fault``: an injected fault (``exo_drake.faults``).
+    ``recording``: raw sEMG in memory (an ``EmgRecording``, e.g. of an array) in place of the
+    scenario's ``emg.file`` (``session_semg``).
     """
-    if fast and human_source == "constant":
-        raise ValueError("fast=True fuses the sEMG chain, which human_source='constant' "
-                         "replaces: build the modular diagram (fast=False)")
-    if fast:
-        check_fusable(s.reference, s.controller)
     builder = DiagramBuilder()
     n = 2
+    drawn = meshcat is not None
     active = s.human_model == "active" and human_source != "constant"
     desired_state = _add_desired(builder, s, desired_posture)
-    if fast and human_source != "constant" and whole_loop_fusable(s, fault, log_period_s,
-                                                                  meshcat):
-        build = _build_fused_loop if active else _build_fused_eq19_loop
-        return build(builder, s, fault, desired_state, desired_posture, meshcat, log_period_s,
-                     recording)
     extra_logs = {}
     if active:
-        act = _add_active_human(builder, s, fault, fast, meshcat is not None, recording)
+        act = _add_active_human(builder, s, fault, drawn, recording)
         plant, scene_graph, exo_state = act["plant"], act["scene_graph"], act["exo_state"]
         exo_actuation = act["exo_actuation"]
         extra_logs = act["logs"]
     else:
-        plant, scene_graph = add_plant(builder, s.plant_params())
+        plant, scene_graph = add_plant(builder, s.plant_params(), with_scene_graph=drawn)
         exo_state, exo_actuation = plant.get_state_output_port(), plant.get_actuation_input_port()
     state_split = builder.AddNamedSystem("state_split", Demultiplexer([n, n]))
     builder.Connect(exo_state, state_split.get_input_port())
@@ -292,7 +259,7 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
             np.asarray(s.human.impedance.nu) * np.sqrt(k_l)))
         t = builder.AddNamedSystem("human_torque", ConstantVectorSource([0.0, 0.0]))
         human_ports = (k.get_output_port(), c.get_output_port(), t.get_output_port())
-    elif not fast:
+    else:
         est = add_impedance_estimate(builder, envelope, s.human.activation, s.human.muscles,
                                      impedance)
         builder.Connect(q_true, est["muscles"].GetInputPort("joint_angle"))
@@ -306,42 +273,24 @@ def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None
 
     observer = builder.AddSystem(HighGainObserver(s.observer))
     builder.Connect(q_port, observer.get_input_port())
-    if fast:
-        ctrl = builder.AddNamedSystem("controller", FusedUpperLimbController(
-            s.human.muscles, s.human.activation, impedance, s.reference, s.controller,
-            s.deadzone if s.use_deadzone else None, transferred is not None))
-        for port, name in ((q_port, "joint_angle"), (observer.get_output_port(),
-                           "velocity_estimate"), (desired_state.get_output_port(),
-                           "desired_state"), (envelope, "semg_envelope"),
-                           (q_true, "muscle_joint_angle")):
-            builder.Connect(port, ctrl.GetInputPort(name))
-        for port, name in zip(transferred or (), ("stiffness", "viscosity")):
-            builder.Connect(port, ctrl.GetInputPort(name))
-        estimate = {name: ctrl.GetOutputPort(name) for name in (
-            "activation", "joint_torque", "sti", "eq11_stiffness", "eq11_viscosity")}
-        human_ports = (transferred[0] if transferred else estimate["eq11_stiffness"], None,
-                       estimate["joint_torque"])
-        ref = ctrl
-        applied = ctrl.GetOutputPort("applied_torque")
-    else:
-        ref = builder.AddNamedSystem("reference_model", ReferenceImpedanceModel(s.reference))
-        builder.Connect(q_port, ref.GetInputPort("joint_angle"))
-        builder.Connect(observer.get_output_port(), ref.GetInputPort("velocity_estimate"))
-        builder.Connect(desired_state.get_output_port(), ref.GetInputPort("desired_state"))
-        for port, name in zip(human_ports, ("stiffness", "viscosity", "joint_torque")):
-            builder.Connect(port, ref.GetInputPort(name))
-        ctrl = builder.AddNamedSystem("controller", AdaptiveNeuralController(s.controller))
-        builder.Connect(q_port, ctrl.GetInputPort("joint_angle"))
-        builder.Connect(observer.get_output_port(), ctrl.GetInputPort("velocity_estimate"))
-        for name in ("qr_dot", "qr_ddot", "z1"):
-            builder.Connect(ref.GetOutputPort(name), ctrl.GetInputPort(name))
-        applied = ctrl.GetOutputPort("torque_command")
-        if s.use_deadzone:
-            dz = builder.AddNamedSystem("deadzone", Deadzone(s.deadzone))
-            builder.Connect(applied, dz.get_input_port())
-            applied = dz.get_output_port()
-            systems["deadzone"] = dz
-        systems["reference_model"] = ref
+    ref = builder.AddNamedSystem("reference_model", ReferenceImpedanceModel(s.reference))
+    builder.Connect(q_port, ref.GetInputPort("joint_angle"))
+    builder.Connect(observer.get_output_port(), ref.GetInputPort("velocity_estimate"))
+    builder.Connect(desired_state.get_output_port(), ref.GetInputPort("desired_state"))
+    for port, name in zip(human_ports, ("stiffness", "viscosity", "joint_torque")):
+        builder.Connect(port, ref.GetInputPort(name))
+    ctrl = builder.AddNamedSystem("controller", AdaptiveNeuralController(s.controller))
+    builder.Connect(q_port, ctrl.GetInputPort("joint_angle"))
+    builder.Connect(observer.get_output_port(), ctrl.GetInputPort("velocity_estimate"))
+    for name in ("qr_dot", "qr_ddot", "z1"):
+        builder.Connect(ref.GetOutputPort(name), ctrl.GetInputPort(name))
+    applied = ctrl.GetOutputPort("torque_command")
+    if s.use_deadzone:
+        dz = builder.AddNamedSystem("deadzone", Deadzone(s.deadzone))
+        builder.Connect(applied, dz.get_input_port())
+        applied = dz.get_output_port()
+        systems["deadzone"] = dz
+    systems["reference_model"] = ref
 
     disturbance = builder.AddNamedSystem("disturbance", Sine(
         [-s.disturbance_amplitude_Nm] * n, [s.disturbance_frequency_rad_s] * n,
@@ -410,19 +359,6 @@ def _add_desired(builder, s: UpperLimbScenario, desired_posture):
     return desired_state
 
 
-def desired_table(s: UpperLimbScenario, desired_posture, t) -> np.ndarray:
-    """``_add_desired``'s output at the times ``t`` (len(t) x 6), as Drake's ``Sine`` computes
-    it (A sin(w t), A w cos(w t), -A w^2 sin(w t)) plus the offset."""
-    t = np.asarray(t, float)[:, None]
-    if desired_posture is not None:
-        return np.tile(np.concatenate([np.asarray(desired_posture, float), np.zeros(4)]),
-                       (t.shape[0], 1))
-    a, w = s.desired_amplitude_rad, s.desired_frequency_rad_s
-    phase = w * t + np.zeros((1, 2))
-    return np.hstack([a * np.sin(phase) + np.asarray(s.desired_offset_rad, float),
-                      a * w * np.cos(phase), -a * w * w * np.sin(phase)])
-
-
 def _add_visualizer(builder, scene_graph, meshcat, systems, active, desired_state):
     """Meshcat at 30 Hz and, with the active human, the desired pose as a translucent ghost."""
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
@@ -452,162 +388,6 @@ def _add_truth(builder, muscles, arm: TwoLinkParams, activation, human_state, cu
         "true_stiffness": truth.get_output_port(),
         "handle_force": endpoint_truth.GetOutputPort("handle_force"),
         "true_endpoint_stiffness": endpoint_truth.GetOutputPort("endpoint_stiffness")}}
-
-
-def whole_loop_fusable(s: UpperLimbScenario, fault: Fault, log_period_s: float,
-                       meshcat=None) -> bool:
-    """Whether ``build_upper_limb(..., fast=True)`` can build the loop as one discrete system
-    (``FusedSectionVLoop``, or ``FusedEq19Loop`` for eq (19)): no fault that switches a signal
-    inside an integration step (joint sensor or actuator faults), the 1 kHz pieces (controller,
-    reference model and, with the active human, activation dynamics and motor control) at one
-    period, the logging period a whole number of it; for eq (19) also the precomputed sEMG
-    envelope (online processing adds sample events) and no meshcat (nothing draws its arm)."""
-    period = s.controller.period_s
-    ticks = log_period_s / period
-    common = (fault.kind not in (*SENSOR_FAULTS, "actuator_loss")
-              and s.reference.period_s == period and abs(ticks - round(ticks)) < 1e-9
-              and round(ticks) >= 1)
-    if s.human_model == "active":
-        return common and s.activation_dynamics.period_s == period == s.motor.period_s
-    return common and s.human.semg_mode == "precomputed" and meshcat is None
-
-
-def _build_fused_eq19_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,
-                           desired_posture, meshcat, log_period_s: float, recording) -> Built:
-    """Eq (19)'s loop as one ``FusedEq19Loop`` (updated once per logging period), with the same
-    loggers as the modular diagram."""
-    raw, mvc = open_loop_semg(s, recording)
-    envelope = semg_playback_trajectory(semg_envelope(
-        apply_semg_fault(raw, s.human.fs, fault), s.human.fs, mvc, s.human.filters), s.human.fs)
-    deadzone = s.deadzone if s.use_deadzone else None
-    if deadzone is not None:
-        enforce_assumption3(deadzone, stacklevel=4)
-    a, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
-    loop = builder.AddNamedSystem("section_v_loop", FusedEq19Loop(
-        s.plant_params(), (s.human.muscles, s.human.activation, s.human.impedance, s.reference,
-                           s.controller, deadzone, False),
-        observer_matrices(s.observer)[:3], ([-a, -a], [w, w], [0.0, np.pi / 2]),
-        lambda t: desired_table(s, desired_posture, t), envelope, log_period_s, s.duration_s,
-        s.controller.period_s))
-    loggers = {"desired": LogVectorOutput(desired_state.get_output_port(), builder,
-                                          log_period_s)}
-    loggers |= loop.add_loggers(builder, log_period_s, {
-        name: name for name in ("state", "velocity_estimate", "torque_command",
-                                "applied_torque", "z2_estimate", "lambda", "weight_norms")} | {
-        "stiffness": "eq11_stiffness", "joint_torque": "joint_torque"})
-    diagram = builder.Build()
-    diagram.set_name("upper_limb_section_v")
-    return Built(diagram, {"plant": loop, "controller": loop, "desired": desired_state,
-                           "scene_graph": None}, loggers)
-
-
-def section_v_loop(s: UpperLimbScenario, fault: Fault = Fault(), desired_posture=None,
-                   block_s: float | None = None,
-                   recording: EmgRecording | None = None) -> FusedSectionVLoop:
-    """The active-human loop of ``s`` as one ``FusedSectionVLoop`` updated every ``block_s``
-    (default: one control period), with its robot estimation (``robot_estimation``) in
-    ``loop.estimation``; ``recording``: as ``build_upper_limb``'s."""
-    exo, arm, muscles = s.plant_params(exo_only=True), human_arm_params(), s.human.muscles
-    estimation = robot_estimation(s)
-    eq18 = estimation["endpoint_estimator"]
-    constants = FusedArmConstants(
-        exo, arm, s.cuffs, muscles, s.human.activation.shape_factor, s.activation_dynamics,
-        s.human.fs, s.duration_s, s.human.seed, *session_semg(s, recording),
-        s.human.filters, fault, None if eq18 is None else (
-            eq18, (*arm.length, np.asarray(s.human.impedance.nu, float))))
-    deadzone = s.deadzone if s.use_deadzone else None
-    if deadzone is not None:
-        enforce_assumption3(deadzone, stacklevel=5)
-    block_s = s.controller.period_s if block_s is None else block_s
-    intent, ff, cocontraction, tables = _human_plan(s, desired_posture, block_s)
-    a, w = s.disturbance_amplitude_Nm, s.disturbance_frequency_rad_s
-    loop = FusedSectionVLoop(
-        constants, (muscles, s.human.activation, estimation["impedance"], s.reference,
-                    s.controller, deadzone, eq18 is not None),
-        (ff, intent, feedback_matrix(arm, s.motor), np.asarray(s.motor.peak_torque_Nm, float),
-         s.motor.strength, s.motor.delay_steps, s.controller.period_s),
-        observer_matrices(s.observer)[:3], ([-a, -a], [w, w], [0.0, np.pi / 2]),
-        lambda t: desired_table(s, desired_posture, t), cocontraction, block_s, s.duration_s,
-        human_tables=tables)
-    loop.estimation = estimation
-    return loop
-
-
-_PLANS: dict = {}
-_PLANS_KEPT = 4
-
-
-def _human_plan_key(s: UpperLimbScenario, desired_posture, block_s: float) -> str:
-    """Every input of ``_human_plan``: the fields ``desired_trajectory``, ``desired_table``,
-    ``feedforward_trajectory`` (of ``human_arm_params()``, fixed), ``cocontraction_command`` and
-    the tables' instants read. No Monte Carlo parameter is among them but ``duration_s``."""
-    return repr((s.duration_s, s.desired_offset_rad, s.desired_amplitude_rad,
-                 s.desired_frequency_rad_s, None if desired_posture is None
-                 else np.asarray(desired_posture, float).tolist(), s.motor.period_s,
-                 s.human.tight_s, s.human.relaxed_level, s.human.tight_level, s.human.fs,
-                 s.controller.period_s, block_s))
-
-
-def _human_plan(s: UpperLimbScenario, desired_posture, block_s: float) -> tuple:
-    """(intent, feed-forward, co-contraction command, ``section_v_human_tables``) of the
-    active-human loop, computed once per distinct plan in a process and kept for the last
-    ``_PLANS_KEPT`` plans (``_human_plan_key``): a Monte Carlo study's runs share it, and it
-    was about 0.1 s of a 1.1 s run (inverse dynamics and tables over 20 000 instants)."""
-    key = _human_plan_key(s, desired_posture, block_s)
-    if key not in _PLANS:
-        intent = desired_trajectory(s)
-        ff = feedforward_trajectory(human_arm_params(), intent, s.motor.period_s)
-        cocontraction = cocontraction_command(s)
-        tables = section_v_human_tables(
-            lambda t: desired_table(s, desired_posture, t), intent, ff, cocontraction,
-            control_instants(s.duration_s, s.controller.period_s,
-                             int(round(block_s / s.controller.period_s))),
-            semg_instants(s.duration_s, block_s, s.human.fs))
-        while len(_PLANS) >= _PLANS_KEPT:
-            _PLANS.pop(next(iter(_PLANS)))
-        _PLANS[key] = (intent, ff, cocontraction, tables)
-    return _PLANS[key]
-
-
-def _build_fused_loop(builder, s: UpperLimbScenario, fault: Fault, desired_state,
-                      desired_posture, meshcat, log_period_s: float, recording) -> Built:
-    """The active-human loop as one ``FusedSectionVLoop`` (updated once per logging period),
-    with the same loggers as the modular diagram."""
-    arm = human_arm_params()
-    loop = builder.AddNamedSystem("section_v_loop", section_v_loop(
-        s, fault, desired_posture, log_period_s, recording))
-    estimation = loop.estimation
-    eq18 = estimation["endpoint_estimator"]
-    systems = {"plant": loop, "controller": loop, "desired": desired_state, "scene_graph": None}
-    if estimation["calibration"] is not None:
-        systems["calibration"] = estimation["calibration"]
-    if meshcat is not None:
-        systems["scene_graph"] = builder.AddNamedSystem("scene_graph", SceneGraph())
-        systems["geometry"] = add_coupled_geometry(
-            builder, systems["scene_graph"], s.plant_params(exo_only=True), arm,
-            loop.GetOutputPort("positions"))
-        _add_visualizer(builder, systems["scene_graph"], meshcat, systems, True, desired_state)
-    logs = {"desired": desired_state.get_output_port()}
-    from_loop = {"human_state": "human_state", "excitation": "excitation",
-                 "cuff_torque": "cuff_torque", "true_stiffness": "true_stiffness",
-                 "handle_force": "handle_force",
-                 "true_endpoint_stiffness": "true_endpoint_stiffness",
-                 "human_activation": "human_activation",
-                 "human_muscle_torque": "muscle_joint_torque"}
-    if eq18 is not None:
-        from_loop["estimated_endpoint_stiffness"] = "endpoint_stiffness"
-    from_loop |= {"estimated_activation": "activation", "sti": "sti",
-                  "eq11_stiffness": "eq11_stiffness", "state": "exo_state"}
-    from_loop |= {name: name for name in (
-        "velocity_estimate", "torque_command", "applied_torque", "z2_estimate", "lambda",
-        "weight_norms")}
-    from_loop |= {"stiffness": "stiffness" if eq18 is not None else "eq11_stiffness",
-                  "joint_torque": "joint_torque"}
-    loggers = {k: LogVectorOutput(p, builder, log_period_s) for k, p in logs.items()}
-    loggers |= loop.add_loggers(builder, log_period_s, from_loop)
-    diagram = builder.Build()
-    diagram.set_name("upper_limb_section_v")
-    return Built(diagram, systems, loggers)
 
 
 def desired_trajectory(s: UpperLimbScenario) -> PiecewisePolynomial:
@@ -665,23 +445,19 @@ def robot_estimation(s: UpperLimbScenario) -> dict:
     return {"calibration": cal, "impedance": impedance, "endpoint_estimator": estimator}
 
 
-def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
-                      draw: bool, recording=None) -> dict:
+def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, draw: bool,
+                      recording=None) -> dict:
     """The muscle-driven human arm cuffed to the exoskeleton, and the robot's sEMG chain reading
     the human's own excitations (module docstring), or the recording (``session_semg``);
-    ``fast``: the arms, the human's muscles and the sEMG chain as one ``FusedCoupledArm``;
     ``draw``: a scene graph to visualise. Returns ports, systems and logs."""
     arm, muscles = human_arm_params(), s.human.muscles
     estimation = robot_estimation(s)
     cal, impedance = estimation["calibration"], estimation["impedance"]
     systems = {"calibration": cal} if cal is not None else {}
-    co = builder.AddNamedSystem("cocontraction_command", TrajectorySource(
+    co = builder.AddNamedSystem("cocontraction_command", trajectory_source(
         cocontraction_command(s)))
     semg = session_semg(s, recording)
-    if fast:
-        world = _add_fused_arm(builder, s, fault, estimation, draw, semg)
-    else:
-        world = _add_modular_arm(builder, s, fault, estimation, semg)
+    world = _add_modular_arm(builder, s, fault, estimation, semg, draw)
     exo_state, human_state = world["exo_state"], world["human_state"]
     motor = add_human_motor_control(builder, arm, s.motor, desired_trajectory(s), human_state)
     builder.Connect(motor["torque"], world["torque_demand"])
@@ -718,11 +494,13 @@ def _add_active_human(builder, s: UpperLimbScenario, fault: Fault, fast: bool,
 
 
 def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict,
-                     semg: tuple) -> dict:
+                     semg: tuple, draw: bool) -> dict:
     """The two arms of one ``MultibodyPlant``, the cuffs, the human's muscle chain and the
-    robot's sEMG chain, one system per block; ``semg``: ``session_semg``'s (source, mvc)."""
+    robot's sEMG chain, one system per block; ``semg``: ``session_semg``'s (source, mvc);
+    ``draw``: the plant wired to a scene graph."""
     exo, arm = s.plant_params(exo_only=True), human_arm_params()
-    plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, arm)
+    plant, scene_graph, exo_i, human_i = add_coupled_plant(builder, exo, arm,
+                                                           with_scene_graph=draw)
     exo_state, human_state = plant.get_state_output_port(exo_i), plant.get_state_output_port(
         human_i)
     cuff, reaction = add_straps(builder, exo_state, human_state, s.cuffs)
@@ -770,49 +548,6 @@ def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: di
         "envelope": processing.get_output_port(), "systems": systems}
 
 
-def _add_fused_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: dict,
-                   draw: bool, semg: tuple) -> dict:
-    """``_add_modular_arm``'s part as one ``FusedCoupledArm`` (and, with ``draw``, the two chains'
-    geometry posed by its state)."""
-    exo, arm = s.plant_params(exo_only=True), human_arm_params()
-    world = builder.AddNamedSystem("coupled_arm", FusedCoupledArm(
-        exo, arm, s.cuffs, s.human.muscles, s.human.activation.shape_factor,
-        s.activation_dynamics, s.human.fs, s.duration_s, s.human.seed, *semg,
-        s.human.filters, fault, None if estimation[
-            "endpoint_estimator"] is None else (estimation["endpoint_estimator"], (
-                *arm.length, np.asarray(s.human.impedance.nu, float)))))
-    split = builder.AddNamedSystem("coupled_state_split", Demultiplexer([2, 2, 2, 2]))
-    builder.Connect(world.GetOutputPort("state"), split.get_input_port())
-    states = []
-    for name, (q, v) in (("exo_state", (0, 2)), ("human_state", (1, 3))):
-        mux = builder.AddNamedSystem(name, Multiplexer([2, 2]))
-        builder.Connect(split.get_output_port(q), mux.get_input_port(0))
-        builder.Connect(split.get_output_port(v), mux.get_input_port(1))
-        states.append(mux.get_output_port())
-    cuff, _ = add_straps(builder, *states, s.cuffs)
-    scene_graph, systems = None, {"coupled_arm": world}
-    if draw:
-        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-        positions = builder.AddNamedSystem("coupled_positions", Multiplexer([2, 2]))
-        builder.Connect(split.get_output_port(0), positions.get_input_port(0))
-        builder.Connect(split.get_output_port(1), positions.get_input_port(1))
-        systems["geometry"] = add_coupled_geometry(builder, scene_graph, exo, arm,
-                                                   positions.get_output_port())
-    ports = {name: world.GetOutputPort(name) for name in ("excitation", "muscle_joint_torque")}
-    if estimation["endpoint_estimator"] is not None:
-        ports["endpoint_stiffness"] = world.GetOutputPort("endpoint_stiffness")
-        eq18 = builder.AddNamedSystem("transferred_impedance_split", Demultiplexer([2, 2]))
-        builder.Connect(world.GetOutputPort("transferred_impedance"), eq18.get_input_port())
-        ports["transferred"] = (eq18.get_output_port(0), eq18.get_output_port(1))
-    return ports | {
-        "plant": world, "scene_graph": scene_graph, "exo_state": states[0],
-        "human_state": states[1], "exo_actuation": world.GetInputPort("exo_torque"),
-        "cuff": cuff, "cuff_on_exo": None, "torque_demand": world.GetInputPort("torque_demand"),
-        "cocontraction": world.GetInputPort("cocontraction"), "human_joint_angle_inputs": [],
-        "activation": world.GetOutputPort("human_activation"),
-        "envelope": world.GetOutputPort("semg_envelope"), "systems": systems}
-
-
 TORQUE_PER_AMP_NM = 3.69
 """Joint torque per motor ampere: EC45 flat torque constant 36.9 mN m/A (datasheet, 70 W, 24 V)
 through the assumed 100:1 gear of ``exo_drake.robot.plants.upper_limb_params``."""
@@ -835,14 +570,8 @@ def initial_context(built: Built, s: UpperLimbScenario):
     ctx = built.diagram.CreateDefaultContext()
     plant = built.systems["plant"]
     q0 = np.asarray(s.desired_offset_rad, float)
-    if isinstance(plant, (FusedSectionVLoop, FusedEq19Loop)):
-        plant.set_rest(ctx, q0)
-        return ctx
-    if isinstance(plant, FusedCoupledArm):
-        plant.set_rest(ctx, q0)
-    else:
-        plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx),
-                           np.tile(q0, plant.num_positions() // 2))
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx),
+                       np.tile(q0, plant.num_positions() // 2))
     observer = built.systems["observer"].GetSubsystemByName("high_gain_observer_dynamics")
     observer.GetMyMutableContextFromRoot(ctx).SetContinuousState(np.concatenate([q0, 0 * q0]))
     return ctx

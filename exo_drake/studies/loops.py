@@ -47,11 +47,14 @@ class Loop:
     entry per name in ``joints``. ``fault_channels``: how many channels each fault family has,
     ``{"semg": n, "joint": m}`` (sensor and actuator faults are ``joint``); a family absent or 0
     cannot be injected. ``duration_s(scenario)``: the run's simulated time. ``seed_field``: a
-    dotted field set to each run's seed (mod 2**31), or None. ``modular(scenario, fault)``: the
-    modular diagram, built and simulated again when ``build``'s fast path stops as too stiff
-    (``experiments.fused_loop.TOO_STIFF``), or None. ``default_spec``: the study spec used
-    without ``--config``. ``warm_up()``: compiles the loop's kernels before local workers start
-    (None: ``PROBE_S`` of the default scenario is simulated).
+    dotted field set to each run's seed (mod 2**31), or None. ``compiled``: whether a run
+    compiles the built diagram (``exo_drake.compiler.built.compile_built``) and simulates that;
+    it is simulated modular again when the compiled run stops because Drake's error control
+    would take steps the compiled group does not (``compiler.system.FIX``). ``block_s(scenario)``:
+    how far the compiled group advances per update (the loggers' period), or None: one period.
+    ``default_spec``: the study spec used without ``--config``. ``warm_up()``: compiles the
+    loop's kernels before local workers start (None: ``PROBE_S`` of the default scenario is
+    simulated).
     """
 
     name: str
@@ -64,7 +67,8 @@ class Loop:
     fault_channels: typing.Mapping[str, int] = dataclasses.field(default_factory=dict)
     duration_s: typing.Callable = _duration_field
     seed_field: str | None = None
-    modular: typing.Callable | None = None
+    compiled: bool = True
+    block_s: typing.Callable | None = None
     default_spec: Path | None = None
     warm_up: typing.Callable | None = None
 
@@ -170,27 +174,28 @@ def wall_budget(loop: Loop, s) -> float:
 
 
 def simulate_run(loop: Loop, s, fault: Fault, duration_s: float | None = None):
-    """Builds one run of ``loop`` on scenario ``s`` and simulates ``duration_s`` (default: the
-    loop's duration of ``s``); where the fast build stops as too stiff and the loop has a modular
-    diagram, that is built and simulated instead. Returns (built, result, stiff); an interrupted
-    simulation raises KeyboardInterrupt (not a result)."""
-    from exo_drake.experiments.fused_loop import TOO_STIFF
+    """Builds one run of ``loop`` on scenario ``s``, compiles it (``Loop.compiled``) and
+    simulates ``duration_s`` (default: the loop's duration of ``s``); where the compiled run
+    stops because Drake would take other steps, the modular diagram is simulated instead.
+    Returns (built, result, why): ``built`` the form that ran, ``why`` the compiled run's error
+    when the modular diagram ran instead of it (else ""); an interrupted simulation raises
+    KeyboardInterrupt (not a result)."""
+    from exo_drake.compiler.built import simulate_compiled
     from exo_drake.simulation import simulate
     duration_s = loop.duration_s(s) if duration_s is None else duration_s
     budget = wall_budget(loop, s)
-
-    def run(build):
-        built = build(s, fault)
-        return built, simulate(built.diagram, duration_s,
-                               context=loop.initial_context(built, s), max_wall_s=budget)
-    built, result = run(loop.build)
-    stiff = (loop.modular is not None and result.status == "error"
-             and TOO_STIFF in result.message)
-    if stiff:
-        built, result = run(loop.modular)
+    built = loop.build(s, fault)
+    context = loop.initial_context(built, s)
+    if loop.compiled:
+        built, result, why = simulate_compiled(
+            built, duration_s, context=context, max_wall_s=budget,
+            block_s=loop.block_s(s) if loop.block_s else None)
+    else:
+        result, why = simulate(built.diagram, duration_s, context=context,
+                               max_wall_s=budget), ""
     if result.status == "interrupted":
         raise KeyboardInterrupt(result.message)
-    return built, result, stiff
+    return built, result, why
 
 
 def warm(loop: Loop, s) -> None:
@@ -251,7 +256,7 @@ def _register_shipped():
     from exo_drake.experiments.upper_limb import UpperLimbScenario
     register(Loop(
         name="upper_limb", scenario=UpperLimbScenario, build=_upper_build(True),
-        modular=_upper_build(False), initial_context=_upper_initial_context,
+        compiled=False, initial_context=_upper_initial_context,
         metrics=_upper_metrics, joints=("shoulder", "elbow"),
         key_metrics=(("rms_error_last5s_rad", "RMS error, last 5 s (rad)"),
                      ("max_abs_torque_Nm", "max |torque| (N m)")),
@@ -262,7 +267,7 @@ def _register_shipped():
         register(Loop(
             name="lower_limb" if kind == "rbf_fvi" else f"lower_limb_{kind}",
             scenario=LowerLimbScenario, build=_lower_build(kind, True),
-            modular=_lower_build(kind, False), initial_context=_lower_initial_context,
+            compiled=False, initial_context=_lower_initial_context,
             metrics=_lower_metrics, joints=("hip", "knee"),
             key_metrics=(("max_error_deg", "max tracking error (deg)"),
                          ("mean_abs_interaction_torque_Nm", "mean |interaction torque| (N m)")),

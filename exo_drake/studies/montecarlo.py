@@ -201,7 +201,6 @@ PROBE_S = 2e-3
 
 def run_one(task: dict) -> dict:
     """One run: build inside the worker, simulate, return plain numbers. Never raises."""
-    from exo_drake.experiments.fused_loop import TOO_STIFF
     start = time.perf_counter()
     out = {"run_index": task["run_index"], "seed": task["seed"], "params": task["params"],
            "fault": task["fault"], "metrics": None, "status": "failed", "error": ""}
@@ -209,11 +208,11 @@ def run_one(task: dict) -> dict:
         warnings.filterwarnings("ignore", message=".*Assumption 3")
         loop = get_loop(task["scenario"])
         s = _scenario(loop, task["params"], task["seed"], task.get("config_yaml"))
-        built, result, stiff = simulate_run(loop, s, Fault(**task["fault"]))
+        built, result, why = simulate_run(loop, s, Fault(**task["fault"]))
         m = loop.metrics(built, result, s)
-        if stiff:
-            m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram: "
-                             + TOO_STIFF]
+        if why:
+            m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram, "
+                             "the compiled run stopped: " + why]
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})
         if result.ok:
             out["status"] = "ok"
