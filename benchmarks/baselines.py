@@ -28,8 +28,12 @@ import math
 import numpy as np
 
 from exo_drake.robot.actuators import deadzone, deadzone_constants, deadzone_kernel
-from exo_drake.control.adaptive import control_law, controller_bases
-from exo_drake.control.fused import fused_constants, fused_update_kernel
+from exo_drake.control.adaptive import (
+    control_law,
+    control_law_kernel,
+    controller_bases,
+    law_constants,
+)
 from exo_drake.human.motor_control import feedback_gains, feedforward_trajectory
 from exo_drake.human.muscle_control import (
     activation_rates,
@@ -40,7 +44,12 @@ from exo_drake.human.muscle_control import (
 )
 from exo_drake.human.gait import gait_trajectory
 from exo_drake.human.arm_chain import synthetic_mvc, synthetic_recording
-from exo_drake.human.impedance import joint_impedance, pair_matrices
+from exo_drake.human.impedance import (
+    impedance_constants,
+    joint_impedance,
+    joint_impedance_kernel,
+    pair_matrices,
+)
 from exo_drake.experiments.lower_limb import LowerLimbScenario
 from exo_drake.human.muscle import (
     FIBER_RANGE,
@@ -60,7 +69,12 @@ from exo_drake.robot.plants import (
     two_link_coefficients,
 )
 from exo_drake.control.rbf import GaussianBasis, corner_centres
-from exo_drake.control.reference_model import factorise
+from exo_drake.control.reference_model import (
+    eta_step_kernel,
+    factorise,
+    matching_constants,
+    matching_kernel,
+)
 from exo_drake.human.semg import (
     activation,
     activation_kernel,
@@ -393,6 +407,38 @@ def lower_limb_numpy_competent(s: LowerLimbScenario, kind: str):
     return times, qs
 
 
+def _robot_constants(s: UpperLimbScenario, impedance) -> tuple:
+    """``_robot_sample``'s constants: each block kernel's, for the scenario's blocks."""
+    muscles, basis = s.human.muscles, controller_bases(s.controller)
+    return (float(s.human.activation.shape_factor), hill_constants(muscles),
+            impedance_constants(*pair_matrices(muscles), impedance),
+            matching_constants(s.reference), float(s.reference.period_s),
+            law_constants(s.controller, *basis), deadzone_constants(s.deadzone))
+
+
+def _robot_sample(q, v, d, envelope, k_in, c_in, x, constants):
+    """One controller sample of the robot's 1 kHz chain with the library's kernels, one per
+    block: eq (1) and the Hill muscles at the exoskeleton's angles for tau_joint, the
+    transferred K, C (eq 18) ``k_in``, ``c_in``, the reference model's matching quantities
+    (23)-(29), the adaptive law (45)-(47), eta_l (27) and the deadzone (20). State
+    x = [tau, D(tau), eta_l, W, W_tau] (row-major); returns x after the sample."""
+    shape, hill, impedance, matching, period_ref, law, dz = constants
+    n = q.shape[0]
+    nodes, nodes_tau = law[0].shape[0], law[4].shape[0]
+    a = activation_kernel(envelope, shape)
+    force = hill_kernel(a, q, *hill)[0]
+    torque = joint_impedance_kernel(hill[1] * force, *impedance)[0]
+    tau, eta_l = x[:n], x[2 * n:3 * n]
+    W = x[3 * n:3 * n + nodes * n].reshape((nodes, n))
+    W_tau = x[3 * n + nodes * n:].reshape((nodes_tau, n))
+    m = matching_kernel(q, v, d, k_in, c_in, torque, eta_l, *matching)
+    tau_next, W_next, W_tau_next = control_law_kernel(q, v, m[:n], m[n:2 * n], m[2 * n:3 * n],
+                                                      tau, W, W_tau, *law)
+    eta_next = eta_step_kernel(eta_l, m[5 * n:6 * n], m[6 * n:7 * n], period_ref)
+    return np.concatenate((tau_next, deadzone_kernel(tau_next, *dz), eta_next,
+                           W_next.ravel(), W_tau_next.ravel()))
+
+
 def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     """Section V with the active human (the default scenario) as a performance-minded engineer
     writes it on top of the library's compiled kernels.
@@ -403,10 +449,10 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     merged by integer arithmetic); the neural delay as a ring buffer; the sEMG filters as
     per-channel state-space matrices acting on all channels at once; eqs (16) and (18) in
     scalars. Through the library's kernels, as compiled functions: the Hill muscles at every
-    stage, the excitations, the activation dynamics, eq (1) and the robot's whole 1 kHz chain
-    (``fused_update_kernel``). Every discrete update reads the values before the updates at its
-    instant, as Drake's simultaneous updates do. Supports the default readings (eq (18), the
-    identified eq (11), the hard deadzone, no fault); other scenarios raise.
+    stage, the excitations, the activation dynamics, eq (1) and the robot's 1 kHz chain, one
+    kernel per block (``_robot_sample``). Every discrete update reads the values before the
+    updates at its instant, as Drake's simultaneous updates do. Supports the default readings
+    (eq (18), the identified eq (11), the hard deadzone, no fault); other scenarios raise.
     Returns (t (N,), q (N, 2)): the exoskeleton's joint angles at the 1 kHz samples.
     """
     s = s if s is not None else UpperLimbScenario()
@@ -421,8 +467,7 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
     model, ago, anta, floor, _, n_ch = est["endpoint_estimator"]
     gain = endpoint_stiffness_gain(model, ago, anta, n_ch)
     floor = np.asarray(floor, float)
-    constants = fused_constants(s.human.muscles, s.human.activation, est["impedance"],
-                                s.reference, s.controller, s.deadzone, True)
+    constants = _robot_constants(s, est["impedance"])
     nodes = sum(b.size for b in controller_bases(s.controller))
     applied = deadzone_kernel(np.zeros(2), *deadzone_constants(s.deadzone))
     x_ctrl = np.concatenate([np.zeros(2), applied, np.zeros(2 + 2 * nodes)])
@@ -532,12 +577,12 @@ def upper_limb_active_numpy_competent(s: UpperLimbScenario | None = None):
             kj2 = k_ep[0] * jx2 * jx2 + k_ep[1] * jz2 * jz2
             st, ct = math.sin(w_d * t), math.cos(w_d * t)
             q_e = np.array([qe1, qe2])
-            x_ctrl = fused_update_kernel(
+            x_ctrl = _robot_sample(
                 q_e, np.array([p21 / eps, p22 / eps]),
                 np.array([off1 + a_d * st, off2 + a_d * st, a_d * w_d * ct, a_d * w_d * ct,
                           -a_d * w_d * w_d * st, -a_d * w_d * w_d * st]),
-                envelope, q_e, np.array([kj1, kj2]),
-                np.array([nu1 * math.sqrt(kj1), nu2 * math.sqrt(kj2)]), x_ctrl, *constants)
+                envelope, np.array([kj1, kj2]),
+                np.array([nu1 * math.sqrt(kj1), nu2 * math.sqrt(kj2)]), x_ctrl, constants)
             u1, u2 = float(x_ctrl[2]), float(x_ctrl[3])
             delay.append(kp_h @ (theta[j] - q_h) + kd_h @ (theta_dot[j] - (vh1, vh2)))
             del delay[0]

@@ -4,14 +4,18 @@
 
 Every figure is the median of ``--repeats`` runs in this process, on this machine; speeds are
 real-time factors (simulated s per wall s) and the ratios diagram / NumPy are taken in the same run.
-Before timing, each diagram's joint trajectory is checked against its NumPy loop (same equations,
-same parameters): the maximum difference is reported and must stay below 1e-6 rad.
-Writes DIR/benchmarks.json and DIR/benchmarks.md.
+Each loop runs as its modular diagram and compiled (``exo_drake.compiler``, as the scripts and
+studies run it). Before timing, each diagram's joint trajectory is checked against its NumPy loop
+(same equations, same parameters; the maximum difference must stay below 1e-6 rad) and the
+compiled one against the modular one (below 1e-9 rad). The user-style loop
+(``examples/user_loop.py``) is timed the same way. The Monte Carlo throughput runs the shipped
+upper-limb spec, faults included. Writes DIR/benchmarks.json and DIR/benchmarks.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import statistics
@@ -36,9 +40,13 @@ from baselines import (
 )
 
 from exo_drake.cli_support import run_main
+from exo_drake.compiler.built import compile_built
+from exo_drake.experiments.lower_limb import LOG_PERIOD_S as LOWER_LOG_S
 from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb, initial_context
-from exo_drake.studies.montecarlo import MonteCarloSpec, read_rows, run_study
+from exo_drake.studies.loops import get_loop, load_loop
+from exo_drake.studies.montecarlo import MonteCarloSpec, load_spec, read_rows, run_study
 from exo_drake.simulation import simulate, write_json
+from exo_drake.experiments.upper_limb import LOG_PERIOD_S as UPPER_LOG_S
 from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb, eq19_scenario
 from exo_drake.experiments.upper_limb import initial_context as upper_initial_context
 from exo_drake.control.variable_impedance import CONTROLLERS
@@ -53,12 +61,21 @@ DASK_WORKER_CONFIG = {
 """The Dask cluster's settings for CPU-bound runs: an idle 2-worker ``LocalCluster`` used 12 %
 of a core with Dask's defaults and 2 % with these, on a machine whose 2 cores the 2 workers
 fill (README, Monte Carlo, for the same on a real cluster)."""
-FAST_AGREEMENT_RAD = 1e-9
+COMPILED_AGREEMENT_RAD = 1e-9
+USER_LOOP = Path(__file__).resolve().parent.parent / "examples" / "user_loop.py"
+
+
+def compiled(build, block_s: float):
+    """``build`` (period -> the modular ``Built``) compiled, each update advancing ``block_s``
+    or the logging period it is given."""
+    return lambda period: compile_built(build(period), block_s=period or block_s)
 
 
 def _diagram_run(build, duration, context_fn=None):
     built = build()
-    ctx = context_fn(built) if context_fn else None
+    ctx = context_fn(getattr(built, "original", built)) if context_fn else None
+    if ctx is not None and hasattr(built, "context_from"):
+        ctx = built.context_from(ctx)
     result = simulate(built.diagram, duration, context=ctx)
     if not result.ok:
         raise RuntimeError(f"benchmark run {result.status}: {result.message}")
@@ -72,26 +89,27 @@ def _timed(build, duration, context_fn, repeats) -> float:
     return duration / statistics.median(walls)
 
 
-def _fast_path(row, name, duration, build, fast_build, context_fn, repeats):
-    """Times the fused fast path beside the modular diagram and records the largest difference
-    of their joint trajectories over the whole run (1 ms samples; the agreement test's bound is
-    1e-9 rad)."""
+def _compiled_path(row, name, duration, build, block_s, context_fn, repeats):
+    """Times the compiled diagram beside the modular one and records the largest difference of
+    their joint trajectories over the whole run (1 ms samples; the bound is 1e-9 rad)."""
+    fast = compiled(build, block_s)
     _, t_mod, q_mod = _diagram_run(lambda: build(1e-3), duration, context_fn)
-    _, t_fast, q_fast = _diagram_run(lambda: fast_build(1e-3), duration, context_fn)
+    _, t_fast, q_fast = _diagram_run(lambda: fast(1e-3), duration, context_fn)
     if t_mod.shape != t_fast.shape:
-        raise RuntimeError(f"{name}: fast and modular runs logged different sample times")
+        raise RuntimeError(f"{name}: compiled and modular runs logged different sample times")
     diff = float(np.max(np.abs(q_mod - q_fast)))
-    if diff > FAST_AGREEMENT_RAD:
-        raise RuntimeError(f"{name}: fast path and modular diagram differ by {diff:.3g} rad")
-    rtf = _timed(fast_build, duration, context_fn, repeats)
-    row["fast_realtime_factor"] = rtf
-    row["fast_over_modular"] = rtf / row["diagram_realtime_factor"]
-    row["max_fast_modular_difference_rad"] = diff
+    if diff > COMPILED_AGREEMENT_RAD:
+        raise RuntimeError(f"{name}: compiled and modular diagrams differ by {diff:.3g} rad")
+    rtf = _timed(fast, duration, context_fn, repeats)
+    row["compiled_realtime_factor"] = rtf
+    row["compiled_over_modular"] = rtf / row["diagram_realtime_factor"]
+    row["max_compiled_modular_difference_rad"] = diff
     for label in ("naive", "competent"):
         if f"{label}_numpy_realtime_factor" in row:
-            row[f"ratio_fast_over_{label}_numpy"] = rtf / row[f"{label}_numpy_realtime_factor"]
-    print(f"  {name}: fast path {rtf:.2f}x real time ({rtf / row['diagram_realtime_factor']:.2f}x "
-          f"the modular diagram), equal to it within {diff:.1e} rad over {duration:g} s")
+            row[f"ratio_compiled_over_{label}_numpy"] = (
+                rtf / row[f"{label}_numpy_realtime_factor"])
+    print(f"  {name}: compiled {rtf:.2f}x real time ({rtf / row['diagram_realtime_factor']:.2f}x"
+          f" the modular diagram), equal to it within {diff:.1e} rad over {duration:g} s")
     return row
 
 
@@ -121,7 +139,23 @@ def _compare(name, duration, build, baselines: dict, context_fn, repeats):
     return row
 
 
-def _throughput(runs, duration, workers, scheduler=None) -> dict:
+def _user_loop(duration: float, repeats: int) -> dict:
+    """The user-style loop of ``examples/user_loop.py`` (library observer, adaptive controller,
+    deadzone and arm, a sine reference, the user's own PD block): modular and compiled."""
+    loop = load_loop(f"{USER_LOOP}:LOOP")
+    s = loop.scenario(duration_s=duration)
+
+    def build(period):
+        built = loop.build(dataclasses.replace(s, log_period_s=period) if period else s)
+        built.loggers["state"] = built.loggers["q"]      # the joint angles, as the loops name them
+        return built
+    row = {"simulated_s": duration, "repeats": repeats,
+           "diagram_realtime_factor": _timed(build, duration, None, repeats)}
+    print(f"  user loop: diagram {row['diagram_realtime_factor']:.2f}x real time")
+    return _compiled_path(row, "user loop", duration, build, s.log_period_s, None, repeats)
+
+
+def _throughput(runs, spec, workers, scheduler=None) -> dict:
     """One study of ``runs`` runs of ``duration`` s on ``workers`` processes (or the Dask
     cluster at ``scheduler`` with ``workers`` workers): its throughput, the runs' mean and
     median wall time inside their workers and the study's fixed cost, so that a longer study
@@ -130,7 +164,6 @@ def _throughput(runs, duration, workers, scheduler=None) -> dict:
     session (about 6.5 s against 1.2-1.9 s here), a cost a study pays once per worker, which
     the fixed cost (the wall time the steady-state runs do not account for: the parent's
     warm-up, the workers' start, their first runs' extra) therefore holds."""
-    spec = MonteCarloSpec(parameters={"duration_s": Deterministic(duration)})
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         db = run_study(spec, "upper_limb", runs, tmp, workers=1 if scheduler else workers,
@@ -211,48 +244,55 @@ def main(argv=None):
     print("closed loops: diagram against hand-written NumPy loop")
     s = eq19_scenario(duration_s=upper_s)   # what the NumPy loops model
 
-    def upper(scenario, fast):
-        return lambda period: build_upper_limb(scenario, fast=fast, **(
+    def upper(scenario):
+        return lambda period: build_upper_limb(scenario, **(
             {"log_period_s": period} if period else {}))
     name = "upper limb (Section V, eq 19 as printed)"
-    results["upper_limb_section_v_eq19"] = _fast_path(_compare(
-        name, upper_s, upper(s, False),
+    results["upper_limb_section_v_eq19"] = _compiled_path(_compare(
+        name, upper_s, upper(s),
         {"naive": lambda: upper_limb_numpy(s), "competent": lambda: upper_limb_numpy_competent(s)},
-        None, repeats), name, upper_s, upper(s, False), upper(s, True), None, repeats)
+        None, repeats), name, upper_s, upper(s), UPPER_LOG_S, None, repeats)
     active = UpperLimbScenario(duration_s=upper_s)
     name = "upper limb (Section V, the active human: the default)"
     context = lambda built: upper_initial_context(built, active)  # noqa: E731
-    results["upper_limb_section_v_active_human"] = _fast_path(_compare(
-        name, upper_s, upper(active, False),
+    results["upper_limb_section_v_active_human"] = _compiled_path(_compare(
+        name, upper_s, upper(active),
         {"competent": lambda: upper_limb_active_numpy_competent(active)}, context, repeats),
-        name, upper_s, upper(active, False), upper(active, True), context, repeats)
+        name, upper_s, upper(active), UPPER_LOG_S, context, repeats)
     L = LowerLimbScenario(cycles=cycles, human_model="kinematic")   # what the NumPy loop models
-    def lower(scenario, kind, fast):
-        return lambda period: build_lower_limb(scenario, kind, fast=fast, **(
+
+    def lower(scenario, kind):
+        return lambda period: build_lower_limb(scenario, kind, **(
             {"log_period_s": period} if period else {}))
     context = lambda built: initial_context(built, L)  # noqa: E731
     for kind in CONTROLLERS:
         name = f"lower limb, {kind}"
-        results[f"lower_limb_{kind}"] = _fast_path(_compare(
-            name, L.duration_s, lower(L, kind, False),
+        results[f"lower_limb_{kind}"] = _compiled_path(_compare(
+            name, L.duration_s, lower(L, kind),
             {"naive": lambda kind=kind: lower_limb_numpy(L, kind),
              "competent": lambda kind=kind: lower_limb_numpy_competent(L, kind)},
-            context, repeats), name, L.duration_s, lower(L, kind, False),
-            lower(L, kind, True), context, repeats)
+            context, repeats), name, L.duration_s, lower(L, kind), LOWER_LOG_S, context,
+            repeats)
     active_leg = LowerLimbScenario(cycles=cycles)
     name = "lower limb, rbf_fvi (the active human: the default)"
     context = lambda built: initial_context(built, active_leg)  # noqa: E731
-    results["lower_limb_rbf_fvi_active_human"] = _fast_path(_compare(
-        name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False),
+    results["lower_limb_rbf_fvi_active_human"] = _compiled_path(_compare(
+        name, active_leg.duration_s, lower(active_leg, "rbf_fvi"),
         {"competent": lambda: lower_limb_active_numpy_competent(active_leg, "rbf_fvi")},
         context, repeats),
-        name, active_leg.duration_s, lower(active_leg, "rbf_fvi", False),
-        lower(active_leg, "rbf_fvi", True), context, repeats)
+        name, active_leg.duration_s, lower(active_leg, "rbf_fvi"), LOWER_LOG_S, context,
+        repeats)
+    results["user_loop"] = _user_loop(upper_s, repeats)
     results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)
     print("fuzzy inference: " + ", ".join(f"{k} {v:.3g}" for k, v in fz.items()
                                          if isinstance(v, float)))
-    print(f"Monte Carlo throughput: {args.mc_runs} runs of the {mc_duration:g} s upper-limb loop")
-    mc = {"runs": args.mc_runs, "simulated_s_per_run": mc_duration}
+    loop = get_loop("upper_limb")
+    spec = (MonteCarloSpec(parameters={"duration_s": Deterministic(mc_duration)}) if args.quick
+            else load_spec(loop.default_spec, loop))     # the shipped spec, faults included
+    print(f"Monte Carlo throughput: {args.mc_runs} runs of the {mc_duration:g} s upper-limb loop"
+          + ("" if args.quick else f", the shipped spec ({loop.default_spec.name})"))
+    mc = {"runs": args.mc_runs, "simulated_s_per_run": mc_duration,
+          "spec": "duration only" if args.quick else loop.default_spec.name}
     scale = 20.0 / mc_duration
     settings = {}
     try:
@@ -270,12 +310,12 @@ def main(argv=None):
             for workers in (1, 2):
                 name = f"{kind}_{workers}_round_{r + 1}"
                 if kind == "processes":
-                    settings[name] = (_throughput(args.mc_runs, mc_duration, workers), workers)
+                    settings[name] = (_throughput(args.mc_runs, spec, workers), workers)
                     continue
                 with dask.config.set(DASK_WORKER_CONFIG), LocalCluster(
                         n_workers=workers, threads_per_worker=1, processes=True,
                         dashboard_address=None) as cluster:
-                    settings[name] = (_throughput(args.mc_runs, mc_duration, workers,
+                    settings[name] = (_throughput(args.mc_runs, spec, workers,
                                                   cluster.scheduler_address), workers)
     for name, (t, workers) in settings.items():
         mc[f"{name}_runs_per_min"] = t["runs_per_min"]
@@ -325,9 +365,9 @@ def main(argv=None):
 def markdown(r: dict) -> str:
     lines = [f"Machine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, Python "
              f"{r['machine']['python']}. Medians of repeated runs.", "",
-             "| closed loop | simulated | diagram (x real time) | fast path (x real time) | "
+             "| closed loop | simulated | diagram (x real time) | compiled (x real time) | "
              "naive NumPy (x real time) | ratio | competent NumPy (x real time) | ratio | "
-             "fast path / competent | trajectories agree within | fast = modular within |",
+             "compiled / competent | trajectories agree within | compiled = modular within |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 
     def cell(v, key, fmt="{:.2f}"):
@@ -337,19 +377,21 @@ def markdown(r: dict) -> str:
             diffs = [v for k, v in value.items() if k.startswith("max_trajectory_difference")]
             lines.append(f"| {key} | {value['simulated_s']:g} s | "
                          f"{value['diagram_realtime_factor']:.2f} | "
-                         f"{cell(value, 'fast_realtime_factor')} | "
+                         f"{cell(value, 'compiled_realtime_factor')} | "
                          f"{cell(value, 'naive_numpy_realtime_factor')} | "
                          f"{cell(value, 'ratio_diagram_over_naive_numpy')} | "
                          f"{cell(value, 'competent_numpy_realtime_factor')} | "
                          f"{cell(value, 'ratio_diagram_over_competent_numpy')} | "
-                         f"{cell(value, 'ratio_fast_over_competent_numpy')} | "
+                         f"{cell(value, 'ratio_compiled_over_competent_numpy')} | "
                          + (f"{max(diffs):.1e} rad | " if diffs else "- | ")
-                         + cell(value, "max_fast_modular_difference_rad", "{:.1e} rad") + " |")
+                         + cell(value, "max_compiled_modular_difference_rad", "{:.1e} rad")
+                         + " |")
     fz = r.get("fuzzy_inference", {})
     lines += ["", "Fuzzy inference (49 rules, 2 inputs):", ""] + [
         f"- {k.replace('_', ' ')}: {v:.3g}" for k, v in fz.items() if isinstance(v, float)]
     mc = r["monte_carlo_upper_limb"]
-    lines += ["", f"Monte Carlo, upper limb, {mc['runs']} runs of {mc['simulated_s_per_run']:g} s:",
+    lines += ["", f"Monte Carlo, upper limb, {mc['runs']} runs of {mc['simulated_s_per_run']:g} s "
+              f"({mc['spec']}):",
               ""] + [f"- {k.replace('_', ' ')}: {v:.2f}" for k, v in mc.items()
                      if isinstance(v, float)]
     return "\n".join(lines) + "\n"

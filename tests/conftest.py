@@ -47,16 +47,16 @@ def scalar_conversion():
 
 @pytest.fixture(scope="session")
 def warm_loops():
-    """``warm_loops(scenario, fast=(True, False))``: that scenario's loops on those diagrams
-    compiled (or loaded from the disk cache) once per session, for a test that runs them under a
-    wall-time bound, in-process or in a script: compiling from a cold cache would count against
-    it (``exo_drake.studies.warm_up``). Every other test compiles just the kernels it calls."""
-    from exo_drake.studies.warm_up import warm_kernels
+    """``warm_loops(scenario, forms=("compiled", "modular"))``: that scenario's loops in those
+    forms compiled (or loaded from the disk cache) once per session, for a test that runs them
+    under a wall-time bound, in-process or in a script: compiling from a cold cache would count
+    against it (``exo_drake.studies.warm_up``). Every other test compiles just what it calls."""
+    from exo_drake.studies.warm_up import FORMS, warm_kernels
     done = set()
 
-    def warm(scenario, fast=(True, False)):
-        todo = tuple(f for f in fast if (scenario, f) not in done)
+    def warm(scenario, forms=FORMS):
+        todo = tuple(f for f in forms if (scenario, f) not in done)
         if todo:
-            warm_kernels((scenario,), fast=todo)
+            warm_kernels((scenario,), forms=todo)
             done.update((scenario, f) for f in todo)
     return warm

@@ -302,7 +302,7 @@ def test_unwritable_out_is_refused_before_any_simulation(tmp_path):
 
 def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files, warm_loops):
     """Observer epsilon 1e-9 makes the loop so stiff that it creeps at t = 0 for hours."""
-    warm_loops("upper_limb", fast=(False,))
+    warm_loops("upper_limb", forms=("modular",))
     r, wall = _script([str(ROOT / "diagrams/upper_limb.py"), "--out", str(tmp_path / "o"),
                        "--config", files("c.yaml", "observer: {epsilon: 1.0e-9}\n"),
                        "--no-html", "--max-wall-s", "3", "--modular"])
@@ -321,7 +321,7 @@ def test_a_stalled_run_stops_at_its_budget_with_partial_metrics(tmp_path, files,
 ])
 def test_a_signal_to_a_script_writes_partial_metrics_and_exits_130(tmp_path, args, started,
                                                                       sig, warm_loops):
-    warm_loops(Path(args[0]).stem, fast=(True,))   # compiling would take the signal
+    warm_loops(Path(args[0]).stem, forms=("compiled",))   # compiling would take the signal
     out = tmp_path / "o"
     proc = subprocess.Popen([PY, str(ROOT / args[0]), *args[1:], "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -422,7 +422,7 @@ def test_a_damaged_results_store_is_named_and_left_untouched(tmp_path, files, da
     spec = files("spec.yaml", SHORT)
     db = tmp_path / "study" / "results.sqlite"
     if damage == "truncated":
-        warm_loops("upper_limb", fast=(True,))
+        warm_loops("upper_limb", forms=("compiled",))
         r, _ = _mc(tmp_path, "--config", spec, runs="1")
         assert r.returncode == 0, r.stderr
         data = db.read_bytes()

@@ -9,7 +9,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, ZeroOrderHold
 
-from exo_drake.compiler.built import compile_built
+from exo_drake.compiler.built import compile_built, simulate_compiled
+from exo_drake.compiler.system import FIX
 from exo_drake.robot.plants import add_plant, upper_limb_params
 from exo_drake.simulation import Built, SlicedLogger, find_logs, simulate
 from exo_drake.studies.loops import load_loop
@@ -81,3 +82,15 @@ def test_a_kept_plant_gets_its_state_in_its_copy():
                          simulate(fast.diagram, 0.05, context=start))
     np.testing.assert_allclose(fast.state_of("plant", compiled.context),
                                built.state_of("plant", modular.context), rtol=0, atol=1e-12)
+
+
+def test_a_run_the_compiled_group_refuses_runs_modular_and_says_why():
+    """Loggers every 10 ms read a group that advances 20 ms per update between its updates:
+    the compiled run stops with its own error, and ``simulate_compiled`` runs the modular
+    diagram instead, returning why."""
+    s = LOOP.scenario(duration_s=0.1)
+    built = LOOP.build(s)
+    ran, result, why = simulate_compiled(built, 0.1, context=_start(built), block_s=0.02)
+    assert ran is built and result.ok and FIX in why, why
+    ran, result, why = simulate_compiled(built, 0.1, context=_start(built), block_s=0.01)
+    assert ran is not built and result.ok and why == ""

@@ -97,26 +97,15 @@ def _kernel(path):
     return getattr(importlib.import_module(f"exo_drake.{module}"), name)
 
 
-def _semg_step_args(rng):
-    from exo_drake.human.semg import SemgFilterParams, semg_processing_matrices
-    (A1, B1, C1, _), (A2, B2, C2, D2) = semg_processing_matrices(1024.0, 4, np.ones(4),
-                                                                  SemgFilterParams())
-    return (rng.normal(size=4), rng.normal(size=A1.shape[0]), rng.normal(size=A2.shape[0]),
-            A1, B1, C1, A2, B2, C2, D2)
-
-
 KERNEL_CASES = [
     ("control.adaptive.control_law_kernel", _law_args),
     ("control.reference_model.matching_kernel", _matching_args),
     ("human.impedance.joint_impedance_kernel", _impedance_args),
     ("robot.actuators.deadzone_kernel", _deadzone_args),
     ("human.semg.activation_kernel", lambda rng: (rng.uniform(-0.2, 1.2, 4), -1.5)),
-    ("human.semg.semg_processing_step_kernel", _semg_step_args),
     ("human.semg_source.raw_semg_kernel", lambda rng: (
         rng.uniform(-0.2, 1.2, 4), rng.normal(size=4), rng.normal(size=4),
         np.array([0.5, np.inf, 1.0, 2.0]))),
-    ("human.motor_control.motor_command_kernel", lambda rng: (
-        rng.normal(size=2) * 30, rng.normal(size=2) * 30, np.array([20.0, 10.0]), 0.4)),
     ("human.muscle_control.activation_step_kernel",
      lambda rng: (rng.uniform(0, 1, 4), rng.uniform(0, 1, 4), 0.064, 0.020)),
 ]

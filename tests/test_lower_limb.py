@@ -9,8 +9,10 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from exo_drake.compiler.built import simulate_compiled
 from exo_drake.control.variable_impedance import CONTROLLERS
 from exo_drake.experiments.lower_limb import (
+    LOG_PERIOD_S,
     SAFE_INTERACTION_TORQUE_NM,
     LowerLimbScenario,
     build_lower_limb,
@@ -34,8 +36,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def run(s, kind):
+    """One run of the loop, compiled (as the scripts and studies run it)."""
     built = build_lower_limb(s, kind)
-    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+    built, result, _ = simulate_compiled(built, s.duration_s, context=initial_context(built, s),
+                                         block_s=LOG_PERIOD_S)
     return built, result, metrics(built, result)
 
 
@@ -145,9 +149,7 @@ def test_rbf_fvi_knee_chatter_is_the_learning_momentum():
     for name, kind, momentum in (("rbf", "rbf_fvi", 0.8), ("fvi", "fvi", 0.8),
                                  ("no_momentum", "rbf_fvi", 0.0)):
         c = dataclasses.replace(s.controller, momentum=momentum)
-        built = build_lower_limb(dataclasses.replace(s, controller=c), kind, fast=True)
-        result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
-        chatter[name] = metrics(built, result)["chatter_rms_Nm"][1]
+        chatter[name] = run(dataclasses.replace(s, controller=c), kind)[2]["chatter_rms_Nm"][1]
     assert chatter["rbf"] > 20 * chatter["fvi"]              # measured 0.50 against 0.010
     assert chatter["rbf"] > 4 * chatter["no_momentum"]       # and against 0.076
 
@@ -215,7 +217,7 @@ def test_bad_values_name_the_field(make, name):
 
 def test_script_writes_the_comparison(tmp_path, warm_loops):
     from exo_drake.params import load_yaml
-    warm_loops("lower_limb", fast=(True,))
+    warm_loops("lower_limb", forms=("compiled",))
     out = tmp_path / "ll"
     subprocess.run([sys.executable, str(ROOT / "diagrams/lower_limb.py"), "--out", str(out),
                     "--cycles", "1", "--no-html"], check=True, capture_output=True, timeout=600)
@@ -292,7 +294,7 @@ def test_an_interrupted_tuning_keeps_its_scores_marked_partial(tmp_path, warm_lo
     complete: false and no tuned value for the unfinished grid (it kept nothing before)."""
     import os
     import signal
-    warm_loops("lower_limb", fast=(True,))     # compiling would take the signal
+    warm_loops("lower_limb", forms=("compiled",))     # compiling would take the signal
     out = tmp_path / "tune"
     proc = subprocess.Popen([sys.executable, "-m", "exo_drake", "tune-lower-limb", "--out",
                              str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -56,7 +56,7 @@ def test_processes_and_dask_give_identical_rows(tmp_path):
 
 
 def test_killed_study_resumes_to_exactly_n_rows(tmp_path, warm_loops):
-    warm_loops("upper_limb", fast=(True,))
+    warm_loops("upper_limb", forms=("compiled",))
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text("parameters:\n  duration_s: !Deterministic {value: 0.6}\n")
     out = tmp_path / "study"
@@ -125,7 +125,7 @@ def test_semg_fault_rejected_for_lower_limb_and_yaml_typos(tmp_path):
 
 
 def test_lower_limb_study_runs(tmp_path, warm_loops):
-    warm_loops("lower_limb", fast=(True,))     # a run's wall budget is a minute
+    warm_loops("lower_limb", forms=("compiled",))     # a run's wall budget is a minute
     spec = MonteCarloSpec(parameters={"cycles": Deterministic(1),
                                       "straps.stiffness_Nm_per_rad": Uniform(12.0, 22.0)})
     rows = read_rows(run_study(spec, "lower_limb_impedance", 1, tmp_path, progress=False))
@@ -163,16 +163,16 @@ def test_a_study_script_without_a_main_guard_stops_with_the_fix_and_stores_nothi
     assert read_rows(tmp_path / "out" / "results.sqlite") == []
 
 
-def test_a_draw_too_stiff_for_the_fast_path_runs_on_the_modular_diagram(warm_loops):
-    """The fast path refuses a loop whose fixed steps are too coarse (``FusedSectionVLoop``); the
-    study runs that draw on the modular diagram instead and says so in the row."""
-    warm_loops("upper_limb")     # a run's wall budget is a minute
+def test_a_draw_that_makes_drake_shrink_its_steps_still_runs_compiled(warm_loops):
+    """A much faster observer makes Drake's error control shrink its steps: the compiled group
+    follows them (no modular fallback, no warning), and the run finishes."""
+    warm_loops("upper_limb", forms=("compiled",))     # a run's wall budget is a minute
     from exo_drake.studies.montecarlo import run_one
     row = run_one({"run_index": 0, "seed": 1, "params": {"duration_s": 0.1}, "fault": {},
                    "scenario": "upper_limb",
                    "config_yaml": "observer: {epsilon: 3.0e-4}\nstiffness_source: eq11\n"})
     assert row["status"] == "ok", row["error"]
-    assert any("modular diagram" in w for w in row["metrics"]["warnings"])
+    assert not any("modular diagram" in w for w in row["metrics"].get("warnings", []))
 
 
 def _cli(argv, capsys):
@@ -220,8 +220,8 @@ def test_a_setup_error_is_one_line_before_anything_is_written(tmp_path, capsys, 
     assert not (tmp_path / "s").exists()
 
 
-def test_the_setup_probe_passes_a_draw_the_fast_path_refuses():
-    """A scenario too stiff for the fast path is a modular run, not a setup error."""
+def test_the_setup_probe_passes_a_draw_that_makes_drake_shrink_its_steps():
+    """A scenario that makes Drake shrink its steps is a run, not a setup error."""
     from exo_drake.studies.loops import get_loop
     from exo_drake.studies.montecarlo import _scenario, probe_scenario
     loop = get_loop("upper_limb")

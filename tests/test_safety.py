@@ -205,8 +205,6 @@ def test_the_supervisor_refuses_scalar_conversion_by_name():
             convert()
 
 
-@pytest.mark.xfail(strict=True, reason="the compiler does not yet fuse a block that reads "
-                                       "TIME (the supervisor's update); another helper adds it")
 def test_the_supervisor_compiles_and_equals_the_modular_diagram():
     """Sine sources drive the knee out of its range at 0.132 s: the compiler fuses the
     supervisor and its three logged outputs equal the modular diagram's through the stop."""

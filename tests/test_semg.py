@@ -180,23 +180,6 @@ def test_rectifier_and_activation_compile_to_the_same_logs():
                                      ("rectifier", "activation", "estimator"))
 
 
-def test_processing_step_kernel_is_the_two_stages_with_the_rectifier_between():
-    """One sample of ``semg_processing_step_kernel`` against the stages written as matrix
-    products: x_pre' = A1 x_pre + B1 raw, x_env' = A2 x_env + B2 |C1 x_pre|, envelope =
-    C2 x_env' + D2 |C1 x_pre'|."""
-    from exo_drake.human.semg import semg_processing_matrices, semg_processing_step_kernel
-    (A1, B1, C1, _), (A2, B2, C2, D2) = semg_processing_matrices(1024.0, 4, np.full(4, 0.3))
-    rng = np.random.default_rng(5)
-    raw, x_pre, x_env = rng.normal(size=4), rng.normal(size=A1.shape[0]), rng.normal(
-        size=A2.shape[0])
-    x_pre_next = A1 @ x_pre + B1 @ raw
-    x_env_next = A2 @ x_env + B2 @ np.abs(C1 @ x_pre)
-    want = np.concatenate((x_pre_next, x_env_next, C2 @ x_env_next + D2 @ np.abs(
-        C1 @ x_pre_next)))
-    got = semg_processing_step_kernel(raw, x_pre, x_env, A1, B1, C1, A2, B2, C2, D2)
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
-
-
 def _raw_update(system, u, t):
     """``system``'s next held sample for the excitations u at the sample time t (s)."""
     ctx = system.CreateDefaultContext()
@@ -245,9 +228,6 @@ def test_excitation_semg_converts_to_autodiff_and_refuses_a_symbolic_sample():
         _raw_update(block.ToSymbolic(), u, t)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
-    "the compiler does not read TIME yet (ExcitationSemg indexes its tables by the sample's "
-    "time): compile_diagram raises ValueError 'time' is not in list"))
 def test_excitation_semg_compiles_to_the_same_logs():
     builder = DiagramBuilder()
     excitation = builder.AddNamedSystem("excitation", Sine([0.6, 0.9, 0.4, 1.2], [5.0, 7.0, 3.0,

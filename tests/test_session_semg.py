@@ -3,8 +3,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from exo_drake.compiler.built import simulate_compiled
 from exo_drake.experiments.session_semg import session_semg, with_recording
 from exo_drake.experiments.upper_limb import (
+    LOG_PERIOD_S,
     UpperLimbScenario,
     build_upper_limb,
     eq19_scenario,
@@ -33,9 +35,16 @@ def user_recording(tmp_path_factory):
     return path, EmgRecording(raw=raw, fs=p.fs, channels=MUSCLES, source="array")
 
 
-def joint_angles(s, **kw):
+def joint_angles(s, compiled=False, **kw):
+    """The exoskeleton's logged angles of a run of the modular diagram, or of it compiled."""
     built = build_upper_limb(s, **kw)
-    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s))
+    context = initial_context(built, s)
+    if compiled:
+        built, result, why = simulate_compiled(built, s.duration_s, context=context,
+                                               block_s=LOG_PERIOD_S)
+        assert not why, why
+    else:
+        result = simulate(built.diagram, s.duration_s, context=context)
     assert result.status == "ok", result.message
     return built.loggers["state"].FindLog(result.context).data()[:2]
 
@@ -48,7 +57,7 @@ def test_loop_plays_the_csv_as_the_array_in_every_form(user_recording, scenario)
     assert s.emg.file == str(path) and s.human.fs == array.fs
     q_file = joint_angles(s)
     np.testing.assert_array_equal(q_file, joint_angles(base, recording=array))
-    np.testing.assert_allclose(joint_angles(s, fast=True), q_file, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(joint_angles(s, compiled=True), q_file, rtol=0, atol=1e-9)
     # the recording is what the loop read: the synthetic session gives other angles
     assert np.max(np.abs(joint_angles(base) - q_file)) > 1e-4
 
@@ -81,7 +90,7 @@ def test_an_electrode_fault_acts_on_the_recording_alike_in_both_forms(user_recor
     s = with_recording(UpperLimbScenario(duration_s=DURATION_S), path, ELECTRODES)
     fault = Fault(kind="electrode_dropout", channel=0, onset_s=0.1)
     q = joint_angles(s, fault=fault)
-    np.testing.assert_allclose(joint_angles(s, fault=fault, fast=True), q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(joint_angles(s, fault=fault, compiled=True), q, rtol=0, atol=1e-9)
     assert np.max(np.abs(joint_angles(s) - q)) > 1e-5
 
 

@@ -122,7 +122,7 @@ def screenshot(html, tmp_path, attempts=3, wait_s=90.0):
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian chromium not installed")
 def test_recording_html_renders_the_arm(tmp_path, warm_loops):
     import matplotlib.image as mpimg
-    warm_loops("upper_limb", fast=(True,))
+    warm_loops("upper_limb", forms=("compiled",))
 
     out = tmp_path / "run"
     subprocess.run([sys.executable, str(ROOT / "diagrams/upper_limb.py"), "--out", str(out),

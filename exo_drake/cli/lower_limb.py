@@ -8,10 +8,9 @@ provenance), timeseries_<run>.csv and timeseries_<run>.sto for each run (<run>: 
 unloaded, overrange, estop; OpenSim coordinates hip_flexion_r, knee_angle_r in degrees, the knee
 negative in flexion), comparison.md, tracking_hip.png, tracking_knee.png, errors.png,
 torques.png (Figs 16-17), currents.png (Figs 14-15, point S), gains.png, diagram.svg and (unless
---no-html) recording_<controller>.html. Each loop runs on the fast path (the same trajectories,
-faster: the whole loop as one system, ``exo_drake.experiments.fused_leg_loop``, or with a
-recording the controller and safety supervisor as one update, ``exo_drake.control.fused_leg``);
-``--modular`` builds one system per block. diagram.svg is the modular diagram either way.
+--no-html) recording_<controller>.html, drawn from the run's logs (``exo_drake.robot.replay``).
+Each loop's diagram (diagram.svg, one system per block) is compiled into one fast system for its
+run (``exo_drake.compiler``: the same trajectories); ``--modular`` simulates the diagram itself.
 """
 
 from __future__ import annotations
@@ -34,8 +33,10 @@ from exo_drake.cli_support import (
     stop_unless_finished,
     wall_budget,
 )
+from exo_drake.compiler.built import simulate_compiled
 from exo_drake.control.variable_impedance import CONTROLLERS, GAIN_NAMES
 from exo_drake.experiments.lower_limb import (
+    LOG_PERIOD_S,
     SAFE_INTERACTION_TORQUE_NM,
     LowerLimbScenario,
     build_lower_limb,
@@ -44,7 +45,9 @@ from exo_drake.experiments.lower_limb import (
 )
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.robot.safety import motor_current
-from exo_drake.recording import make_meshcat, start_recording, write_recording
+from exo_drake.recording import make_meshcat
+from exo_drake.robot.plants import human_leg_params, lower_limb_exo_params, lower_limb_params
+from exo_drake.robot.replay import LoggedLimb, record_logged_motion
 from exo_drake.simulation import find_logs, simulate, write_diagram_svg, write_whole
 from exo_drake.timeseries import per_joint, write_timeseries
 
@@ -116,18 +119,38 @@ def comparison_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _run(s, kind, out=None, record=False, fast=True):
-    meshcat = make_meshcat(camera_xyz=(1.0, -1.3, -0.15), target_xyz=(0.15, 0.0, -0.4)) \
-        if record else None
-    built = build_lower_limb(s, kind, meshcat=meshcat, fast=fast)
-    if record:
-        start_recording(built.systems["visualizer"])
-    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                      max_wall_s=s.max_wall_s)
-    if record and result.status != "interrupted":
-        write_recording(built.systems["visualizer"], meshcat, out / f"recording_{kind}.html")
+def _run(s, kind, out=None, record=False, compiled=True):
+    """One controller's run (compiled unless ``compiled`` is False) and, with ``record``, its
+    recording drawn from the logs: (the built loop that ran, its metrics, its logs)."""
+    built = build_lower_limb(s, kind)
+    options = {"context": initial_context(built, s), "max_wall_s": s.max_wall_s}
+    if compiled:
+        built, result, why = simulate_compiled(built, s.duration_s, block_s=LOG_PERIOD_S,
+                                               **options)
+        if why:
+            print(f"  the compiled run stopped ({why}); simulated the diagram itself instead")
+    else:
+        result = simulate(built.diagram, s.duration_s, **options)
     logs = find_logs(built, result.context)
+    if record and result.status != "interrupted" and logs["state"].num_samples() > 1:
+        _record(out / f"recording_{kind}.html", s, logs)
     return built, metrics(built, result), logs
+
+
+def _record(path, s: LowerLimbScenario, logs):
+    """The run drawn from its logs: the exoskeleton and the human's leg, and the leg's intent
+    (or the gait) as a ghost."""
+    t, q = logs["state"].sample_times(), logs["state"].data()[:2]
+    intended = logs["intent" if "intent" in logs else "desired"].data()[:2]
+    if s.human_model == "kinematic":
+        limbs = [LoggedLimb(lower_limb_params(), "combined", q)]
+    else:
+        limbs = [LoggedLimb(lower_limb_exo_params(), "exo", q)]
+        if "human_state" in logs:
+            limbs.append(LoggedLimb(human_leg_params(), "human", logs["human_state"].data()[:2]))
+    limbs.append(LoggedLimb(human_leg_params(), "ghost", intended, name="intended"))
+    return record_logged_motion(make_meshcat(camera_xyz=(1.0, -1.3, -0.15),
+                                             target_xyz=(0.15, 0.0, -0.4)), t, limbs, path)
 
 
 def build_parser(prog=None):
@@ -135,7 +158,8 @@ def build_parser(prog=None):
     parser = command_parser(__doc__, prog, config=LowerLimbScenario, html=True)
     parser.add_argument("--cycles", type=int, help="gait cycles (default: the scenario's)")
     parser.add_argument("--modular", action="store_true",
-                        help="one system per block instead of the fused fast path")
+                        help="simulate the diagrams themselves, one system per block, instead "
+                             "of compiling them")
     return parser
 
 
@@ -198,7 +222,7 @@ def main(argv=None, prog=None):
             print(f"lower limb, {LABELS[kind]}: simulating {s.cycles} cycles "
                   f"({s.duration_s:.1f} s)")
             _, results[kind], run_logs = _run(s, kind, out, record=not args.no_html,
-                                              fast=not args.modular)
+                                              compiled=not args.modular)
             keep(kind, run_logs)
             stop_if_interrupted(kind, results[kind])
             if kind == "rbf_fvi":
@@ -218,7 +242,7 @@ def main(argv=None, prog=None):
                 "estop": dataclasses.replace(s, estop_at_s=min(ESTOP_AT_S, s.duration_s / 2)),
             }
             for name, v in variants.items():
-                _, section5[name], run_logs = _run(v, "rbf_fvi", fast=not args.modular)
+                _, section5[name], run_logs = _run(v, "rbf_fvi", compiled=not args.modular)
                 keep(name, run_logs)
                 stop_if_interrupted(f"section 5 {name}", section5[name])
             section5["estop"]["estop_at_s"] = variants["estop"].estop_at_s

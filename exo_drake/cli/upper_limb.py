@@ -4,9 +4,10 @@ Writes into --out: scenario.yaml (every field of the resolved scenario: --config
 metrics.json (with its provenance), timeseries.csv and timeseries.sto (the logged signals; OpenSim
 coordinates r_shoulder_elev, r_elbow_flex in degrees), stiffness.png, tracking.png, errors.png,
 torques.png, z2_estimate.png, diagram.svg and (unless --no-html) recording.html; with the active
-human (human_model: active) also cuffs.png and muscles.png. The robot's 1 kHz chain runs as one
-fused update (exo_drake.control.fused: the same trajectories, faster); --modular builds one
-system per block instead (what diagram.svg then shows block by block).
+human (human_model: active) also cuffs.png and muscles.png. The loop's diagram (diagram.svg, one
+system per block) is compiled into one fast system for the run (exo_drake.compiler: the same
+trajectories); --modular simulates the diagram itself. recording.html is drawn from the run's
+logs afterwards (exo_drake.robot.replay).
 """
 
 from __future__ import annotations
@@ -30,9 +31,13 @@ from exo_drake.cli_support import (
 from exo_drake.experiments.session_semg import with_recording
 from exo_drake.figures import Panel, plot_panels
 from exo_drake.human.emg_files import parse_channel_map
-from exo_drake.recording import make_meshcat, start_recording, write_recording
+from exo_drake.compiler.built import simulate_compiled
+from exo_drake.recording import make_meshcat
+from exo_drake.robot.plants import human_arm_params
+from exo_drake.robot.replay import LoggedLimb, record_logged_motion
 from exo_drake.simulation import find_logs, simulate, write_diagram_svg
 from exo_drake.experiments.upper_limb import (
+    LOG_PERIOD_S,
     TORQUE_PER_AMP_NM,
     UpperLimbScenario,
     build_upper_limb,
@@ -49,7 +54,8 @@ def build_parser(prog=None):
     parser = command_parser(__doc__, prog, config=UpperLimbScenario, html=True)
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     parser.add_argument("--modular", action="store_true",
-                        help="one system per block instead of the fused fast path")
+                        help="simulate the diagram itself, one system per block, instead of "
+                             "compiling it")
     parser.add_argument("--emg", type=Path, metavar="FILE",
                         help="play this recording (CSV or C3D) as the sEMG the robot reads")
     parser.add_argument("--emg-channels", metavar="MUSCLE=COLUMN,...",
@@ -78,17 +84,19 @@ def main(argv=None, prog=None):
     elif args.emg_channels or args.emg_mvc_file:
         raise ValueError("--emg-channels and --emg-mvc-file need --emg FILE")
     claim_out(args.out, args.overwrite)
-    meshcat = None if args.no_html else (
-        make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3))
-        if scenario.human_model == "active" else make_meshcat())
-    built = build_upper_limb(scenario, meshcat=meshcat, fast=not args.modular)
-    if meshcat is not None:
-        start_recording(built.systems["visualizer"])
+    modular = build_upper_limb(scenario)
     out = args.out
     write_scenario(out, scenario, record)
     print(f"upper limb (Section V): simulating {scenario.duration_s:.1f} s")
-    result = simulate(built.diagram, scenario.duration_s, progress=True,
-                      context=initial_context(built, scenario), max_wall_s=scenario.max_wall_s)
+    options = {"progress": True, "max_wall_s": scenario.max_wall_s,
+               "context": initial_context(modular, scenario)}
+    if args.modular:
+        built, result = modular, simulate(modular.diagram, scenario.duration_s, **options)
+    else:
+        built, result, why = simulate_compiled(modular, scenario.duration_s,
+                                               block_s=LOG_PERIOD_S, **options)
+        if why:
+            print(f"the compiled run stopped ({why}); simulated the diagram itself instead")
     m = metrics(built, result, scenario)
     logs = find_logs(built, result.context)
     write_results(out / "metrics.json", m, record)
@@ -97,15 +105,30 @@ def main(argv=None, prog=None):
     if result.status == "interrupted":
         stop_unless_finished({"the run": m}, out / "metrics.json")
     figures_or_warning(_figures, out, scenario, logs)
-    write_diagram_svg(built.diagram, out / "diagram.svg")
-    if meshcat is not None:
-        write_recording(built.systems["visualizer"], meshcat, out / "recording.html")
+    write_diagram_svg(modular.diagram, out / "diagram.svg")
+    if not args.no_html:
+        _record(out / "recording.html", scenario, logs)
     rms = m.get("rms_error_last5s_rad")
     summary = (f"RMS error (last 5 s) shoulder {rms[0]:.3f}, elbow {rms[1]:.3f} rad; "
                if rms is not None else "")
     print(f"{result.status}: {summary}realtime factor {m['realtime_factor']:.2f}; wrote {out}")
     stop_unless_finished({"the run": m}, out / "metrics.json")
     return 0
+
+
+def _record(path, s: UpperLimbScenario, logs):
+    """The run drawn from its logs: the exoskeleton and, with the active human, the human's arm
+    and its intended pose as a ghost."""
+    t, q = logs["state"].sample_times(), logs["state"].data()[:2]
+    if s.human_model != "active":
+        return record_logged_motion(make_meshcat(), t, [LoggedLimb(s.plant_params(), "combined",
+                                                                   q)], path)
+    arm = human_arm_params()
+    return record_logged_motion(
+        make_meshcat(camera_xyz=(0.8, -1.1, -0.1), target_xyz=(0.2, 0.0, -0.3)), t,
+        [LoggedLimb(s.plant_params(exo_only=True), "exo", q),
+         LoggedLimb(arm, "human", logs["human_state"].data()[:2]),
+         LoggedLimb(arm, "ghost", logs["desired"].data()[:2], name="intended")], path)
 
 
 def columns(logs) -> list:

@@ -78,6 +78,9 @@ CHATTER_CUTOFF_HZ, CHATTER_EDGE_S = 5.0, 0.25
 """Chatter: torque above 5 Hz (a 3.5 s cycle's 15th harmonic: 4.3 Hz), the run's ends left out."""
 
 
+LOG_PERIOD_S = 0.005
+"""The loggers' period (s): a compiled run's group advances one of it per update."""
+
 BYTES_PER_SIMULATED_S = 1e6
 """Memory a simulated second of this loop takes, its build and logs together (bytes; about
 0.5 MB measured for the build, doubled for the logs and headroom): ``cycles`` is checked against
@@ -137,7 +140,7 @@ class LowerLimbScenario:
 
 
 def build_lower_limb(s: LowerLimbScenario, kind: str, *, meshcat=None,
-                     log_period_s: float = 0.005, fault: Fault = Fault(),
+                     log_period_s: float = LOG_PERIOD_S, fault: Fault = Fault(),
                      desired_posture=None, with_safety: bool = True) -> Built:
     """The closed loop with controller ``kind`` (one of ``CONTROLLERS``), one system per block:
     the diagram to inspect and linearise, and the one ``exo_drake.compiler`` compiles into one

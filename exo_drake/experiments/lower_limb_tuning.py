@@ -18,14 +18,15 @@ import dataclasses
 
 import numpy as np
 
+from exo_drake.compiler.built import simulate_compiled
 from exo_drake.control.variable_impedance import CONTROLLERS
 from exo_drake.experiments.lower_limb import (
+    LOG_PERIOD_S,
     LowerLimbScenario,
     build_lower_limb,
     initial_context,
     metrics,
 )
-from exo_drake.simulation import simulate
 
 GRIDS = {"torque_feedback": ("tf_gain_scale", (0.01, 0.03, 0.1, 0.3, 1.0)),
          "impedance": ("inner_bandwidth_hz", (0.75, 1.5, 3.0)),
@@ -49,9 +50,9 @@ def score(s: LowerLimbScenario, kind: str) -> float:
     """The largest joint's RMS error (deg) of one nominal run; inf when it diverged, failed or a
     safety rule stopped it. A stalled run raises ``TuningStalled``, an interrupted one
     ``KeyboardInterrupt``."""
-    built = build_lower_limb(s, kind, fast=True)     # the modular loop's run, faster
-    result = simulate(built.diagram, s.duration_s, context=initial_context(built, s),
-                      max_wall_s=s.max_wall_s)
+    built = build_lower_limb(s, kind)
+    built, result, _ = simulate_compiled(built, s.duration_s, context=initial_context(built, s),
+                                         block_s=LOG_PERIOD_S, max_wall_s=s.max_wall_s)
     m = metrics(built, result)
     if m["status"] == "interrupted":
         raise KeyboardInterrupt(m["message"])

@@ -96,6 +96,9 @@ RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
 demo measures 7.2 and 10.4); the constant human used for linearisation (``human_source``)."""
 
 
+LOG_PERIOD_S = 0.01
+"""The loggers' period (s): a compiled run's group advances one of it per update."""
+
 BYTES_PER_SIMULATED_S = 2e6
 """Memory a simulated second of this loop takes, its build and logs together (bytes; about 1 MB
 measured for the build, doubled for the logs and headroom): ``duration_s`` is checked against
@@ -199,7 +202,7 @@ def eq19_scenario(**overrides) -> UpperLimbScenario:
 
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
-                     log_period_s: float = 0.01, human_source=None, desired_posture=None,
+                     log_period_s: float = LOG_PERIOD_S, human_source=None, desired_posture=None,
                      fault: Fault = Fault(), recording: EmgRecording | None = None) -> Built:
     """Builds the closed loop, one system per block; returns the diagram, named systems and
     loggers. It is the diagram to inspect, convert and linearise, and the one

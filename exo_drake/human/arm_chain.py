@@ -14,12 +14,8 @@ from pydrake.systems.framework import DiagramBuilder
 from exo_drake.human.impedance import (
     JointImpedance,
     JointImpedanceParams,
-    impedance_constants,
-    joint_impedance_kernel,
-    pair_matrices,
 )
-from exo_drake.human.muscle import HillMuscles, MuscleSetParams, hill_constants, hill_kernel
-from exo_drake.kernels import kernel
+from exo_drake.human.muscle import HillMuscles, MuscleSetParams
 from exo_drake.params import check_choice, check_integer, check_positive, check_range, check_size
 from exo_drake.human.semg import (
     ActivationParams,
@@ -27,7 +23,6 @@ from exo_drake.human.semg import (
     SemgFilterParams,
     SemgProcessing,
     SyntheticSemgParams,
-    activation_kernel,
     cocontraction_profile,
     estimate_mvc,
     semg_envelope,
@@ -141,20 +136,4 @@ def add_impedance_estimate(builder: DiagramBuilder, envelope, activation: Activa
     return {"activation": act, "muscles": hill, "joint_impedance": imp}
 
 
-def impedance_estimate_constants(activation: ActivationParams, muscles: MuscleSetParams,
-                                 impedance: JointImpedanceParams) -> tuple:
-    """``impedance_estimate_kernel``'s arguments after the envelope and the joint angles."""
-    return (float(activation.shape_factor), *hill_constants(muscles),
-            *impedance_constants(*pair_matrices(muscles), impedance))
 
-
-@kernel
-def impedance_estimate_kernel(envelope, q, shape_factor, joint, b0, b1, l_s, l_opt, h, f_max,
-                              gamma, continuous, ago_t, anta_t, alpha, beta, nu):
-    """``add_impedance_estimate``'s chain in one pass: eq (1), (2)-(8), (9)-(12); returns
-    (activation, tau_joint, STI, K_l, C_l)."""
-    a = activation_kernel(envelope, shape_factor)
-    force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
-    tau, sti, stiffness, viscosity = joint_impedance_kernel(b1 * force, ago_t, anta_t, alpha,
-                                                            beta, nu)
-    return a, tau, sti, stiffness, viscosity

@@ -33,9 +33,8 @@ Sources and readings:
   strength of the other leg (Andrews & Bohannon 2000, Clin. Rehabil. 14(1):79-87).
 
 Built from Drake's C++ primitives (TrajectorySource, Multiplexer, MatrixGain,
-DiscreteTimeDelay, Adder, Saturation, Gain): no per-step Python, AutoDiff and symbolic for free.
-The fast active-human arm loop (``exo_drake.experiments.fused_loop``) evaluates the same command
-inside its own update with ``feedback_matrix`` and ``motor_command_kernel``.
+DiscreteTimeDelay, Adder, Saturation, Gain) and ``piecewise.trajectory_source``: no per-step
+Python, AutoDiff and symbolic for free, and all of it compiles (``exo_drake.compiler``).
 """
 
 from __future__ import annotations
@@ -54,9 +53,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from exo_drake.piecewise import trajectory_source
-from exo_drake.kernels import kernel
 from exo_drake.params import check_positive, check_range, check_size
-from exo_drake.scalar import clip, result_array
 from exo_drake.robot.plants import TwoLinkParams, inverse_dynamics, mass_matrix
 
 
@@ -109,13 +106,6 @@ def feedback_matrix(limb: TwoLinkParams, p: HumanParams) -> np.ndarray:
     return np.hstack([kp, kd, np.zeros((2, 2)), -kp, -kd])
 
 
-@kernel
-def motor_command_kernel(feedforward, feedback, peak, strength):
-    """tau_h = strength * sat_peak(ID_h + delayed feedback) (module docstring), per joint."""
-    out = result_array(feedforward.shape[0], feedforward, feedback)
-    for i in range(feedforward.shape[0]):
-        out[i] = strength * clip(feedforward[i] + feedback[i], -peak[i], peak[i])
-    return out
 
 
 def feedforward_trajectory(limb: TwoLinkParams, intent: PiecewisePolynomial,

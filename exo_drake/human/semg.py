@@ -26,7 +26,7 @@ from exo_drake.piecewise import trajectory_source
 from exo_drake.block import Block, InputPort, KernelCall, OutputPort, block_system
 from exo_drake.kernels import as_array, kernel
 from exo_drake.params import check_finite, check_integer, check_positive, check_range, check_size
-from exo_drake.scalar import clip, result_array, row_dot
+from exo_drake.scalar import clip
 
 MUSCLES = ("BILH", "TRIM", "PMJC", "DELS")
 """Paper 1's four muscles: biceps long head, triceps medial head, pectoralis major clavicular
@@ -364,27 +364,6 @@ def semg_processing_matrices(fs: float, n_channels: int = 4, mvc=None,
             per_channel(*sos_to_state_space(filters.envelope_sos), out_scale=1.0 / mvc))
 
 
-@kernel
-def semg_processing_step_kernel(raw, x_pre, x_env, A1, B1, C1, A2, B2, C2, D2):
-    """One sample of ``SemgProcessing`` (matrices from ``semg_processing_matrices``; its
-    rectifier between the stages): returns [x_pre, x_env, envelope] after the sample, the
-    envelope being what the chain outputs until the next one. Row by row into one array (each
-    whole-array operation would allocate its result, at 1024 Hz)."""
-    n_pre, n_env = A1.shape[0], A2.shape[0]
-    out = result_array(n_pre + n_env + C2.shape[0], raw, x_pre, x_env)
-    rectified = result_array(C1.shape[0], raw, x_pre, x_env)
-    for i in range(C1.shape[0]):
-        rectified[i] = np.abs(row_dot(C1, i, x_pre))
-    for i in range(n_pre):
-        out[i] = row_dot(A1, i, x_pre) + row_dot(B1, i, raw)
-    for i in range(n_env):
-        out[n_pre + i] = row_dot(A2, i, x_env) + row_dot(B2, i, rectified)
-    for i in range(C1.shape[0]):
-        rectified[i] = np.abs(row_dot(C1, i, out[:n_pre]))
-    for i in range(C2.shape[0]):
-        out[n_pre + n_env + i] = (row_dot(C2, i, out[n_pre:n_pre + n_env])
-                                  + row_dot(D2, i, rectified))
-    return out
 
 
 # ---------------------------------------------------------------------------------------------

@@ -34,8 +34,8 @@ from exo_drake.scalar import clip, result_array
 
 
 class ExcitationSemgSamples:
-    """``ExcitationSemg``'s tables, and its raw sample as a function: ``samples(u, t)`` is
-    raw(t_k) (mV) for the excitations u read at the sample t_k = t (module docstring).
+    """``ExcitationSemg``'s tables of raw(t_k) = u_k carrier_k + additive_k, clipped to
+    +-limit_k (mV), one row per sample (module docstring).
 
     ``fault`` (an electrode fault of ``exo_drake.faults``) acts as it does on a recording
     (``apply_semg_fault``): dropout leaves only electrode noise from its onset, saturation clips
@@ -60,17 +60,8 @@ class ExcitationSemgSamples:
 
     def tables(self) -> tuple:
         """(carrier, additive, limit), one row per sample k (at t = k / fs; the last row serves
-        every later sample): ``row``'s values for all samples at once."""
+        every later sample)."""
         return self._carrier, self._additive, self._limit
-
-    def row(self, t: float) -> tuple:
-        """``raw_semg_kernel``'s (carrier, additive, limit) at the sample t (s)."""
-        k = sample_row(np.array([t]), float(self.fs), self._carrier.shape[0])
-        return self._carrier[k], self._additive[k], self._limit[k]
-
-    def __call__(self, u, t: float) -> np.ndarray:
-        return excitation_semg_update(np.asarray(u, float), np.array([t]), *self.tables(),
-                                      float(self.fs))
 
 
 @kernel

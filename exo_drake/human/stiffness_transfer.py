@@ -245,12 +245,6 @@ def transferred_viscosity_kernel(k_endpoint, q, l1, l2, nu):
     return nu * np.sqrt(transferred_stiffness_kernel(k_endpoint, q, l1, l2))
 
 
-@kernel
-def transferred_impedance_kernel(k_endpoint, q, l1, l2, nu):
-    """[K_J,11, K_J,22 (N m/rad), C_1, C_2 (N m s/rad)]: ``transferred_stiffness_kernel`` and
-    ``transferred_viscosity_kernel`` in one array, any scalar type."""
-    return np.concatenate((transferred_stiffness_kernel(k_endpoint, q, l1, l2),
-                           transferred_viscosity_kernel(k_endpoint, q, l1, l2, nu)))
 
 
 @kernel

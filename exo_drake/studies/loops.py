@@ -48,9 +48,10 @@ class Loop:
     ``{"semg": n, "joint": m}`` (sensor and actuator faults are ``joint``); a family absent or 0
     cannot be injected. ``duration_s(scenario)``: the run's simulated time. ``seed_field``: a
     dotted field set to each run's seed (mod 2**31), or None. ``compiled``: whether a run
-    compiles the built diagram (``exo_drake.compiler.built.compile_built``) and simulates that;
-    it is simulated modular again when the compiled run stops because Drake's error control
-    would take steps the compiled group does not (``compiler.system.FIX``). ``block_s(scenario)``:
+    compiles the built diagram (``exo_drake.compiler.built.simulate_compiled``) and simulates
+    that; it is simulated modular again when the compiled run stops with an error the compiled
+    group names as its own (``compiler.system.FIX``: a step below the minimum, an output read
+    between its updates). ``block_s(scenario)``:
     how far the compiled group advances per update (the loggers' period), or None: one period.
     ``default_spec``: the study spec used without ``--config``. ``warm_up()``: compiles the
     loop's kernels before local workers start (None: ``PROBE_S`` of the default scenario is
@@ -176,7 +177,7 @@ def wall_budget(loop: Loop, s) -> float:
 def simulate_run(loop: Loop, s, fault: Fault, duration_s: float | None = None):
     """Builds one run of ``loop`` on scenario ``s``, compiles it (``Loop.compiled``) and
     simulates ``duration_s`` (default: the loop's duration of ``s``); where the compiled run
-    stops because Drake would take other steps, the modular diagram is simulated instead.
+    stops with the compiled group's own error, the modular diagram is simulated instead.
     Returns (built, result, why): ``built`` the form that ran, ``why`` the compiled run's error
     when the modular diagram ran instead of it (else ""); an interrupted simulation raises
     KeyboardInterrupt (not a result)."""
@@ -209,11 +210,15 @@ def warm(loop: Loop, s) -> None:
 
 # ---- the shipped loops ----
 
-def _upper_build(fast: bool):
-    def build(s, fault):
-        from exo_drake.experiments.upper_limb import build_upper_limb
-        return build_upper_limb(s, fault=fault, fast=fast)
-    return build
+
+def _upper_build(s, fault):
+    from exo_drake.experiments.upper_limb import build_upper_limb
+    return build_upper_limb(s, fault=fault)
+
+
+def _upper_block(s):
+    from exo_drake.experiments.upper_limb import LOG_PERIOD_S
+    return LOG_PERIOD_S
 
 
 def _upper_initial_context(built, s):
@@ -226,11 +231,16 @@ def _upper_metrics(built, result, s):
     return metrics(built, result, s)
 
 
-def _lower_build(kind: str, fast: bool):
+def _lower_build(kind: str):
     def build(s, fault):
         from exo_drake.experiments.lower_limb import build_lower_limb
-        return build_lower_limb(s, kind, fault=fault, fast=fast)
+        return build_lower_limb(s, kind, fault=fault)
     return build
+
+
+def _lower_block(s):
+    from exo_drake.experiments.lower_limb import LOG_PERIOD_S
+    return LOG_PERIOD_S
 
 
 def _lower_initial_context(built, s):
@@ -255,8 +265,8 @@ def _register_shipped():
     from exo_drake.experiments.lower_limb import LowerLimbScenario
     from exo_drake.experiments.upper_limb import UpperLimbScenario
     register(Loop(
-        name="upper_limb", scenario=UpperLimbScenario, build=_upper_build(True),
-        compiled=False, initial_context=_upper_initial_context,
+        name="upper_limb", scenario=UpperLimbScenario, build=_upper_build,
+        block_s=_upper_block, initial_context=_upper_initial_context,
         metrics=_upper_metrics, joints=("shoulder", "elbow"),
         key_metrics=(("rms_error_last5s_rad", "RMS error, last 5 s (rad)"),
                      ("max_abs_torque_Nm", "max |torque| (N m)")),
@@ -266,8 +276,8 @@ def _register_shipped():
     for kind in CONTROLLERS:
         register(Loop(
             name="lower_limb" if kind == "rbf_fvi" else f"lower_limb_{kind}",
-            scenario=LowerLimbScenario, build=_lower_build(kind, True),
-            compiled=False, initial_context=_lower_initial_context,
+            scenario=LowerLimbScenario, build=_lower_build(kind),
+            block_s=_lower_block, initial_context=_lower_initial_context,
             metrics=_lower_metrics, joints=("hip", "knee"),
             key_metrics=(("max_error_deg", "max tracking error (deg)"),
                          ("mean_abs_interaction_torque_Nm", "mean |interaction torque| (N m)")),

@@ -8,9 +8,9 @@ parameters, in the order the spec lists them (and, with probability ``fault_prob
 fault), from a generator seeded by ``numpy.random.SeedSequence(study_seed).spawn(n)[i]``, so a
 run's draw depends on neither the worker nor the order of the runs. Draws happen in the parent; a
 worker gets plain numbers and the loop's reference, builds the diagram itself (Drake objects do
-not pickle), simulates and returns plain numbers. The shipped loops run their fused fast paths
-(``build_upper_limb(..., fast=True)``, ``build_lower_limb(..., fast=True)``), whose trajectories
-equal the modular diagrams'.
+not pickle), compiles it (``exo_drake.compiler``: every loop, shipped or the user's, faults
+included), simulates and returns plain numbers; the compiled trajectories equal the modular
+diagram's.
 
 Before any worker starts, the parent checks the spec, the scenario YAML, the store and the
 scheduler, and builds and simulates ``PROBE_S`` of the scenario (``probe_scenario``). Results go
