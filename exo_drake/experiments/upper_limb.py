@@ -29,52 +29,28 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from exo_drake.piecewise import trajectory_source
-from exo_drake.robot.actuators import Deadzone, DeadzoneParams
-from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
+from exo_drake.robot.actuators import Deadzone
+from exo_drake.control.adaptive import AdaptiveNeuralController
 from exo_drake.faults import SENSOR_FAULTS, Fault, SignalFault, apply_semg_fault
-from exo_drake.human.arm_chain import (
-    HumanArmParams,
-    add_impedance_estimate,
-    add_semg_envelope,
-)
+from exo_drake.human.arm_chain import add_impedance_estimate, add_semg_envelope
 from exo_drake.experiments.session_semg import open_loop_semg, session_semg
-from exo_drake.human.emg_files import EmgFileParams, EmgRecording
+from exo_drake.human.emg_files import EmgRecording
 from exo_drake.human.muscle import HillMuscles
 from exo_drake.experiments.stiffness_calibration import CalibrationScenario, run_calibration
 from exo_drake.human.stiffness_transfer import (
     EndpointStiffnessEstimator,
     EndpointTruth,
     JointStiffnessFromEndpoint,
-    fit_stiffness_trend,
 )
-from exo_drake.human.semg import (
-    MuscleActivation,
-    SemgProcessing,
-    cocontraction_profile,
-)
+from exo_drake.human.semg import MuscleActivation, SemgProcessing, cocontraction_profile
 from exo_drake.human.semg_source import ExcitationSemg
-from exo_drake.robot.observers import (
-    HighGainObserver,
-    HighGainObserverParams,
-)
-from exo_drake.human.motor_control import (
-    HumanParams,
-    add_human_motor_control,
-)
+from exo_drake.robot.observers import HighGainObserver
+from exo_drake.human.motor_control import add_human_motor_control
 from exo_drake.human.muscle_control import (
     ActivationDynamics,
-    ActivationDynamicsParams,
     MuscleExcitation,
     TrueJointStiffness,
     joint_torque_matrix,
-)
-from exo_drake.params import (
-    check_choice,
-    check_finite,
-    check_fits_in_memory,
-    check_positive,
-    check_range,
-    check_size,
 )
 from exo_drake.robot.plants import (
     TwoLinkParams,
@@ -82,123 +58,18 @@ from exo_drake.robot.plants import (
     add_ghost,
     add_plant,
     human_arm_params,
-    upper_limb_exo_params,
-    upper_limb_params,
 )
-from exo_drake.robot.straps import StrapParams, add_straps
-from exo_drake.control.reference_model import ReferenceImpedanceModel, ReferenceModelParams
-from exo_drake.stats import correlation
-from exo_drake.simulation import DEFAULT_MAX_WALL_S, Built, find_logs, only_what_was_computed
-
-
-RELAXED_HUMAN_STIFFNESS = (8.0, 10.0)
-"""N m/rad, shoulder and elbow: about the relaxed level the sEMG chain gives (the muscle-chain
-demo measures 7.2 and 10.4); the constant human used for linearisation (``human_source``)."""
-
-
-LOG_PERIOD_S = 0.01
-"""The loggers' period (s): a compiled run's group advances one of it per update."""
-
-BYTES_PER_SIMULATED_S = 2e6
-"""Memory a simulated second of this loop takes, its build and logs together (bytes; about 1 MB
-measured for the build, doubled for the logs and headroom): ``duration_s`` is checked against
-the machine's memory with it before anything is allocated."""
-
-
-@dataclasses.dataclass(frozen=True)
-class UpperLimbScenario:
-    """Every parameter of the Section V experiment; defaults are the paper's values."""
-
-    duration_s: float = 20.0
-    desired_amplitude_rad: float = 0.5
-    desired_frequency_rad_s: float = 1.0
-    disturbance_amplitude_Nm: float = 0.5
-    disturbance_frequency_rad_s: float = 2.0
-    mass_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
-    inertia_scale: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0])
-    rotor_inertia_scale: float = 1.0
-    use_deadzone: bool = True
-    human_model: str = "active"
-    """``eq19``: the human as added mass on the exoskeleton's links, its sEMG open loop (eq 19 as
-    printed); ``active``: a muscle-driven human arm cuffed to the exoskeleton (module docstring)."""
-    desired_offset_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0, 1.0])
-    """Added to q_d = A sin(w t): the posture the task oscillates about (``active``: the elbow at
-    1 rad keeps 0.5 sin t inside the elbow's range [0, 2.4] rad)."""
-    human: HumanArmParams = HumanArmParams()
-    emg: EmgFileParams = EmgFileParams()
-    """The user's own raw sEMG in place of the synthetic recording (``with_recording``;
-    ``exo_drake.human.emg_files``), at the rate ``human.fs``. With ``eq19`` it is the loop's sEMG
-    (open loop: the human is added mass). With ``active`` it replaces the sEMG the robot reads
-    (``ExcitationSemg``'s source): the simulated human still acts (intent, co-contraction
-    ``human.tight_s``, muscles, cuffs), while the robot's impedance estimate comes from the
-    recording. Empty ``emg.file``: the synthetic recording."""
-    motor: HumanParams = HumanParams(strength=1.0, peak_torque_Nm=[50.0, 50.0])
-    """The arm's motor control (intent, delay, feedback); a healthy subject by default."""
-    cuffs: StrapParams = StrapParams()
-    """Upper-arm and forearm cuffs as joint-space spring-dampers (``exo_drake.robot.straps``);
-    the papers give no cuff values for the arm: Zhang et al.'s K_imp = 17 N m/rad is used."""
-    activation_dynamics: ActivationDynamicsParams = ActivationDynamicsParams()
-    stiffness_source: str = "eq18"
-    """What reaches the reference model (active human only): ``eq11``, K_l = alpha STI + beta
-    per joint; ``eq18``, the paper's control-law stiffness K_J = J^T K_P J, K_P from the
-    incremental estimator (16) with eq (13)'s coefficients calibrated by ``calibration``."""
-    calibration: CalibrationScenario = CalibrationScenario()
-    eq11_coefficients: str = "identified"
-    """alpha_l, beta_l of eq (11) (active human only): ``illustrative`` (``human.impedance``) or
-    ``identified`` from the calibration trials against the simulated human's true stiffness."""
-    deadzone: DeadzoneParams = DeadzoneParams(operating_range_Nm=(-10.0, 10.0))
-    observer: HighGainObserverParams = HighGainObserverParams()
-    reference: ReferenceModelParams = ReferenceModelParams()
-    controller: AdaptiveControllerParams = AdaptiveControllerParams()
-    max_wall_s: float = DEFAULT_MAX_WALL_S
-    """Wall-time budget of the simulation (s); past it the run stops with status ``stalled``."""
-
-    def __post_init__(self):
-        check_positive("duration_s", self.duration_s)
-        check_fits_in_memory("duration_s", self.duration_s, BYTES_PER_SIMULATED_S, "s")
-        check_positive("max_wall_s", self.max_wall_s)
-        if self.controller.n != 2:
-            raise ValueError(f"controller.K2={self.controller.K2!r} (and its other per-joint "
-                             f"lists) must have 2 entries: shoulder, elbow")
-        check_size("observer.lambda_bar", self.observer.lambda_bar, 2)
-        check_range("desired_amplitude_rad", self.desired_amplitude_rad, 0.0, 1.0)
-        check_positive("desired_frequency_rad_s", self.desired_frequency_rad_s)
-        check_range("disturbance_amplitude_Nm", self.disturbance_amplitude_Nm, 0.0)
-        check_positive("mass_scale", self.mass_scale)
-        check_positive("inertia_scale", self.inertia_scale)
-        check_range("rotor_inertia_scale", self.rotor_inertia_scale, 0.0)
-        check_choice("human_model", self.human_model, {"eq19", "active"})
-        check_choice("stiffness_source", self.stiffness_source, {"eq11", "eq18"})
-        check_choice("eq11_coefficients", self.eq11_coefficients, {"illustrative", "identified"})
-        lo, hi = self.human.tight_s
-        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
-            raise ValueError(f"human.tight_s={tuple(self.human.tight_s)!r} must be (start, end) "
-                             f"with 0 <= start < end (s)")
-        if self.eq11_coefficients == "identified" and self.human_model != "active":
-            raise ValueError("eq11_coefficients='identified' needs human_model='active'")
-        if self.stiffness_source == "eq18" and self.human_model != "active":
-            raise ValueError("stiffness_source='eq18' needs human_model='active' (its sEMG "
-                             "calibration runs on the simulated human)")
-        check_size("desired_offset_rad", self.desired_offset_rad, 2)
-        check_finite("desired_offset_rad", self.desired_offset_rad)
-        check_size("mass_scale", self.mass_scale, 2)
-        check_size("inertia_scale", self.inertia_scale, 2)
-
-    def plant_params(self, exo_only: bool = False) -> TwoLinkParams:
-        """The exoskeleton (with the human's mass unless ``exo_only``), scaled by the draw."""
-        p = (upper_limb_exo_params() if exo_only else upper_limb_params()).scaled(
-            self.mass_scale, self.inertia_scale)
-        return dataclasses.replace(p, rotor_inertia=tuple(
-            np.multiply(p.rotor_inertia, self.rotor_inertia_scale).tolist()))
-
-
-def eq19_scenario(**overrides) -> UpperLimbScenario:
-    """The loop before the human acted: eq (19) as printed (the human as added mass, open-loop
-    sEMG, K_l of eq (11) with the illustrative alpha, beta, q_d = 0.5 sin t about the hanging
-    posture); ``diagrams/variants/upper_limb_eq19.yaml``."""
-    return UpperLimbScenario(**({"human_model": "eq19", "desired_offset_rad": [0.0, 0.0],
-                                 "stiffness_source": "eq11",
-                                 "eq11_coefficients": "illustrative"} | overrides))
+from exo_drake.robot.straps import add_straps
+from exo_drake.control.reference_model import ReferenceImpedanceModel
+from exo_drake.simulation import Built
+from exo_drake.experiments.upper_limb_metrics import TORQUE_PER_AMP_NM, metrics  # noqa: F401
+from exo_drake.experiments.upper_limb_scenario import (  # noqa: F401 (the loop's names)
+    BYTES_PER_SIMULATED_S,
+    LOG_PERIOD_S,
+    RELAXED_HUMAN_STIFFNESS,
+    UpperLimbScenario,
+    eq19_scenario,
+)
 
 
 def build_upper_limb(s: UpperLimbScenario = UpperLimbScenario(), *, meshcat=None,
@@ -551,21 +422,6 @@ def _add_modular_arm(builder, s: UpperLimbScenario, fault: Fault, estimation: di
         "envelope": processing.get_output_port(), "systems": systems}
 
 
-TORQUE_PER_AMP_NM = 3.69
-"""Joint torque per motor ampere: EC45 flat torque constant 36.9 mN m/A (datasheet, 70 W, 24 V)
-through the assumed 100:1 gear of ``exo_drake.robot.plants.upper_limb_params``."""
-
-
-def _mean(rows):
-    """Column means, or None for an empty selection (a run shorter than the phase)."""
-    return rows.mean(axis=0) if len(rows) else None
-
-
-def _rms(rows):
-    """Column RMS, or None for an empty selection."""
-    return np.sqrt(np.mean(rows ** 2, axis=0)) if len(rows) else None
-
-
 def initial_context(built: Built, s: UpperLimbScenario):
     """A context with the arm (and the human's, if any) at rest at q_d(0) = the offset, and the
     high-gain observer at its steady state there (pi1 = q, pi2 = 0). With no offset this is the
@@ -578,94 +434,3 @@ def initial_context(built: Built, s: UpperLimbScenario):
     observer = built.systems["observer"].GetSubsystemByName("high_gain_observer_dynamics")
     observer.GetMyMutableContextFromRoot(ctx).SetContinuousState(np.concatenate([q0, 0 * q0]))
     return ctx
-
-
-def _human_metrics(logs, t, tight, settled) -> dict:
-    """Truth beside estimate for the active human (issue's metrics; SI units)."""
-    true_k = logs["true_stiffness"].data().T
-    est_k = logs["stiffness"].data().T
-    use = settled & np.all(np.isfinite(true_k), axis=1) & np.all(np.isfinite(est_k), axis=1)
-    corr = [correlation(true_k[use, j], est_k[use, j]) for j in range(2)]
-    sti = logs["sti"].data().T
-    fits = {}
-    for j in range(2):
-        rows = tight & use
-        if rows.sum() > 2:
-            alpha, beta, r2 = fit_stiffness_trend(sti[rows, j], true_k[rows, j])
-            fits[f"joint_{j}"] = {"alpha_per_rad": alpha, "beta_Nm_per_rad": beta, "r2": r2}
-    return {
-        "rms_interaction_torque_Nm": np.sqrt(np.mean(logs["cuff_torque"].data() ** 2, axis=1)),
-        "human_effort": float(np.mean(np.sum(logs["human_activation"].data() ** 2, axis=0))),
-        "true_stiffness_mean_tight_Nm_per_rad": _mean(true_k[tight]),
-        "true_stiffness_mean_relaxed_Nm_per_rad": _mean(true_k[~tight & settled]),
-        "stiffness_estimate_correlation": corr,
-        "stiffness_estimate_rms_error_Nm_per_rad": _rms(est_k[use] - true_k[use]),
-        "max_error_human_to_intent_rad": np.max(np.abs(
-            logs["human_state"].data()[:2] - logs["desired"].data()[:2]), axis=1),
-        "eq11_identified_from_truth": fits,
-        "eq11_stiffness_correlation": [
-            correlation(true_k[use, j], logs["eq11_stiffness"].data().T[use, j])
-            for j in range(2)],
-        "eq11_stiffness_rms_error_Nm_per_rad": _rms(
-            logs["eq11_stiffness"].data().T[use] - true_k[use]),
-        "rms_handle_force_N": np.sqrt(np.mean(logs["handle_force"].data() ** 2, axis=1)),
-        "true_endpoint_stiffness_mean_N_per_m": _mean(
-            logs["true_endpoint_stiffness"].data().T[settled]),
-    } | (_endpoint_estimate(logs, settled) if "estimated_endpoint_stiffness" in logs else {})
-
-
-def _endpoint_estimate(logs, settled) -> dict:
-    """Eq (16)-(17)'s endpoint stiffness against the truth (K_xx, K_zz)."""
-    true_k = logs["true_endpoint_stiffness"].data().T[settled]
-    est = logs["estimated_endpoint_stiffness"].data().T[settled]
-    return {
-        "estimated_endpoint_stiffness_mean_N_per_m": _mean(est),
-        "endpoint_stiffness_correlation": [correlation(true_k[:, j], est[:, j])
-                                           for j in range(2)],
-        "endpoint_stiffness_rms_error_N_per_m": _rms(est - true_k),
-    }
-
-
-LAST_WINDOW_S = 5.0
-"""The window of ``rms_error_last5s_rad``: the run's last 5 s (s), the paper's steady state."""
-
-
-def metrics(built: Built, result, s: UpperLimbScenario) -> dict:
-    """The experiment's figures of merit from a finished run; of a stopped one, only what its
-    data support (``simulation.only_what_was_computed``)."""
-    logs = find_logs(built, result.context)
-    t = logs["state"].sample_times()
-    if t.size < 2:
-        return only_what_was_computed(_bookkeeping(result), result)
-    e = (logs["state"].data()[:2] - logs["desired"].data()[:2]).T
-    tau = logs["torque_command"].data().T
-    k = logs["stiffness"].data().T
-    last = t >= t[-1] - LAST_WINDOW_S
-    whole_window = t[-1] - t[0] >= LAST_WINDOW_S - 1e-9
-    tight = (t >= s.human.tight_s[0]) & (t <= s.human.tight_s[1])
-    settled = t > 1.0
-    finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(tau)))
-    human = _human_metrics(logs, t, tight, settled) if "true_stiffness" in logs else {}
-    warnings = [] if np.any(tight) else [
-        f"human.tight_s={tuple(s.human.tight_s)} lies outside the run (0 to "
-        f"{t[-1]:.2f} s): no tight-phase metrics"]
-    if not whole_window:
-        warnings.append(f"the run is {t[-1] - t[0]:.2f} s long, shorter than the "
-                        f"{LAST_WINDOW_S:g} s window of rms_error_last5s_rad: null")
-    return only_what_was_computed(human | {"warnings": warnings} | _bookkeeping(result) | {
-        "rms_error_rad": np.sqrt(np.mean(e ** 2, axis=0)),
-        "max_error_rad": np.max(np.abs(e), axis=0),
-        "rms_error_last5s_rad": (np.sqrt(np.mean(e[last] ** 2, axis=0)) if whole_window
-                                 else None),
-        "rms_error_last5s_window_s": [float(t[-1] - LAST_WINDOW_S), float(t[-1])],
-        "max_abs_torque_Nm": np.max(np.abs(tau), axis=0),
-        "bounded": bool(result.ok and finite and np.max(np.abs(e)) < 1.5),
-        "stiffness_mean_tight_Nm_per_rad": _mean(k[tight]),
-        "stiffness_mean_relaxed_Nm_per_rad": _mean(k[~tight & settled]),
-    }, result)
-
-
-def _bookkeeping(result) -> dict:
-    return {"status": result.status, "message": result.message,
-            "duration_s": float(result.final_time_s), "wall_time_s": result.wall_time_s,
-            "realtime_factor": result.realtime_factor}
