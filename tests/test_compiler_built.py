@@ -3,9 +3,11 @@ diagram carry over, logs and member states read back by name, and the run is the
 
 from pathlib import Path
 
+import dataclasses
 import importlib
 
 import numpy as np
+import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, ZeroOrderHold
 
@@ -13,7 +15,7 @@ from exo_drake.compiler.built import compile_built, simulate_compiled
 from exo_drake.compiler.system import FIX
 from exo_drake.robot.plants import add_plant, upper_limb_params
 from exo_drake.simulation import Built, SlicedLogger, find_logs, simulate
-from exo_drake.studies.loops import load_loop
+from exo_drake.studies.loops import get_loop, load_loop
 
 LOOP = load_loop(f"{Path(__file__).resolve().parent.parent / 'examples' / 'user_loop.py'}:LOOP")
 USER = importlib.import_module(LOOP.build.__module__)
@@ -94,3 +96,47 @@ def test_a_run_the_compiled_group_refuses_runs_modular_and_says_why():
     assert ran is built and result.ok and FIX in why, why
     ran, result, why = simulate_compiled(built, 0.1, context=_start(built), block_s=0.01)
     assert ran is not built and result.ok and why == ""
+
+
+def _shipped_cases():
+    """(config name, loop, fault) for every shipped scenario and variant and, on the two main
+    scenarios, every fault kind with its onset inside the short run."""
+    from exo_drake.faults import Fault
+    from exo_drake.models import packaged_configs
+    cases = [(name, "lower_limb" if name.startswith("lower_limb") else "upper_limb", Fault())
+             for name in packaged_configs() if name != "stiffness_calibration"]
+    for kind in ("sensor_noise", "sensor_freeze", "actuator_loss", "electrode_dropout",
+                 "electrode_saturation"):
+        cases.append(("upper_limb", "upper_limb", Fault(kind, 1, 0.1234, 0.2, 0.01, 3)))
+    for kind in ("sensor_noise", "sensor_freeze", "actuator_loss"):
+        cases.append(("lower_limb", "lower_limb", Fault(kind, 0, 0.1234, 0.3, 0.01, 3)))
+    return cases
+
+
+@pytest.mark.filterwarnings("ignore:.*Assumption 3")     # the scenario's own deadzone range
+@pytest.mark.parametrize("name, loop_name, fault", _shipped_cases(),
+                         ids=lambda v: getattr(v, "kind", v))
+def test_every_shipped_scenario_variant_and_fault_compiles_to_the_modular_logs(
+        name, loop_name, fault):
+    """Each shipped scenario, variant and fault, compiled whole (nothing left to Drake but
+    the loggers), equals its modular diagram: joint angles within 1e-9 rad, every other log
+    within 1e-9 of its own scale."""
+    from exo_drake.models import packaged_configs
+    from exo_drake.params import load_yaml
+    loop = get_loop(loop_name)
+    s = dataclasses.replace(load_yaml(loop.scenario, filename=packaged_configs()[name]),
+                            **({"cycles": 1} if loop_name == "lower_limb" else
+                               {"duration_s": 0.3}))
+    built = loop.build(s, fault)
+    fast = compile_built(built, block_s=loop.block_s(s))
+    assert fast.compiled.report.integrates, fast.compiled.report
+    duration = 0.3
+    modular = simulate(built.diagram, duration, context=loop.initial_context(built, s))
+    compiled = simulate(fast.diagram, duration,
+                        context=fast.context_from(loop.initial_context(built, s)))
+    assert modular.ok and compiled.ok, (modular.message, compiled.message)
+    logs = [find_logs(b, r.context) for b, r in ((built, modular), (fast, compiled))]
+    for key, log in logs[0].items():
+        want, got = log.data(), logs[1][key].data()
+        scale = 1.0 if key in ("state", "human_state") else max(1.0, np.max(np.abs(want)))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * scale, err_msg=key)
