@@ -345,16 +345,14 @@ def test_outputs_sliced_from_one_output():
 
 @pytest.mark.filterwarnings("ignore:.*Assumption 3")     # the scenario's own deadzone range
 def test_library_eq19_loop_compiles_to_the_same_logs():
-    """The library's modular eq (19) loop (``build_upper_limb(fast=False)``): its reference
-    model, controller and deadzone fuse; the blocks off the contract are named; every log is
-    unchanged."""
+    """The library's modular eq (19) loop (``build_upper_limb``): every system but the
+    loggers fuses, the whole loop integrated in the step; every log is unchanged."""
     from exo_drake.experiments.upper_limb import build_upper_limb, eq19_scenario
-    built = build_upper_limb(eq19_scenario(duration_s=0.3), fast=False)
+    built = build_upper_limb(eq19_scenario(duration_s=0.3))
     compiled = compile_diagram(built.diagram)
     fused = {e.system.rsplit("::", 1)[-1] for e in compiled.report.with_disposition("fused")}
     assert {"reference_model", "controller", "deadzone"} <= fused
-    assert {e.type.split("_")[0] for e in compiled.report.not_compilable} == {
-        "MuscleActivation"}
+    assert not compiled.report.not_compilable and compiled.report.integrates
     modular, fast = simulate(built.diagram, 0.3), simulate(compiled.diagram, 0.3)
     for name, logger in built.loggers.items():
         copy = compiled.system(logger.GetSystemPathname())

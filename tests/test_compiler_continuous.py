@@ -113,7 +113,8 @@ def test_linear_system_integrated_and_reads_between_events_refused():
     np.testing.assert_array_equal(logs[0][:, 0], y0)
     off_events = compile_diagram(_lag_loop(1.5e-3))
     result = simulate(off_events.diagram, 0.01)
-    assert result.status == "error" and "read at t=0.001500000 s" in result.message
+    assert result.status == "error" and "stopped for another system's event" in result.message
+    assert "at t=0.001500000 s" in result.message and result.final_time_s == 0.0015
 
 
 def test_time_sources_from_their_symbolic_form():

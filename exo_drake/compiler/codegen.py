@@ -18,12 +18,13 @@ The module has three kinds of functions, each ``numba.njit(cache=True)``:
 
 A group that integrates (``Program.integrates``) has instead
 
+  state_outputs(t, x, c)  the state outputs (every output of X and the time) at time t
   derivative(t, xd, xc, c)
                           d/dt of the continuous states xc with the discrete states xd held:
                           each continuous member's own derivative kernel
   update(t, due, x, u, c, ideal, max_step, accuracy)
-                          (X at t[-1], the ideal next step, success) from X at t[0]: at each
-                          event t[i] (i < len(t) - 1) the discrete updates of the rates due
+                          (X at t[-1], the ideal next step, success, Y at t[-1]) from X at
+                          t[0]: at each event t[i] (i < len(t) - 1) the discrete updates due
                           then (``due[i, r]``) as above (u[j][i]: input j at t[i]), then Drake's
                           error-controlled RK3 of X[nd:] to t[i + 1] with the new discrete
                           states held: ``IntegratorBase::IntegrateNoFurtherThanTime`` and
@@ -184,15 +185,21 @@ def _discrete_updates(program: Program, emitter: _Emitter, start: str, size: int
     return body
 
 
-def _discrete(program: Program, names: dict) -> list:
-    """state_outputs and update of a group without continuous members."""
-    nx = len(program.x0)
+def _state_outputs(program: Program, names: dict) -> list:
+    """state_outputs: (x, c), or (t, x, c) in a group that integrates (module docstring)."""
     y = _Emitter(program, names, {})
     body, start = [f"    y = np.empty({sum(o.size for o in program.state_outputs)})"], 0
     for out in program.state_outputs:
         body.append(f"    y[{start}:{start + out.size}] = {y.value(out.signal)}")
         start += out.size
-    code = _function("state_outputs", "x, c", [*y.lines, *body, "    return y"])
+    params = "t, x, c" if program.integrates else "x, c"
+    return _function("state_outputs", params, [*y.lines, *body, "    return y"])
+
+
+def _discrete(program: Program, names: dict) -> list:
+    """state_outputs and update of a group without continuous members."""
+    nx = len(program.x0)
+    code = _state_outputs(program, names)
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
     body = _discrete_updates(program, update, "xn",
@@ -204,13 +211,15 @@ def _discrete(program: Program, names: dict) -> list:
 def _integrated(program: Program, names: dict) -> list:
     """derivative and update of a group that integrates (module docstring)."""
     nd, nc = program.nd, len(program.x0) - program.nd
+    ny = sum(o.size for o in program.state_outputs)
     derivative = _Emitter(program, names, {}, split=True)
     body = [f"    dx = np.empty({nc})"]
     for i, node in enumerate(program.nodes):
         if node.continuous:
             body.append(f"    dx[{node.state[0] - nd}:{node.state[1] - nd}] = "
                         f"{derivative.call(i, len(node.calls) - 1)}")
-    code = _function("derivative", "t, xd, xc, c", [*derivative.lines, *body, "    return dx"])
+    code = _state_outputs(program, names)
+    code += _function("derivative", "t, xd, xc, c", [*derivative.lines, *body, "    return dx"])
     reads = program.update_inputs()
     update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)},
                       time="t[i]")
@@ -234,12 +243,13 @@ def _integrated(program: Program, names: dict) -> list:
              "                    ideal = attempt",
              "                break",
              f"            if attempt < {SMALLEST_STEP!r} * max(1.0, abs(tn)):",
-             "                return x, ideal, False",
+             f"                return x, ideal, False, np.empty({ny})",
              "        y = y_1",
              "        tn = target if step == h_max else tn + step",
              f"    out[{nd}:] = y", "    x = out"]
     loop = ["    for i in range(t.shape[0] - 1):",
-            *["    " + line for line in update.lines + body], "    return x, ideal, True"]
+            *["    " + line for line in update.lines + body],
+            "    return x, ideal, True, state_outputs(t[-1], x, c)"]
     return code + _function("update", "t, due, x, u, c, ideal, max_step, accuracy", loop)
 
 

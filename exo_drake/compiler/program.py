@@ -12,8 +12,10 @@ A ``Program`` is the fused group of a plan as data the code generator and the Dr
   - ``outputs``: one output port per fused signal read outside the group (by a kept system or
     an export), named ``"<system>.<port>"`` after the original. An output that depends only on
     X is a *state output*: the update computes it from the new X and keeps it as discrete
-    state (Y), so Drake serves it with no Python. Any other output is computed when read,
-    from the inputs it depends on, X and the time (a block reading ``TIME``).
+    state (Y), so Drake serves it with no Python. In a group that integrates X holds the
+    states of one instant (the next update's), so an output of X and the time is a state
+    output too, computed at that instant. Any other output is computed when read, from the
+    inputs it depends on, X and the time (a block reading ``TIME``).
 
 A signal is ``("out", node, port)``, ``("in", input index)``, ``STATE`` or ``TIME``;
 ``depends`` gives the inputs, whether X is read and whether the time is, through every
@@ -77,8 +79,8 @@ class Node:
 @dataclasses.dataclass(frozen=True)
 class Output:
     """An output port of the compiled system: ``signal`` it serves, the ``inputs`` (indices)
-    it depends on, whether it reads X and the time; a state output reads neither inputs nor
-    the time."""
+    it depends on, whether it reads X and the time; ``of_state``: neither inputs nor the time
+    (a state output of a group that does not integrate)."""
 
     name: str
     size: int
@@ -121,12 +123,17 @@ class Program:
 
     @property
     def state_outputs(self) -> list:
-        return [] if self.integrates else [o for o in self.outputs if o.of_state]
+        """The outputs kept as discrete state (Y): those of X alone; in a group that
+        integrates, those of X and the time (computed at the instant X holds)."""
+        if self.integrates:
+            return [o for o in self.outputs if not o.inputs]
+        return [o for o in self.outputs if o.of_state]
 
     @property
     def read_outputs(self) -> list:
         """The outputs computed when read."""
-        return self.outputs if self.integrates else [o for o in self.outputs if not o.of_state]
+        kept = {id(o) for o in self.state_outputs}
+        return [o for o in self.outputs if id(o) not in kept]
 
     def rate_slices(self, rate: int) -> list:
         """The (start, stop) in X of each discrete member at ``rate``."""

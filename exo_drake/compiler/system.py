@@ -25,9 +25,15 @@ each event by Drake (each through a context of its own: a source reads only the 
 then holds what Drake's modular diagram holds at T' before the updates there, where the
 loggers read it (Drake publishes before it updates). A second group holds T', the integrator's
 ideal next step and the rates due at T' (NaN before the first update: X is the initial
-state); every output is computed when read, and a read at any other time is refused with the
-fix named (the states are not known between). So is an integration whose step Drake's error
-control would shrink below its minimum.
+state). Every output of X and the time is a state output, computed by the update at T' from
+the new X (and by ``set_member_state`` at the time X holds), so a logger's publish at T' reads
+it from C++; only outputs reading a kept source are computed when read. The states are not
+known between updates, so the group refuses, with the fix named, a step that starts at any
+other time (a per-step check: the simulator stopped there for another system's event, a
+logger whose period is not a multiple of ``block_s``, which may have read the outputs; a run
+that merely ends between updates is not refused, and its final context is up to ``block_s``
+ahead), and a read of an output computed when read at another time. So is an integration whose
+step Drake's error control would shrink below its minimum.
 """
 
 from __future__ import annotations
@@ -68,8 +74,7 @@ class CompiledGroup(LeafSystem):
         self._x = self.DeclareDiscreteState(program.x0)
         if program.integrates:         # [T', ideal step, due at T' per rate]
             self._clock = self.DeclareDiscreteState(np.full(2 + len(program.rates), np.nan))
-        y0 = (np.zeros(0) if program.integrates
-              else module.state_outputs(program.x0, self._constants))
+        y0 = self._outputs_of(0.0, program.x0)
         self._nx, self._y, start = len(program.x0), [], 0
         for out in program.state_outputs:
             group = self.DeclareDiscreteState(y0[start:start + out.size])
@@ -87,11 +92,23 @@ class CompiledGroup(LeafSystem):
             self._periods = np.array([p for p, _ in program.rates])
             self._offsets = np.array([o for _, o in program.rates])
             self.DeclarePeriodicDiscreteUpdateEvent(self._block, 0.0, self._integrate)
+            self.DeclarePerStepDiscreteUpdateEvent(self._check_step)
             return
         for r, (period, offset) in enumerate(program.rates):
             due = np.arange(len(program.rates)) == r
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period, offset, lambda context, state, due=due: self._update(context, state, due))
+
+    def _outputs_of(self, t: float, x) -> np.ndarray:
+        """Y of X (at time t, in a group that integrates); NaN where an output cannot be
+        computed (a division by zero at a default state, or at a state partly set by
+        ``set_member_state``: set the other members' states too)."""
+        try:
+            if self.program.integrates:
+                return self.module.state_outputs(t, x, self._constants)
+            return self.module.state_outputs(x, self._constants)
+        except ArithmeticError:
+            return np.full(sum(out.size for out in self.program.state_outputs), np.nan)
 
     def _declare_read_output(self, out, function):
         ports = [self._inputs[m] for m in out.inputs]
@@ -99,7 +116,7 @@ class CompiledGroup(LeafSystem):
 
         def calc(context, output):
             if self.program.integrates:
-                self._check_time(context, out.name)
+                self._check_time(context, f"output {out.name!r} read")
             output.SetFromVector(function(
                 context.get_time(), context.get_discrete_state(x).CopyToVector(),
                 tuple(port.Eval(context) for port in ports), constants))
@@ -142,9 +159,10 @@ class CompiledGroup(LeafSystem):
                 source_context.SetTime(t_i)
                 values.append(port.Eval(source_context))
             inputs.append(np.array(values))
-        x, ideal, ok = self._step(times, dues, context.get_discrete_state(self._x).CopyToVector(),
-                                  tuple(inputs), self._constants, ideal, self._max_step,
-                                  self._accuracy)
+        x, ideal, ok, y = self._step(times, dues,
+                                     context.get_discrete_state(self._x).CopyToVector(),
+                                     tuple(inputs), self._constants, ideal, self._max_step,
+                                     self._accuracy)
         if not ok:
             raise RuntimeError(
                 f"{self.get_name()}: between t={times[0]:.6f} s and {times[-1]:.6f} s the "
@@ -152,17 +170,32 @@ class CompiledGroup(LeafSystem):
                 f"minimum (a NaN or a stiff state); {FIX}")
         discrete_state.set_value(self._x, x)
         discrete_state.set_value(self._clock, np.concatenate(([times[-1], ideal], due_next)))
+        for group, lo, hi in self._y:
+            discrete_state.set_value(group, y[lo:hi])
 
-    def _check_time(self, context, name: str):
-        """Refuses a read of output ``name`` at a time where X is not known (module
-        docstring)."""
+    def _check_step(self, context, discrete_state):
+        """Refuses a step from a time where X is not known (module docstring): the simulator
+        stopped there for another system's event, which may have read the outputs."""
+        self._check_time(context, "the simulator stopped for another system's event (which "
+                                  "may have read its outputs)")
+
+    def _check_time(self, context, what: str):
+        """Refuses ``what`` (a read of an output, a step) at a time where X is not known
+        (module docstring)."""
         t, valid = context.get_time(), context.get_discrete_state(self._clock).GetAtIndex(0)
         if not math.isnan(valid) and abs(t - valid) > 1e-9 * self.program.period_s:
             raise RuntimeError(
-                f"{self.get_name()}: output {name!r} read at t={t:.9f} s, but the continuous "
+                f"{self.get_name()}: {what} at t={t:.9f} s, but the continuous "
                 f"states it holds are those of t={valid:.9f} s (the group integrates between "
                 f"its updates, every {self._block} s from 0): read it then (a logger's period "
                 f"a multiple of that), or {FIX}")
+
+    def _valid_time(self, context) -> float:
+        """The time of the states X holds (module docstring)."""
+        if not self.program.integrates:
+            return context.get_time()
+        valid = context.get_discrete_state(self._clock).GetAtIndex(0)
+        return context.get_time() if math.isnan(valid) else valid
 
     def set_member_state(self, context, name: str, value):
         """Sets the state of the member system ``name`` (its name in the original diagram:
@@ -175,9 +208,7 @@ class CompiledGroup(LeafSystem):
         lo, hi = nodes[0].state
         x[lo:hi] = np.asarray(value, dtype=float)
         context.SetDiscreteState(self._x, x)
-        if self.program.integrates:                 # no state outputs: computed when read
-            return
-        y = self.module.state_outputs(x, self._constants)
+        y = self._outputs_of(self._valid_time(context), x)
         for group, lo, hi in self._y:
             context.SetDiscreteState(group, y[lo:hi])
 
