@@ -56,6 +56,29 @@ def Stamp_(period_s: float = 1e-3, gain: float = 2.0) -> Block:
                                                                (gain,)))))
 
 
+@kernel
+def weighted_and_more(x, w):
+    """[w x, x + 1]: longer than the outputs that call it declare (Drake trims it)."""
+    return np.concatenate((w * x, x + 1.0))
+
+
+@kernel
+def halve_and_add(u, x):
+    return 0.5 * x + u
+
+
+@block_system("Weighed_")
+def Weighed_(period_s: float = 1e-3) -> Block:
+    """Two outputs calling one kernel with array constants, each trimmed to its size."""
+    return Block(inputs=(InputPort("u", 2),),
+                 state=DiscreteState(np.array([0.2, -0.1]), period_s,
+                                     KernelCall(halve_and_add, ("u", STATE))),
+                 outputs=(OutputPort("a", 2, call=KernelCall(weighted_and_more, (STATE,),
+                                                             (np.array([1.0, 2.0]),))),
+                          OutputPort("b", 2, call=KernelCall(weighted_and_more, (STATE,),
+                                                             (np.array([-3.0, 0.5]),)))))
+
+
 @TemplateSystem.define("Slope_")
 def Slope_(T):
     """d/dy of y sin(y), entry by entry, through AutoDiff: a truth observer's kind of system
@@ -139,6 +162,36 @@ def test_time_reads_in_the_update_and_the_outputs():
     assert compiled.report.integrates
     modular = _compare(diagram, compiled, ["log_lag", "log_age"], 0.3, 1e-12)
     assert np.ptp(modular["log_lag"]) > 0.01
+
+
+def test_outputs_of_one_kernel_with_array_constants_trimmed_as_drake_does():
+    """Two outputs of one block calling the same kernel with array constants, which returns
+    more than they declare: each its own call, trimmed to its size as the block's Drake system
+    does, in phase 1 (a sine outside) and in a whole loop (a lag)."""
+    builder = DiagramBuilder()
+    weighed = builder.AddNamedSystem("weighed", Weighed_[None]())
+    wave = builder.AddNamedSystem("wave", Sine([1.0, 0.5], [3.0, 7.0], [0.3, 0.0], 2))
+    builder.Connect(wave.get_output_port(0), weighed.get_input_port())
+    for name in ("a", "b"):
+        LogVectorOutput(weighed.GetOutputPort(name), builder, 1e-3).set_name(f"log_{name}")
+    diagram = builder.Build()
+    modular = _compare(diagram, compile_diagram(diagram), ["log_a", "log_b"], 0.1, 1e-12)
+    assert modular["log_a"].shape == (2, 101)
+    assert not np.allclose(modular["log_a"], modular["log_b"])
+
+    builder = DiagramBuilder()
+    weighed = builder.AddNamedSystem("weighed", Weighed_[None]())
+    lag = _lag(builder)
+    builder.Connect(lag.get_output_port(), weighed.get_input_port())
+    builder.Connect(weighed.GetOutputPort("b"), lag.get_input_port())
+    for name, port in (("log_a", weighed.GetOutputPort("a")),
+                       ("log_lag", lag.get_output_port())):
+        LogVectorOutput(port, builder, 1e-3).set_name(name)
+    diagram = builder.Build()
+    compiled = compile_diagram(diagram)
+    assert compiled.report.integrates
+    modular = _compare(diagram, compiled, ["log_a", "log_lag"], 0.1, 1e-12)
+    assert np.ptp(modular["log_lag"]) > 1e-4
 
 
 def test_discrete_time_delay_is_drakes():

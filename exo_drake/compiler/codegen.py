@@ -122,8 +122,9 @@ class _Emitter:
             values["t"] = self.time
             return template.format(**values)
         out = node.block.outputs[k]
-        if out.call is not None:
-            return self.call(i, node.calls.index(out.call))
+        if out.call is not None:          # by identity: calls hold arrays; trimmed as Drake's
+            q = next(q for q, call in enumerate(node.calls) if call is out.call)
+            return f"{self.call(i, q)}[0:{out.size}]"
         source, lo, hi = out.slice_of
         if source == STATE:
             return f"{self.state(node)}[{lo}:{hi}]"
