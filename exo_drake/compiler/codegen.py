@@ -4,10 +4,11 @@ The module has three kinds of functions, each ``numba.njit(cache=True)``:
 
   update(t, x, xn, u, c, due)
                           the next [X, Y] at time t from X and the inputs the update reads
-                          (tuple u): every signal the due members' updates read, in
-                          topological order, then each member whose rate is due (``due[r]``)
-                          its own update kernel on its slice of the old X, the others' slices
-                          taken from xn (Drake's semantics: all updates of an instant read the
+                          (tuple u): for each rate due (``due[r]``), every signal its
+                          members' updates read, in topological order (computed only when
+                          that rate is due, again for each rate that reads it), then each
+                          member's own update kernel on its slice of the old X, the others'
+                          slices taken from xn (Drake's semantics: all updates of an instant read the
                           same state and the inputs at that instant; xn holds what the updates
                           of the other rates of that instant wrote), then Y =
                           state_outputs(X_next, c)
@@ -19,9 +20,12 @@ The module has three kinds of functions, each ``numba.njit(cache=True)``:
 A group that integrates (``Program.integrates``) has instead
 
   state_outputs(t, x, c)  the state outputs (every output of X and the time) at time t
-  derivative(t, xd, xc, c)
+  derivative(t, xd, xc, c, d...)
                           d/dt of the continuous states xc with the discrete states xd held:
-                          each continuous member's own derivative kernel
+                          each continuous member's own derivative kernel; the signals it reads
+                          that depend on neither xc nor the time (a held torque through a
+                          deadzone) are computed once per event by ``update`` and passed in
+                          (``d...``), not at every stage
   update(t, due, x, u, c, ideal, max_step, accuracy)
                           (X at t[-1], the ideal next step, success, Y at t[-1]) from X at
                           t[0]: at each event t[i] (i < len(t) - 1) the discrete updates due
@@ -52,6 +56,7 @@ import hashlib
 import importlib.util
 import inspect
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -79,12 +84,12 @@ class _Emitter:
     """Lines of code computing signals, each once, in topological order."""
 
     def __init__(self, program: Program, names: dict, inputs: dict, split: bool = False,
-                 time: str = "t"):
+                 time: str = "t", prefix: str = "s"):
         self.program, self.names, self.inputs = program, names, inputs
-        self.lines, self.done, self.active = [], {}, set()
-        self.split, self.time = split, time
+        self.lines, self.done, self.active, self.order = [], {}, set(), []
+        self.split, self.time, self.prefix = split, time, prefix
         """States as ``xd`` (discrete) and ``xc`` (continuous) instead of one ``x``; the
-        expression of the time (sources of the time only)."""
+        expression of the time (sources of the time only); the names' first letter."""
 
     def state(self, node) -> str:
         lo, hi = node.state
@@ -108,9 +113,10 @@ class _Emitter:
                              f"{self.program.nodes[read[1]].system.get_name()}")
         self.active.add(read)
         expression = self._expression(read[1], read[2])
-        name = f"s{read[1]}_{read[2]}"
+        name = f"{self.prefix}{read[1]}_{read[2]}"
         self.lines.append(f"    {name} = {expression}")
         self.done[read] = name
+        self.order.append(read)
         return name
 
     def _expression(self, i: int, k: int) -> str:
@@ -138,6 +144,22 @@ class _Emitter:
                 for r in call.reads]
         args += [f"c[{i}][{q}][{j}]" for j in range(len(call.constants))]
         return f"{self.names[id(call.kernel)]}({', '.join(args)})"
+
+
+def varies(program: Program, signal, memo: dict) -> bool:
+    """Whether ``signal`` changes between two events of a group that integrates: it reads a
+    continuous member's state, the time or an input, through the nodes between."""
+    if signal in memo:
+        return memo[signal]
+    if signal == TIME or signal[0] == "in":
+        return True
+    node = program.nodes[signal[1]]
+    if node.primitive is not None and "{t}" in node.primitive.outputs[signal[2]][1]:
+        memo[signal] = True
+        return True
+    memo[signal] = any(node.continuous if read == STATE else varies(program, read, memo)
+                       for read in node.output_reads(signal[2]))
+    return memo[signal]
 
 
 def kernel_names(program: Program) -> dict:
@@ -172,17 +194,25 @@ def generate(program: Program) -> tuple[str, dict]:
     return "\n".join(code) + "\n", called | (STEPPERS if program.integrates else {})
 
 
-def _discrete_updates(program: Program, emitter: _Emitter, start: str, size: int) -> list:
+def _discrete_updates(program: Program, names: dict, inputs: dict, start: str,
+                      size: int) -> list:
     """``out`` (X, and room for ``size`` more) from ``start`` and the lines storing each due
-    discrete member's update into it."""
+    discrete member's update into it: per rate, when it is due, the signals its members read
+    (``inputs``: the expression of each input), then their updates (a signal two rates read
+    is computed in each, once per rate due)."""
     nx = len(program.x0)
     body = [f"    out = np.empty({nx + size})", f"    out[:{nx}] = {start}"]
-    for i, node in enumerate(program.nodes):
-        if node.state is not None and not node.continuous:
-            due = "due[i, %d]" % node.rate if program.integrates else "due[%d]" % node.rate
-            body += [f"    if {due}:",
-                     f"        out[{node.state[0]}:{node.state[1]}] = "
-                     f"{emitter.call(i, len(node.calls) - 1)}"]
+    for r in range(len(program.rates)):
+        members = [i for i, node in enumerate(program.nodes)
+                   if node.state is not None and not node.continuous and node.rate == r]
+        if not members:
+            continue
+        emitter = _Emitter(program, names, inputs, time="t[i]" if program.integrates else "t",
+                           prefix=f"r{r}s")
+        stores = [f"    out[{program.nodes[i].state[0]}:{program.nodes[i].state[1]}] = "
+                  f"{emitter.call(i, len(program.nodes[i].calls) - 1)}" for i in members]
+        body += [f"    if due[{'i, ' if program.integrates else ''}{r}]:",
+                 *["    " + line for line in emitter.lines + stores]]
     return body
 
 
@@ -201,30 +231,35 @@ def _discrete(program: Program, names: dict) -> list:
     """state_outputs and update of a group without continuous members."""
     nx = len(program.x0)
     code = _state_outputs(program, names)
-    reads = program.update_inputs()
-    update = _Emitter(program, names, {m: f"u[{j}]" for j, m in enumerate(reads)})
-    body = _discrete_updates(program, update, "xn",
+    inputs = {m: f"u[{j}]" for j, m in enumerate(program.update_inputs())}
+    body = _discrete_updates(program, names, inputs, "xn",
                              sum(o.size for o in program.state_outputs))
     body += [f"    out[{nx}:] = state_outputs(out[:{nx}], c)", "    return out"]
-    return code + _function("update", "t, x, xn, u, c, due", [*update.lines, *body])
+    return code + _function("update", "t, x, xn, u, c, due", body)
 
 
 def _integrated(program: Program, names: dict) -> list:
     """derivative and update of a group that integrates (module docstring)."""
     nd, nc = program.nd, len(program.x0) - program.nd
     ny = sum(o.size for o in program.state_outputs)
-    derivative = _Emitter(program, names, {}, split=True)
+    derivative = _Emitter(program, names, {}, split=True, prefix="d")
     body = [f"    dx = np.empty({nc})"]
     for i, node in enumerate(program.nodes):
         if node.continuous:
             body.append(f"    dx[{node.state[0] - nd}:{node.state[1] - nd}] = "
                         f"{derivative.call(i, len(node.calls) - 1)}")
+    memo, held, stage = {}, [], []     # held: computed once per event, not at every stage
+    for read, line in zip(derivative.order, derivative.lines):
+        (stage if varies(program, read, memo) else held).append(line)
+    used = [derivative.done[read] for read in derivative.order
+            if not varies(program, read, memo)
+            and re.search(rf"\b{derivative.done[read]}\b", "\n".join(stage + body))]
     code = _state_outputs(program, names)
-    code += _function("derivative", "t, xd, xc, c", [*derivative.lines, *body, "    return dx"])
-    reads = program.update_inputs()
-    update = _Emitter(program, names, {m: f"u[{j}][i]" for j, m in enumerate(reads)},
-                      time="t[i]")
-    body = _discrete_updates(program, update, "x", 0)
+    code += _function("derivative", ", ".join(["t, xd, xc, c", *used]),
+                      [*stage, *body, "    return dx"])
+    inputs = {m: f"u[{j}][i]" for j, m in enumerate(program.update_inputs())}
+    body = _discrete_updates(program, names, inputs, "x", 0)
+    body += [f"    xd = out[:{nd}]", *held]
     body += [f"    y = out[{nd}:].copy()", f"    k = np.empty((3, {nc}))", "    tn = t[i]",
              "    while tn < t[i + 1]:",
              "        target = t[i + 1]",
@@ -236,7 +271,7 @@ def _integrated(program: Program, names: dict) -> list:
              "            step, limited = rk3_attempt(h_max, attempt, max_step)",
              "            for stage in range(3):",
              "                t_s, y_s = rk3_stage(stage, tn, step, y, k)",
-             f"                k[stage] = derivative(t_s, out[:{nd}], y_s, c)",
+             f"                k[stage] = derivative({', '.join(['t_s, xd, y_s, c', *used])})",
              "            y_1, error = rk3_combine(y, step, k)",
              "            accepted, attempt = rk3_adjust(error, step, accuracy, max_step)",
              "            if accepted:",
@@ -249,7 +284,7 @@ def _integrated(program: Program, names: dict) -> list:
              "        tn = target if step == h_max else tn + step",
              f"    out[{nd}:] = y", "    x = out"]
     loop = ["    for i in range(t.shape[0] - 1):",
-            *["    " + line for line in update.lines + body],
+            *["    " + line for line in body],
             "    return x, ideal, True, state_outputs(t[-1], x, c)"]
     return code + _function("update", "t, due, x, u, c, ideal, max_step, accuracy", loop)
 
