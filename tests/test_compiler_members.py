@@ -159,7 +159,9 @@ def test_time_reads_in_the_update_and_the_outputs():
     LogVectorOutput(stamp.GetOutputPort("age"), builder, 1e-3).set_name("log_age")
     diagram = builder.Build()
     compiled = compile_diagram(diagram)
-    assert compiled.report.integrates
+    assert compiled.report.integrates      # an output of the time too is served from C++
+    assert "stamp.age" in [o.name for o in compiled.group.program.state_outputs]
+    assert not compiled.group.program.read_outputs
     modular = _compare(diagram, compiled, ["log_lag", "log_age"], 0.3, 1e-12)
     assert np.ptp(modular["log_lag"]) > 0.01
 
