@@ -171,8 +171,7 @@ def test_estop_leaves_the_joints_passive_and_the_human_safe():
     logs = {k: v.FindLog(result.context) for k, v in built.loggers.items()}
     t = logs["exo_torque"].sample_times()
     np.testing.assert_array_equal(logs["exo_torque"].data()[:, t > 1.002], 0.0)   # power cut
-    x = built.systems["plant"].GetPositionsAndVelocities(
-        built.systems["plant"].GetMyContextFromRoot(result.context))
+    x = built.state_of("plant", result.context)
     assert np.all(np.isfinite(x)) and np.all(np.abs(x[:4]) < 2.0)
     assert np.max(m["max_abs_interaction_torque_Nm"]) < SAFE_INTERACTION_TORQUE_NM
 
