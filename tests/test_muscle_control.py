@@ -218,3 +218,23 @@ def test_excitation_and_activation_dynamics_compile():
     builder = DiagramBuilder()
     add_activation(builder)
     assert_compiles_to_the_same_logs(builder, ("excitation", "dynamics", "angle_lag"))
+
+
+def test_a_muscle_without_an_active_range_is_finite_and_takes_only_the_cocontraction():
+    """At 4 rad of elbow flexion (past the joint's range: a run whose arm has run away, as a
+    frozen elbow sensor made one in a study) the biceps' fibres are so far off eq (4)'s curve
+    that no activation changes its force: its excitation is the co-contraction drive alone,
+    finite, where it was a division by zero."""
+    from exo_drake.human.muscle import MuscleSetParams, hill_constants, hill_kernel
+    from exo_drake.human.muscle_control import excitations
+    muscles = MuscleSetParams()
+    q = np.array([0.0, 4.0])
+    c = hill_constants(muscles)
+    active = hill_kernel(np.ones(4), q, *c)[0] - hill_kernel(np.zeros(4), q, *c)[0]
+    biceps = list(muscles.names).index("BILH")
+    assert active[biceps] == 0.0 and np.all(np.delete(active, biceps) > 100.0)
+    for demand in ([0.0, 0.0], [2.0, 3.0], [-2.0, -3.0]):
+        u = excitations(np.array(demand), 0.3, q, muscles, -1.5)
+        assert np.all(np.isfinite(u)) and np.all((u >= 0.0) & (u <= 1.0))
+        a_biceps = (np.exp(-1.5 * u[biceps]) - 1.0) / (np.exp(-1.5) - 1.0)   # eq (1)
+        assert a_biceps == pytest.approx(0.3, rel=1e-12)

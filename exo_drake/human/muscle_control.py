@@ -100,9 +100,13 @@ def excitation_constants(muscles: MuscleSetParams) -> tuple:
 @kernel
 def toward_point(error, side, cap):
     """Activation one muscle (``side``: +1 flexor, -1 extensor; ``cap``: its active torque
-    range) adds for a torque error on its joint: its share when the error is on its side."""
+    range) adds for a torque error on its joint: its share when the error is on its side; none
+    from a muscle with no active range at this posture (its fibres off the force-length curve,
+    eq (4): no activation changes its force)."""
     e = side * error
-    return select(greater(e, 0.0), e, 0.0 * e) / cap
+    has_range = greater(cap, 0.0)
+    share = select(greater(e, 0.0), e, 0.0 * e) / select(has_range, cap, 0.0 * cap + 1.0)
+    return select(has_range, share, 0.0 * share)
 
 
 CORRECTIONS = 2
@@ -128,7 +132,11 @@ def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f
         cap[i] = np.abs(total) * (f1[i] - f0[i])
     a = result_array(m, f0, cocontraction * demand)
     for i in range(m):                                            # c min(cap) / cap_i + toward
-        base = cocontraction * clip(cap[partner[i]] / cap[i], 0.0, 1.0)
+        # a muscle without an active range (cap 0: no activation changes its force) takes the
+        # whole co-contraction drive, the ratio's limit as its own range shrinks
+        ratio = select(greater(cap[i], 0.0), cap[partner[i]] / select(
+            greater(cap[i], 0.0), cap[i], 0.0 * cap[i] + 1.0), 0.0 * cap[i] + 1.0)
+        base = cocontraction * clip(ratio, 0.0, 1.0)
         a[i] = clip(base + toward_point(d[joint[i]], side[i], cap[i]), 0.0, 1.0)
     for _ in range(corrections):
         force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
