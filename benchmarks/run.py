@@ -170,12 +170,13 @@ def _throughput(runs, spec, workers, scheduler=None) -> dict:
                        scheduler=scheduler, progress=False)
         wall = time.perf_counter() - start
         rows = read_rows(db)
-    ok = sum(r["status"] == "ok" for r in rows)
-    if ok != runs:
-        raise RuntimeError(f"throughput study: {runs - ok} of {runs} runs failed")
+    if len(rows) != runs:
+        raise RuntimeError(f"throughput study: {runs - len(rows)} of {runs} runs have no row")
     walls = [r["wall_time_s"] for r in rows]
     steady = float(np.median(walls))
+    # a run that diverges is a result of the study (the shipped spec's faults make some)
     return {"runs_per_min": runs / wall * 60.0, "wall_s": wall,
+            "failed": sum(r["status"] != "ok" for r in rows),
             "mean_run_wall_s": float(np.mean(walls)), "median_run_wall_s": steady,
             "fixed_s": max(0.0, wall - runs * steady / workers)}
 
@@ -322,6 +323,7 @@ def main(argv=None):
         mc[f"{name}_mean_run_wall_s"] = t["mean_run_wall_s"]
         mc[f"{name}_median_run_wall_s"] = t["median_run_wall_s"]
         mc[f"{name}_fixed_s"] = t["fixed_s"]
+        mc[f"{name}_failed_runs"] = t["failed"]
         mc[f"{name}_projected_minutes_for_1000_runs_of_20s"] = _projected_minutes(
             t, workers, 1000, scale)
         print(f"  {name.replace('_', ' ')}: {t['runs_per_min']:.1f} runs/min, "
