@@ -20,3 +20,10 @@ def test_warm_up_compiles_the_kernels_a_loop_uses():
 def test_unknown_scenario_or_form_is_named(kw, match):
     with pytest.raises(ValueError, match=match):
         warm_kernels(**kw)
+
+
+def test_any_loop_reference_is_warmed():
+    """A user's loop by its file reference: its diagram compiled and run once, both forms."""
+    from pathlib import Path
+    user = Path(__file__).resolve().parent.parent / "examples" / "user_loop.py"
+    assert warm_kernels((f"{user}:LOOP",)) > 0.0

@@ -19,21 +19,26 @@ FORMS = ("compiled", "modular")
 
 def warm_kernels(scenarios=SCENARIOS, duration_s: float = 2e-3, forms=FORMS) -> float:
     """Simulates ``duration_s`` of each loop of ``scenarios`` (upper limb: the active human and
-    eq (19); lower limb: every controller) in each of ``forms`` (``"compiled"``: the diagram
-    through ``exo_drake.compiler``, as scripts and studies run it; ``"modular"``: one system
-    per block), which compiles each kernel and generated step or loads it from the cache.
-    Returns the wall time (s)."""
+    eq (19); lower limb: every controller; any other registered loop or ``"module:NAME"`` /
+    ``"file.py:NAME"`` reference: its default scenario) in each of ``forms``
+    (``"compiled"``: the diagram through ``exo_drake.compiler``, as scripts and studies run it;
+    ``"modular"``: one system per block), which compiles each kernel and generated step or
+    loads it from the cache. Returns the wall time (s)."""
+    from exo_drake.studies.loops import get_loop
     start = time.perf_counter()
-    unknown = set(scenarios) - set(SCENARIOS)
-    if unknown:
-        raise ValueError(f"scenarios={tuple(scenarios)!r}: unknown {sorted(unknown)}; allowed: "
-                         f"{SCENARIOS}")
+    others = []
+    for name in scenarios:
+        if name not in SCENARIOS:
+            try:
+                others.append(get_loop(name))
+            except ValueError:
+                raise ValueError(f"scenarios={tuple(scenarios)!r}: unknown [{name!r}]; "
+                                 f"allowed: {SCENARIOS} or a loop reference") from None
     if isinstance(forms, str) or not set(forms) <= set(FORMS):
         raise ValueError(f"forms={forms!r}: allowed are {FORMS}")
     from exo_drake.compiler.built import simulate_compiled
     from exo_drake.faults import Fault
     from exo_drake.simulation import simulate
-    from exo_drake.studies.loops import get_loop
 
     def run(loop, s):
         built = loop.build(s, Fault())
@@ -59,5 +64,7 @@ def warm_kernels(scenarios=SCENARIOS, duration_s: float = 2e-3, forms=FORMS) -> 
             for kind in CONTROLLERS:
                 name = "lower_limb" if kind == "rbf_fvi" else f"lower_limb_{kind}"
                 run(get_loop(name), LowerLimbScenario(cycles=1))
+        for loop in others:
+            run(loop, loop.scenario())
     return time.perf_counter() - start
 
