@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from exo_drake.kernels import kernel
-from exo_drake.scalar import clip
+from exo_drake.scalar import clip, result_array
 
 if TYPE_CHECKING:
     from exo_drake.robot.plants import TwoLinkParams
@@ -103,24 +103,39 @@ def two_link_inverse_dynamics_kernel(q, v, vdot, a11, a12, a22, b, g1, g2):
 
 
 @kernel
+def two_link_acceleration_point(q1, q2, v1, v2, tau1, tau2, a11, a12, a22, b, g1, g2):
+    """``two_link_acceleration_kernel`` on single scalars: (v1', v2'). The kernels below write
+    it into their own results: compiled, each small array built on the way (the acceleration,
+    the clamped actuation, the slices joined) would be an allocation at every stage."""
+    cq, sq = np.cos(q2), np.sin(q2)
+    m11, m12, h = a11 + 2.0 * b * cq, a12 + b * cq, b * sq
+    s1, s12 = np.sin(q1), np.sin(q1 + q2)
+    r1 = tau1 + h * (2.0 * v1 * v2 + v2 * v2) - g1 * s1 - g2 * s12
+    r2 = tau2 - h * v1 * v1 - g2 * s12
+    det = m11 * a22 - m12 * m12
+    return (a22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+@kernel
 def two_link_acceleration_kernel(q, v, tau, a11, a12, a22, b, g1, g2):
     """The forward dynamics v' = M(q)^-1 (tau - C(q, v) v - G(q)) in closed form (2 x 2
     inverse; constants from ``two_link_coefficients``), any scalar type."""
-    cq, sq = np.cos(q[1]), np.sin(q[1])
-    m11, m12, h = a11 + 2.0 * b * cq, a12 + b * cq, b * sq
-    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
-    r1 = tau[0] + h * (2.0 * v[0] * v[1] + v[1] * v[1]) - g1 * s1 - g2 * s12
-    r2 = tau[1] - h * v[0] * v[0] - g2 * s12
-    det = m11 * a22 - m12 * m12
-    return np.array([(a22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+    out = result_array(2, q, v, tau)
+    out[0], out[1] = two_link_acceleration_point(q[0], q[1], v[0], v[1], tau[0], tau[1],
+                                                 a11, a12, a22, b, g1, g2)
+    return out
 
 
 @kernel
 def two_link_state_derivative_kernel(tau, x, limit, a11, a12, a22, b, g1, g2):
     """d/dt [q, v] of the limb in closed form with the actuation ``tau`` clamped to
     [-limit, limit], as the continuous MultibodyPlant clamps it to its effort limits."""
-    return np.concatenate((x[2:4], two_link_acceleration_kernel(
-        x[:2], x[2:4], clip(tau, -limit, limit), a11, a12, a22, b, g1, g2)))
+    out = result_array(4, tau, x)
+    out[0], out[1] = x[2], x[3]
+    out[2], out[3] = two_link_acceleration_point(
+        x[0], x[1], x[2], x[3], clip(tau[0], -limit[0], limit[0]),
+        clip(tau[1], -limit[1], limit[1]), a11, a12, a22, b, g1, g2)
+    return out
 
 
 @kernel
@@ -130,12 +145,18 @@ def coupled_two_link_state_derivative_kernel(tau_exo, tau_human, x, exo_limit, h
     each chain's closed form (``two_link_state_derivative_kernel``) with its own actuation
     (N m) clamped to its effort limits; ``exo`` and ``human`` are the chains'
     ``two_link_coefficients`` as arrays of 6. Nothing couples the chains inside the plant."""
-    d_e = two_link_state_derivative_kernel(tau_exo, np.concatenate((x[0:2], x[4:6])), exo_limit,
-                                           exo[0], exo[1], exo[2], exo[3], exo[4], exo[5])
-    d_h = two_link_state_derivative_kernel(tau_human, np.concatenate((x[2:4], x[6:8])),
-                                           human_limit, human[0], human[1], human[2], human[3],
-                                           human[4], human[5])
-    return np.concatenate((d_e[0:2], d_h[0:2], d_e[2:4], d_h[2:4]))
+    out = result_array(8, tau_exo, tau_human, x)
+    for i in range(4):
+        out[i] = x[4 + i]
+    out[4], out[5] = two_link_acceleration_point(
+        x[0], x[1], x[4], x[5], clip(tau_exo[0], -exo_limit[0], exo_limit[0]),
+        clip(tau_exo[1], -exo_limit[1], exo_limit[1]),
+        exo[0], exo[1], exo[2], exo[3], exo[4], exo[5])
+    out[6], out[7] = two_link_acceleration_point(
+        x[2], x[3], x[6], x[7], clip(tau_human[0], -human_limit[0], human_limit[0]),
+        clip(tau_human[1], -human_limit[1], human_limit[1]),
+        human[0], human[1], human[2], human[3], human[4], human[5])
+    return out
 
 
 @kernel
