@@ -132,12 +132,12 @@ def weight_step_kernel(W, s, z2_hat, period, gamma, theta):
 
 
 @kernel
-def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq,
-                       scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
-                       robust, boundary, gamma, theta, gamma_tau, theta_tau, period, use_nn,
-                       use_dz, learning):
-    """Eq (45) and the Euler step of (46)-(47) on arrays (constants from ``law_constants``); the
-    torque joint by joint (compiled, whole-array operations would allocate their results)."""
+def law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq, scale,
+               corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar, robust, boundary,
+               use_nn, use_dz):
+    """Eq (45) on arrays: (tau, z2_hat, S (empty without the network), S_tau (empty without the
+    dead-zone compensation)), the torque joint by joint (compiled, whole-array operations would
+    allocate their results)."""
     n = x1.shape[0]
     z2_hat = result_array(n, x2_hat, qr_dot)
     tau = result_array(n, x2_hat, qr_dot, z1)
@@ -145,19 +145,34 @@ def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, cent
         z2_hat[i] = x2_hat[i] - qr_dot[i]
         tau[i] = -z1[i] - K2[i] * z2_hat[i] + robust_kernel(z2_hat[i], f_bar[i], robust,
                                                              boundary)
-    W_next, W_tau_next = W, W_tau
+    s, s_tau = result_array(0, x1, x2_hat), result_array(0, tau_prev, x1, x2_hat)
     if use_nn:
         s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), centres, c_sq, scale,
                          corner)
         tau = tau + vecmat(s, W)
-        if learning:
-            W_next = weight_step_kernel(W, s, z2_hat, period, gamma, theta)
     if use_dz:
         s_tau = basis_kernel(np.concatenate((tau_prev, x1, x2_hat)), centres_tau, c_sq_tau,
                              scale_tau, corner_tau)
         tau = tau + vecmat(s_tau, W_tau)
-        if learning:
-            W_tau_next = weight_step_kernel(W_tau, s_tau, z2_hat, period, gamma_tau, theta_tau)
+    return tau, z2_hat, s, s_tau
+
+
+@kernel
+def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq,
+                       scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
+                       robust, boundary, gamma, theta, gamma_tau, theta_tau, period, use_nn,
+                       use_dz, learning):
+    """Eq (45) (``law_torque``) and the Euler step of (46)-(47) on arrays (constants from
+    ``law_constants``)."""
+    tau, z2_hat, s, s_tau = law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau,
+                                       centres, c_sq, scale, corner, centres_tau, c_sq_tau,
+                                       scale_tau, corner_tau, K2, f_bar, robust, boundary,
+                                       use_nn, use_dz)
+    W_next, W_tau_next = W, W_tau
+    if use_nn and learning:
+        W_next = weight_step_kernel(W, s, z2_hat, period, gamma, theta)
+    if use_dz and learning:
+        W_tau_next = weight_step_kernel(W_tau, s_tau, z2_hat, period, gamma_tau, theta_tau)
     return tau, W_next, W_tau_next
 
 
@@ -208,14 +223,41 @@ def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basi
 
 
 @kernel
+def weight_step_into(out, x, offset, nodes, s, z2_hat, period, gamma, theta, learning):
+    """``weight_step_kernel`` on weights stacked column-major in ``x`` from ``offset`` (nodes x
+    n, n = len(z2_hat)), written into ``out`` at the same place (copied when not ``learning``):
+    the controller's next state without the intermediate matrices."""
+    n = z2_hat.shape[0]
+    if learning:
+        for i in range(n):
+            for j in range(nodes):
+                k = offset + i * nodes + j
+                out[k] = x[k] - period * gamma[i] * (s[j] * z2_hat[i] + theta[i] * x[k])
+    else:
+        for k in range(offset, offset + nodes * n):
+            out[k] = x[k]
+
+
+@kernel
 def controller_update_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, x, law):
     """The controller block's discrete update: eq (45) and the Euler step of (46)-(47) on its
-    state x = [tau, W, W_tau] (``weights_of_state``); ``law``: ``law_constants``' tuple."""
-    n = x1.shape[0]
-    W, W_tau = weights_of_state(x, n, law[0].shape[0], law[4].shape[0])
-    tau, W_next, W_tau_next = control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, x[:n], W,
-                                                 W_tau, *law)
-    return controller_state_kernel(tau, W_next, W_tau_next)
+    state x = [tau, W, W_tau] (``weights_of_state``); ``law``: ``law_constants``' tuple. The
+    torque by ``law_torque``, the weights stepped straight into the next state (a loop: the
+    intermediate matrices and their copy into the state cost about as much as the step)."""
+    n, nodes, nodes_tau = x1.shape[0], law[0].shape[0], law[4].shape[0]
+    W, W_tau = weights_of_state(x, n, nodes, nodes_tau)
+    tau, z2_hat, s, s_tau = law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, x[:n], W, W_tau,
+                                       law[0], law[1], law[2], law[3], law[4], law[5], law[6],
+                                       law[7], law[8], law[9], law[10], law[11], law[17],
+                                       law[18])
+    out = result_array(x.shape[0], tau, x)
+    for i in range(n):
+        out[i] = tau[i]
+    weight_step_into(out, x, n, nodes, s, z2_hat, law[16], law[12], law[13],
+                     law[17] and law[19])
+    weight_step_into(out, x, n + nodes * n, nodes_tau, s_tau, z2_hat, law[16], law[14],
+                     law[15], law[18] and law[19])
+    return out
 
 
 @kernel
