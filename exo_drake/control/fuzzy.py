@@ -151,24 +151,34 @@ def mamdani_kernel(mu_e, mu_ec, tables, output_mf, universe):
     memberships, per output set the strongest rule concluding it, aggregation = max of the
     clipped output sets, centroid over the discrete universe (0 where nothing fires). Returns
     (k, n_tables). Written as loops: compiled, they skip the (k, tables, 7, R) temporaries the
-    array form needs (float only; the fuzzy controllers run in double)."""
+    array form needs (float only; the fuzzy controllers run in double). Memberships and output
+    sets are never negative, so a rule of membership 0 and an output set of strength 0 change no
+    maximum: the loops skip them (a few of the 49 rules fire and of the 7 sets are active; the
+    centroid over the universe, the cost, then runs over the active sets only)."""
     k, n_tables, n_points = mu_e.shape[0], tables.shape[0], universe.shape[0]
     out = np.zeros((k, n_tables))
     strength = np.zeros(7)
+    active = np.zeros(7, dtype=np.int64)
     for n in range(k):
         for t in range(n_tables):
             strength[:] = 0.0
             for i in range(7):
-                for j in range(7):
-                    w = min(mu_ec[n, i], mu_e[n, j])
-                    s = tables[t, i, j]
-                    if w > strength[s]:
-                        strength[s] = w
+                if mu_ec[n, i] > 0.0:
+                    for j in range(7):
+                        w = min(mu_ec[n, i], mu_e[n, j])
+                        s = tables[t, i, j]
+                        if w > strength[s]:
+                            strength[s] = w
+            n_active = 0
+            for s in range(7):
+                if strength[s] > 0.0:
+                    active[n_active] = s
+                    n_active += 1
             num, den = 0.0, 0.0
             for r in range(n_points):
                 aggregate = 0.0
-                for s in range(7):
-                    clipped = min(strength[s], output_mf[s, r])
+                for a in range(n_active):
+                    clipped = min(strength[active[a]], output_mf[active[a], r])
                     if clipped > aggregate:
                         aggregate = clipped
                 num += aggregate * universe[r]
