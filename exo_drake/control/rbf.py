@@ -201,9 +201,10 @@ def rbf_layer_kernel(now, before, f_n, e_n, ec_n, s, g, input_weights, low, high
                                np.array([g[j, 0], g[j, 2]]))
         b = rbf_network_kernel(now[j, n_k:], np.array([f_n[j], ec_n[j]]), input_weights, s[j],
                                np.array([g[j, 1]]))
-        grad = np.concatenate((k[2:], b[1:]))
-        step = now[j] - rate * grad + momentum * (now[j] - before[j])
-        out[j * now.shape[1]:(j + 1) * now.shape[1]] = np.minimum(np.maximum(step, low), high)
+        for m in range(now.shape[1]):          # grad = [k[2:], b[1:]], a loop (no temporaries)
+            grad = k[2 + m] if m < n_k else b[1 + m - n_k]
+            step = now[j, m] - rate * grad + momentum * (now[j, m] - before[j, m])
+            out[j * now.shape[1] + m] = np.minimum(np.maximum(step, low[m]), high[m])
         base = 2 * now.shape[1] + 3 * j
         out[base], out[base + 1], out[base + 2] = k[0], b[0], k[1]
     return out
