@@ -162,7 +162,7 @@ def rbf_network_kernel(theta, inputs, input_weights, s, g):
     (x_j - c_j) / b_j^2 and dE/db_j = (w_j . s g) d_j (x_j - c_j)^2 / b_j^3."""
     n, n_out = N_NODES, g.shape[0]
     c, b = theta[:n], theta[n:2 * n]
-    d, diff = gaussian_per_node(input_weights @ inputs, c, b)
+    d, diff = gaussian_per_node(matvec(input_weights, inputs), c, b)
     out = np.zeros(n_out + theta.shape[0])
     for j in range(n):
         de_dd = 0.0
