@@ -120,10 +120,9 @@ def two_link_acceleration_point(q1, q2, v1, v2, tau1, tau2, a11, a12, a22, b, g1
 def two_link_acceleration_kernel(q, v, tau, a11, a12, a22, b, g1, g2):
     """The forward dynamics v' = M(q)^-1 (tau - C(q, v) v - G(q)) in closed form (2 x 2
     inverse; constants from ``two_link_coefficients``), any scalar type."""
-    out = result_array(2, q, v, tau)
-    out[0], out[1] = two_link_acceleration_point(q[0], q[1], v[0], v[1], tau[0], tau[1],
-                                                 a11, a12, a22, b, g1, g2)
-    return out
+    a1, a2 = two_link_acceleration_point(q[0], q[1], v[0], v[1], tau[0], tau[1], a11, a12,
+                                         a22, b, g1, g2)
+    return np.array([a1, a2])     # compiled, faster than two stores into np.empty(2)
 
 
 @kernel
