@@ -64,6 +64,7 @@ def weighted_and_more(x, w):
 
 @kernel
 def halve_and_add(u, x):
+    """x_next = x / 2 + u."""
     return 0.5 * x + u
 
 
