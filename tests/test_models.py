@@ -95,3 +95,15 @@ def test_a_wheel_carries_its_data_and_runs_from_an_empty_folder(tmp_path):
     bench = subprocess.run([command, "bench", "--out", "b"], cwd=empty, env=env,
                            capture_output=True, text=True, timeout=120)
     assert bench.returncode == 2 and "needs a clone" in bench.stderr
+
+
+def test_the_wheel_lists_every_subpackage():
+    """Every package folder of ``exo_drake`` is in pyproject's explicit package list (a
+    subpackage missing there is missing from the wheel: ``exo_drake.compiler`` once was)."""
+    import tomllib
+    root = Path(__file__).resolve().parent.parent
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "packages"])
+    found = {".".join(p.parent.relative_to(root).parts)
+             for p in (root / "exo_drake").rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)
