@@ -284,6 +284,23 @@ def kernel(fn):
     return dispatch
 
 
+
+def double_only(reason: str):
+    """Decorator of a kernel ``k`` (above ``@kernel``): ``k`` refuses Drake's other scalar types
+    where a block declares it (``exo_drake.block`` takes ``k.for_scalar(T)`` for its
+    ``LeafSystem_[T]``), so the block's ``ToAutoDiffXd`` and ``ToSymbolic`` raise ValueError
+    naming ``k`` and ``reason`` instead of failing inside the kernel at its first evaluation."""
+    def mark(k):
+        of_scalar = k.for_scalar
+
+        def for_scalar(T):
+            if T is not float:
+                raise ValueError(f"{k.__name__}: {reason}")
+            return of_scalar(T)
+        k.for_scalar = for_scalar
+        return k
+    return mark
+
 if numba is not None:
     # numba implementations of exo_drake.scalar's branch helpers: the float meaning of each
     @overload(scalar.select)

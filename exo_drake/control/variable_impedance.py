@@ -96,7 +96,7 @@ from exo_drake.block import (
 )
 from exo_drake.control.fuzzy import KD_RULES, KI_RULES, KP_RULES, FuzzyInference, fuzzy_kernel
 from exo_drake.control.rbf import RbfNetwork, rbf_layer_kernel
-from exo_drake.kernels import kernel
+from exo_drake.kernels import double_only, kernel
 from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.robot.plants import (
     TwoLinkParams,
@@ -105,7 +105,6 @@ from exo_drake.robot.plants import (
     two_link_coefficients,
     two_link_inverse_dynamics_kernel,
 )
-from exo_drake.robot.safety import double_only
 from exo_drake.scalar import clip
 
 CONTROLLERS = ("torque_feedback", "impedance", "fvi", "rbf_fvi")

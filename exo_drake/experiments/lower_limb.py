@@ -380,8 +380,8 @@ def metrics(built: Built, result) -> dict:
     the compensation torque per joint; ``chatter_rms_Nm`` the exoskeleton torque's above 5 Hz.
     """
     logs = find_logs(built, result.context)
-    # the supervisor's state is [latch (4 n), consistency window]: the latch records the stops
-    events = (stop_events(built.state_of("safety", result.context)[:8])
+    events = (stop_events(built.state_of("safety", result.context),
+                          len(built.systems["safety_params"].lower_rad))
               if built.systems["safety"] is not None else [])
     bookkeeping = {"status": result.status, "message": result.message,
                    "safety_stops": len(events), "safety_events": events,

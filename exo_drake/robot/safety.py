@@ -54,7 +54,7 @@ from exo_drake.block import (
     OutputPort,
     block_system,
 )
-from exo_drake.kernels import as_array, kernel
+from exo_drake.kernels import as_array, double_only, kernel
 from exo_drake.params import check_finite, check_positive, check_range
 
 CAUSES = {1: "joint range", 2: "current threshold", 3: "emergency stop",
@@ -233,28 +233,12 @@ def motor_current_kernel(tau, torque_per_amp):
     return np.abs(tau) / torque_per_amp
 
 
-def stop_events(s) -> list[dict]:
-    """The latched stops recorded in a latch state: time, joint, cause."""
-    n = len(s) // 4
+def stop_events(state, n: int) -> list[dict]:
+    """The latched stops recorded in a ``SafetySupervisor``'s state (its latch part, the first
+    4 ``n`` entries, for ``n`` joints): time, joint, cause."""
+    s = state[:4 * n]
     return [{"time_s": float(s[n + j]), "joint": j, "cause": CAUSES[int(s[2 * n + j])]}
             for j in range(n) if s[j] > 0 and s[2 * n + j] > 0]
-
-
-def double_only(reason: str):
-    """Decorator of a kernel ``k`` (above ``@kernel``): ``k`` refuses Drake's other scalar types
-    where a block declares it (``exo_drake.block`` takes ``k.for_scalar(T)`` for its
-    ``LeafSystem_[T]``), so the block's ``ToAutoDiffXd`` and ``ToSymbolic`` raise ValueError
-    naming ``k`` and ``reason`` instead of failing inside the kernel at its first evaluation."""
-    def mark(k):
-        of_scalar = k.for_scalar
-
-        def for_scalar(T):
-            if T is not float:
-                raise ValueError(f"{k.__name__}: {reason}")
-            return of_scalar(T)
-        k.for_scalar = for_scalar
-        return k
-    return mark
 
 
 RULES_IN_DOUBLE = ("Section 5's rules branch on the signals and run in double only; leave the "
@@ -294,7 +278,7 @@ class SupervisorViews:
     def events(self, root_context) -> list[dict]:
         """The latched stops recorded in the diagram's root context: time, joint, cause."""
         state = self.GetMyContextFromRoot(root_context).get_discrete_state_vector()
-        return stop_events(state.CopyToVector()[:4 * len(self.params.lower_rad)])
+        return stop_events(state.CopyToVector(), len(self.params.lower_rad))
 
 
 @block_system("SafetySupervisor_", views=SupervisorViews)
