@@ -310,10 +310,24 @@ def source_key(source: str, called: dict) -> str:
     return digest.hexdigest()[:16]
 
 
+_LOADED: dict = {}
+"""The modules this process has loaded, by ``source_key``: a study's runs of one loop compile
+diagrams of one source, whose module (and numba's compiled functions in it) is loaded from
+disk once per process, not once per run (0.1-0.2 s each)."""
+
+
 def load(source: str, called: dict):
     """The generated module of ``source`` (written once to the cache, module docstring), with
-    the kernels ``called`` ({name: kernel}) as its globals."""
+    the kernels ``called`` ({name: kernel}) as its globals; loaded once per process."""
     key = source_key(source, called)
+    if key not in _LOADED:
+        _LOADED[key] = _load(source, called, key)
+    return _LOADED[key]
+
+
+def _load(source: str, called: dict, key: str):
+    """``load``'s module of ``source``, imported from its file in the cache (written first when
+    no other process has written it)."""
     path = _cache_root() / f"diagram_{key}.py"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
