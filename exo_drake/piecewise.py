@@ -19,6 +19,8 @@ output; Drake exposes no getter for a source's trajectory, hence the record (a l
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 
@@ -27,18 +29,26 @@ from exo_drake.kernels import kernel
 
 
 def piecewise_arrays(trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """(breaks (n + 1), coefficients (n segments, rows, degree + 1)) of a column trajectory."""
+    """(breaks (n + 1), coefficients (n segments, rows, degree + 1)) of a column trajectory.
+
+    Coefficient j of segment i is the trajectory's j-th derivative at the segment's start
+    divided by j! (Drake evaluates a break with the segment that starts there): Drake's own
+    coefficients, to round-off, read in one vectorised call per derivative instead of one
+    ``getPolynomial`` per segment and row (a 20 s human's plan has thousands)."""
     if trajectory.cols() != 1:
         raise ValueError(f"a trajectory of {trajectory.rows()} x {trajectory.cols()}: "
                          f"only column trajectories (cols = 1) are evaluated here")
     n, rows = trajectory.get_number_of_segments(), trajectory.rows()
     degree = max(trajectory.getSegmentPolynomialDegree(i) for i in range(n))
+    breaks = np.asarray(trajectory.get_segment_times(), float)
     coefficients = np.zeros((n, rows, degree + 1))
-    for i in range(n):
-        for r in range(rows):
-            c = trajectory.getPolynomial(i, r, 0).GetCoefficients()
-            coefficients[i, r, :len(c)] = c
-    return np.asarray(trajectory.get_segment_times(), float), coefficients
+    derivative = trajectory
+    for j in range(degree + 1):
+        if j:
+            derivative = derivative.derivative(1)
+        values = np.asarray(derivative.vector_values(breaks[:-1])).reshape(rows, n)
+        coefficients[:, :, j] = values.T / math.factorial(j)
+    return breaks, coefficients
 
 
 @kernel
