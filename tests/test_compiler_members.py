@@ -24,7 +24,13 @@ from test_compiler import DiscretePD, PDParams, _dispositions, _finder, _run
 from exo_drake.block import STATE, TIME, Block, DiscreteState, InputPort, KernelCall, OutputPort
 from exo_drake.block import block_system
 from exo_drake.compiler import compile_diagram
-from exo_drake.compiler.primitives import discrete_delay_block, linear_system_block
+from exo_drake.compiler.primitives import (
+    discrete_delay_block,
+    linear_derivative,
+    linear_output,
+    linear_system_block,
+    sparse,
+)
 from exo_drake.compiler.system import next_sample
 from exo_drake.kernels import kernel
 from exo_drake.simulation import simulate
@@ -223,6 +229,29 @@ def test_discrete_time_delay_is_drakes():
     logs = _logs_from(diagram, compiled, delay, buffer, "log_delayed", 0.1)
     np.testing.assert_array_equal(logs[1], logs[0])
     np.testing.assert_array_equal(logs[0][:, :4], [[0, 2, 4, 6], [1, 3, 5, 7]])
+
+
+def test_sparse_products_are_the_dense_loops_floats():
+    """A LinearSystem's matrices are held as their nonzeros (``sparse``): A x + B u and
+    C x + D u equal the dense loops (every term, in column order, as compiled ``matvec``) bit
+    for bit, for a block-diagonal A with an empty row and a zero D."""
+    def dense(M, v):
+        out = np.zeros(M.shape[0])
+        for i in range(M.shape[0]):
+            for j in range(M.shape[1]):
+                out[i] += M[i, j] * v[j]
+        return out
+
+    rng = np.random.default_rng(3)
+    A = np.kron(np.eye(3), rng.normal(size=(4, 4)))
+    A[5] = 0.0
+    B, C, D = rng.normal(size=(12, 2)), rng.normal(size=(3, 12)), np.zeros((3, 2))
+    x, u = rng.normal(size=12), rng.normal(size=2)
+    starts, cols, values = sparse(A)
+    assert values.size == np.count_nonzero(A) == 44 and starts[-1] == 44
+    assert np.array_equal(linear_derivative(u, x, sparse(A), sparse(B)),
+                          dense(A, x) + dense(B, u))
+    assert np.array_equal(linear_output(u, x, sparse(C), sparse(D)), dense(C, x) + dense(D, u))
 
 
 def test_discrete_linear_system_is_drakes():

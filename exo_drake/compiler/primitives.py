@@ -21,7 +21,8 @@ A ``LinearSystem`` with state becomes a contract block (``linear_system_block``)
 compiler integrates it as it integrates any block with a ``ContinuousState``; discrete
 (``time_period`` > 0: x[n+1] = A x + B u at its period, offset 0, as Drake declares it), the
 same kernel as its update. Its output is ``linear_output`` (``linear_state_output`` when D =
-0, as Drake then declares no feedthrough; ``scalar.matvec``) on its matrices.
+0, as Drake then declares no feedthrough) on its matrices, each held as its nonzeros
+(``sparse``).
 
 Drake's ``DiscreteTimeDelay`` (vector form) becomes one too (``discrete_delay_block``), with
 Drake's state layout (``discrete_time_delay.cc``): a buffer of (delay steps + 1) values of the
@@ -83,22 +84,52 @@ class Primitive:
     constants: tuple = ()
 
 
+def sparse(M) -> tuple:
+    """A matrix as (row starts, column indices, values) of its nonzero entries, row by row
+    (compressed rows): a filter bank's block-diagonal A (the sEMG chain's 44 x 44 holds 180
+    nonzeros) costs its nonzeros, not its size. The products below sum a row's nonzeros in
+    column order, as the dense loop of ``scalar.matvec`` does: the same floats, without the
+    zeros' terms (which add nothing)."""
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    rows, cols = np.nonzero(M)
+    starts = np.searchsorted(rows, np.arange(M.shape[0] + 1)).astype(np.int64)
+    return starts, cols.astype(np.int64), M[rows, cols]
+
+
+@kernel
+def sparse_row(M, i, x):
+    """Row i of the ``sparse`` matrix M times x."""
+    starts, cols, values = M
+    total = 0.0
+    for k in range(starts[i], starts[i + 1]):
+        total += values[k] * x[cols[k]]
+    return total
+
+
 @kernel
 def linear_derivative(u, x, A, B):
-    """A x + B u of a ``LinearSystem``: x' of a continuous one, x[n+1] of a discrete one."""
-    return matvec(A, x) + matvec(B, u)
+    """A x + B u of a ``LinearSystem`` (A, B ``sparse``): x' of a continuous one, x[n+1] of a
+    discrete one."""
+    out = np.empty(A[0].shape[0] - 1)
+    for i in range(out.shape[0]):
+        out[i] = sparse_row(A, i, x) + sparse_row(B, i, u)
+    return out
 
 
 @kernel
 def linear_output(u, x, C, D):
-    """y = C x + D u of a ``LinearSystem``."""
-    return matvec(C, x) + matvec(D, u)
+    """y = C x + D u of a ``LinearSystem`` (C, D ``sparse``)."""
+    return linear_derivative(u, x, C, D)
 
 
 @kernel
 def linear_state_output(x, C):
-    """y = C x of a ``LinearSystem`` without feedthrough (D = 0: y reads no input)."""
-    return matvec(C, x)
+    """y = C x of a ``LinearSystem`` without feedthrough (D = 0: y reads no input; C
+    ``sparse``)."""
+    out = np.empty(C[0].shape[0] - 1)
+    for i in range(out.shape[0]):
+        out[i] = sparse_row(C, i, x)
+    return out
 
 
 def _timing(system) -> tuple:
@@ -115,7 +146,7 @@ def linear_system_block(system) -> ClosedForm | None:
     A, B, C, D = (np.array(m, dtype=float) for m in (system.A(), system.B(), system.C(),
                                                      system.D()))
     context = system.CreateDefaultContext()
-    next_x = KernelCall(linear_derivative, ("u", STATE), (A, B))
+    next_x = KernelCall(linear_derivative, ("u", STATE), (sparse(A), sparse(B)))
     if system.time_period() == 0.0:
         initial = context.get_continuous_state_vector().CopyToVector()
         state = ContinuousState(initial, next_x)
@@ -123,8 +154,8 @@ def linear_system_block(system) -> ClosedForm | None:
         initial = context.get_discrete_state_vector().CopyToVector()
         period, offset = _timing(system)
         state = DiscreteState(initial, period, next_x, offset)
-    output = (KernelCall(linear_output, ("u", STATE), (C, D)) if np.any(D)
-              else KernelCall(linear_state_output, (STATE,), (C,)))
+    output = (KernelCall(linear_output, ("u", STATE), (sparse(C), sparse(D))) if np.any(D)
+              else KernelCall(linear_state_output, (STATE,), (sparse(C),)))
     block = Block(inputs=(InputPort("u", B.shape[1]),), state=state,
                   outputs=(OutputPort("y", C.shape[0], call=output),))
     return ClosedForm(block, (0,), {0: 0})
