@@ -8,9 +8,9 @@ The module has three kinds of functions, each ``numba.njit(cache=True)``:
                           members' updates read, in topological order (computed only when
                           that rate is due, again for each rate that reads it), then each
                           member's own update kernel on its slice of the old X, the others'
-                          slices taken from xn (Drake's semantics: all updates of an instant read the
-                          same state and the inputs at that instant; xn holds what the updates
-                          of the other rates of that instant wrote), then Y =
+                          slices taken from xn (Drake's semantics: all updates of an instant
+                          read the same state and the inputs at that instant; xn holds what
+                          the updates of the other rates of that instant wrote), then Y =
                           state_outputs(X_next, c)
   state_outputs(x, c)     the state outputs (``Program.state_outputs``) of X, one vector Y
   output_<k>(t, x, u, c)  output k of ``Program.read_outputs`` from X, the inputs it reads and

@@ -58,7 +58,6 @@ from exo_drake.block import (
     OutputPort,
 )
 from exo_drake.kernels import kernel
-from exo_drake.scalar import matvec
 from pydrake.systems.primitives import (
     Adder,
     Demultiplexer,
