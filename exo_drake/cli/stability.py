@@ -1,9 +1,24 @@
-"""Local stability of the papers' closed loops, stability maps and Theorem 1's conditions.
+"""Local stability of the papers' closed loops, stability maps and Theorem 1's conditions; or,
+with --loop, of any registered loop.
 
-Writes into --out: scenario.yaml (every StabilityStudy field: --config reruns it),
+Without --loop: writes into --out scenario.yaml (every StabilityStudy field: --config reruns it),
 stability.json (Theorem 1 with margins, spectral radii and eigenvalues at the
 default operating points, each sweep as a grid with a stable flag per point, and its provenance)
 and stability_*.png.
+
+With --loop REF (a registered name: upper_limb, lower_limb_impedance, ...; or a user's Loop,
+package.module:NAME or path/to/file.py:NAME): the loop's default scenario (or --config FILE, a
+YAML file of its scenario's fields) is built without fault, simulated --settle-s s (default: its
+duration) from its initial context and linearised over one control period T by AutoDiff (the
+Jacobian of x(t) -> x(t + T); T: the period of its periodic discrete updates, their common
+period when they have several).
+A time-invariant loop is refined to its equilibrium first and its spectral radius certifies
+local stability; a loop with a source that depends on time (a Sine reference) is linearised at
+t along its trajectory, and its radius is reported as what it is: a local contraction measure
+over one period at t, not a stability (Floquet) certificate. Writes scenario.yaml (the loop's
+scenario: --config reruns it) and stability.json (the radius, the dominant eigenvalues,
+time_invariant, reading, provenance). A loop whose diagram does not convert to AutoDiffXd, or has
+no periodic update, is a one-line error naming it.
 """
 
 from __future__ import annotations
@@ -36,7 +51,13 @@ from exo_drake.params import (
 from exo_drake.robot.observers import HighGainObserverParams
 from exo_drake.robot.plants import mass_matrix
 from exo_drake.control.reference_model import factorise
-from exo_drake.studies.stability import lower_limb_point, sweep, upper_limb_point
+from exo_drake.studies.loops import LOOPS, get_loop
+from exo_drake.studies.stability import (
+    loop_stability,
+    lower_limb_point,
+    sweep,
+    upper_limb_point,
+)
 from exo_drake.experiments.upper_limb import RELAXED_HUMAN_STIFFNESS, UpperLimbScenario
 
 
@@ -107,14 +128,30 @@ def plot_map(path, result, xlabel, ylabel, marker, title):
 
 def build_parser(prog=None):
     """The options of ``exo-drake stability`` (and ``analysis/stability.py``)."""
-    return command_parser(__doc__, prog, config=StabilityStudy, simulates=False)
+    parser = command_parser(__doc__, prog, config=StabilityStudy, simulates=False)
+    parser.add_argument("--loop", metavar="REF",
+                        help="analyse this loop instead of the papers': a registered name "
+                             f"({', '.join(sorted(LOOPS))}) or a user's Loop, "
+                             "package.module:NAME or path/to/file.py:NAME")
+    config = parser._option_string_actions["--config"]
+    config.help += ("; with --loop: a YAML file of the loop's scenario fields (default: its "
+                    "default scenario; a shipped one by name where it is the loop's kind)")
+    parser.add_argument("--settle-s", type=float, metavar="S",
+                        help="with --loop: simulated seconds before the linearisation "
+                             "(default: the loop's duration)")
+    return parser
 
 
 def main(argv=None, prog=None):
     """Runs the analysis; returns 0 (or raises what ``cli_support.run_main`` reports)."""
     args, record = parse(build_parser(prog), argv)
-    study = load_config(StabilityStudy, args.config)
     warnings.filterwarnings("ignore", message=".*Assumption 3")
+    if args.loop is not None:
+        return main_loop(args, record)
+    if args.settle_s is not None:
+        raise ValueError("--settle-s applies to --loop only (the papers' analysis reads "
+                         "settle_s from --config)")
+    study = load_config(StabilityStudy, args.config)
     s = UpperLimbScenario()
     out = claim_out(args.out, args.overwrite)
     write_scenario(out, study, record)
@@ -180,3 +217,35 @@ def _analyse(s: UpperLimbScenario, study: StabilityStudy, result: dict) -> None:
     result["sweep_rotor_inertia_epsilon"] = sweep(inertia_eps, rotor, eps)
     result["sweep_rotor_inertia_epsilon"]["x_meaning"] = (
         "scale of the reflected motor inertia (1 = 0.181 kg m^2 per joint)")
+
+
+def main_loop(args, record) -> int:
+    """``--loop REF``: ``studies.stability.loop_stability`` of that loop on its scenario
+    (``--config``: a YAML file of the loop's scenario fields), written to
+    ``stability.json`` (with ``scenario.yaml``) and summarised in three lines."""
+    loop = get_loop(args.loop)
+    s = load_config(loop.scenario, args.config)
+    out = claim_out(args.out, args.overwrite)
+    rerun = f"--loop {args.loop}" + (f" --settle-s {args.settle_s:g}"
+                                     if args.settle_s is not None else "")
+    write_scenario(out, s, record, rerun=rerun)
+    try:
+        r = loop_stability(loop, s, settle_s=args.settle_s)
+    except (KeyboardInterrupt, RuntimeError, SystemError) as err:
+        if not caused_by_interrupt(err):
+            raise
+        raise RunStopped("interrupted", f"the {loop.name} loop's linearisation was interrupted;"
+                                        f" nothing written to {out / 'stability.json'}") from None
+    write_results(out / "stability.json", {"complete": True, "loop_ref": args.loop,
+                                           "loop_stability": r}, record)
+    verdict = (("stable" if r["stable"] else "NOT stable") if r["time_invariant"]
+               else "time-varying: no verdict")
+    print(f"{loop.name}: spectral radius {r['spectral_radius']:.8f} of the one-period map "
+          f"(T = {r['period_s']:g} s, {r['n_states']} states) ({verdict})")
+    print("  dominant eigenvalues: " + ", ".join(
+        f"{complex(a, b):.6g}" for a, b in zip(r["dominant_eigenvalues_real"],
+                                                r["dominant_eigenvalues_imag"])))
+    sources = f" (time sources: {', '.join(r['time_sources'])})" if r["time_sources"] else ""
+    print(f"  {r['reading']}{sources}")
+    print(f"wrote {out}")
+    return 0
