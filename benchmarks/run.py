@@ -10,6 +10,15 @@ studies run it). Before timing, each diagram's joint trajectory is checked again
 compiled one against the modular one (below 1e-9 rad). The user-style loop
 (``examples/user_loop.py``) is timed the same way. The Monte Carlo throughput runs the shipped
 upper-limb spec, faults included. Writes DIR/benchmarks.json and DIR/benchmarks.md.
+
+    python benchmarks/run.py --out DIR --loop REF [--loop REF2] [--duration S] [--rounds 3]
+        [--mc-runs 0]
+
+benches only the loops named (``benchmarks/loops.py``): any registered loop or a user's own
+(``package.module:NAME``, ``path/to/file.py:NAME``), its default scenario run modular and
+compiled alternately, their real-time factors and ratio, the largest difference of its first
+logger between the two forms, and with ``--mc-runs N`` > 0 a 1-worker study's marginal cost
+per run.
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ import pydrake
 from pydrake.common.schema import Deterministic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import loops as bench_loops
 from baselines import (
     lower_limb_active_numpy_competent,
     lower_limb_numpy,
@@ -155,8 +165,9 @@ def _user_loop(duration: float, repeats: int) -> dict:
     return _compiled_path(row, "user loop", duration, build, s.log_period_s, None, repeats)
 
 
-def _throughput(runs, spec, workers, scheduler=None) -> dict:
-    """One study of ``runs`` runs of ``duration`` s on ``workers`` processes (or the Dask
+def _throughput(runs, spec, workers, scheduler=None, loop="upper_limb") -> dict:
+    """One study of ``runs`` runs of ``loop`` (a registered name or a reference) on
+    ``workers`` processes (or the Dask
     cluster at ``scheduler`` with ``workers`` workers): its throughput, the runs' mean and
     median wall time inside their workers and the study's fixed cost, so that a longer study
     can be projected as fixed cost + runs x median run time / workers. The median is the steady
@@ -166,7 +177,7 @@ def _throughput(runs, spec, workers, scheduler=None) -> dict:
     warm-up, the workers' start, their first runs' extra) therefore holds."""
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        db = run_study(spec, "upper_limb", runs, tmp, workers=1 if scheduler else workers,
+        db = run_study(spec, loop, runs, tmp, workers=1 if scheduler else workers,
                        scheduler=scheduler, progress=False)
         wall = time.perf_counter() - start
         rows = read_rows(db)
@@ -226,21 +237,33 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--mc-runs", type=int, default=20,
                         help="runs per Monte Carlo throughput setting (20 or more for a stable "
-                             "projection)")
+                             "projection); with --loop, of its 1-worker study (0: none)")
     parser.add_argument("--rounds", type=int, default=3,
                         help="rounds of the Monte Carlo studies on 1 and 2 workers (local "
-                             "processes and Dask): figures and ratios are medians over them")
+                             "processes and Dask): figures and ratios are medians over them; "
+                             "with --loop, pairs of modular and compiled runs")
     parser.add_argument("--quick", action="store_true",
                         help="tiny durations: checks that the benchmark runs, not speed")
+    parser.add_argument("--loop", action="append", metavar="REF",
+                        help="bench this loop only (repeatable): a registered name or a user's "
+                             "Loop, package.module:NAME or path/to/file.py:NAME; its default "
+                             "scenario, modular and compiled alternately for --rounds pairs, "
+                             "their agreement, and with --mc-runs > 0 a 1-worker study's "
+                             "marginal cost per run")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="with --loop: simulated seconds per run (default: the loop's "
+                             "scenario's own)")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", message=".*Assumption 3")
+    if args.loop:
+        return _loops_main(args)
+    if args.duration is not None:
+        raise ValueError("--duration applies to --loop only")
     upper_s = 0.5 if args.quick else 20.0
     cycles = 1 if args.quick else 2
     mc_duration = 0.3 if args.quick else 20.0
     repeats = 1 if args.quick else args.repeats
-    results = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
-                           "cpus": os.cpu_count(), "python": platform.python_version(),
-                           "drake": getattr(pydrake, "__version__", "unknown")},
+    results = {"machine": _machine(),
                "note": "medians of repeated runs; realtime factor = simulated s / wall s"}
     print("closed loops: diagram against hand-written NumPy loop")
     s = eq19_scenario(duration_s=upper_s)   # what the NumPy loops model
@@ -361,6 +384,39 @@ def main(argv=None):
     write_json(out / "benchmarks.json", results)
     (out / "benchmarks.md").write_text(markdown(results))
     print(f"wrote {out / 'benchmarks.json'}")
+    return 0
+
+
+def _machine() -> dict:
+    return {"platform": platform.platform(), "processor": platform.processor(),
+            "cpus": os.cpu_count(), "python": platform.python_version(),
+            "drake": getattr(pydrake, "__version__", "unknown")}
+
+
+def _loops_main(args) -> int:
+    """``--loop REF ...``: each loop's row (``loops.loop_row``, with ``loops.marginal_cost``
+    where ``--mc-runs`` > 0) into DIR/benchmarks.json and DIR/benchmarks.md."""
+    if args.rounds < 1 or args.mc_runs < 0:
+        raise ValueError(f"--rounds={args.rounds} must be at least 1 and --mc-runs="
+                         f"{args.mc_runs} at least 0")
+    results = {"machine": _machine(),
+               "note": "medians of alternating rounds; realtime factor = simulated s / wall s "
+                       "of the simulation (building and compiling apart)", "loops": {}}
+    for ref in args.loop:
+        print(f"loop {ref}: modular against compiled, {args.rounds} rounds")
+        row = bench_loops.loop_row(ref, args.duration, args.rounds)
+        if args.mc_runs:
+            spec = bench_loops.loop_spec(ref, args.duration)
+            row = bench_loops.marginal_cost(row, _throughput(args.mc_runs, spec, 1, loop=ref),
+                                            args.mc_runs)
+            print(f"  {row['loop']}: a study's run costs "
+                  f"{row['monte_carlo_marginal_s_per_run']:.3g} s in its worker (median of "
+                  f"{args.mc_runs}), fixed cost "
+                  f"{row['monte_carlo_fixed_s']:.1f} s")
+        results["loops"][ref] = row
+    write_json(args.out / "benchmarks.json", results)
+    (args.out / "benchmarks.md").write_text(bench_loops.markdown(results))
+    print(f"wrote {args.out / 'benchmarks.json'}")
     return 0
 
 
