@@ -150,10 +150,12 @@ A_TINY = np.array([[0.6, 0.5], [-0.4, 0.7]])
 @dataclasses.dataclass(frozen=True)
 class TinyScenario:
     """x+ = A_TINY x every ``period_s`` (0: continuous x' = (A - I) x); with ``slow_period_s``
-    a second, independent y+ = 0.5 y at that period; ``opaque``: a Python system (no AutoDiff)."""
+    a second, independent y+ = 0.5 y at that period; ``opaque``: a Python system (no AutoDiff);
+    ``gain``: A_TINY scaled."""
 
     duration_s: float = 0.01
     period_s: float = 1e-3
+    gain: float = 1.0
     slow_period_s: float = 0.0
     opaque: bool = False
 
@@ -165,7 +167,7 @@ def _build_tiny(s, fault):
     from exo_drake.simulation import Built
     builder = DiagramBuilder()
     none = np.zeros((2, 0))
-    A = A_TINY if s.period_s else A_TINY - np.eye(2)
+    A = s.gain * A_TINY if s.period_s else A_TINY - np.eye(2)
     fast = builder.AddNamedSystem("fast", LinearSystem(A, none, np.eye(2), np.zeros((2, 0)),
                                                        s.period_s))
     if s.slow_period_s:
@@ -215,6 +217,9 @@ def test_a_linear_loops_radius_is_that_of_its_matrix_over_the_common_period():
     expected = max(np.max(np.abs(np.linalg.eigvals(A_TINY @ A_TINY))), 0.5)
     assert r["spectral_radius"] == pytest.approx(expected, abs=1e-12)
     assert sorted(r["dominant_eigenvalues_abs"], reverse=True) == r["dominant_eigenvalues_abs"]
+    r = loop_stability(TINY_LOOP, TinyScenario(gain=1.5))     # unstable: x = 0 still a fixed point
+    assert r["stable"] is False and r["spectral_radius"] == pytest.approx(
+        1.5 * np.sqrt(0.62), abs=1e-12)
 
 
 def test_a_loop_without_periodic_update_or_autodiff_is_one_line_naming_it():

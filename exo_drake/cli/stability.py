@@ -238,8 +238,8 @@ def main_loop(args, record) -> int:
                                         f" nothing written to {out / 'stability.json'}") from None
     write_results(out / "stability.json", {"complete": True, "loop_ref": args.loop,
                                            "loop_stability": r}, record)
-    verdict = (("stable" if r["stable"] else "NOT stable") if r["time_invariant"]
-               else "time-varying: no verdict")
+    verdict = ("time-varying: no verdict" if not r["time_invariant"] else "no equilibrium: no "
+               "verdict" if r["stable"] is None else "stable" if r["stable"] else "NOT stable")
     print(f"{loop.name}: spectral radius {r['spectral_radius']:.8f} of the one-period map "
           f"(T = {r['period_s']:g} s, {r['n_states']} states) ({verdict})")
     print("  dominant eigenvalues: " + ", ".join(

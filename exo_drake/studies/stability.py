@@ -315,6 +315,9 @@ def map_time_dependence(diagram, context, period: float, substeps: int = 8) -> f
 
 TIME_INVARIANT_TOLERANCE = 1e-10
 """``map_time_dependence`` above this: the loop is time-varying."""
+EQUILIBRIUM_TOLERANCE = 1e-8
+"""A time-invariant loop's refined state is an equilibrium when it moves less than this
+(relative to 1 + its largest entry) over one period; otherwise no verdict is given."""
 
 
 def loop_stability(loop, scenario=None, *, settle_s: float | None = None,
@@ -339,13 +342,16 @@ def loop_stability(loop, scenario=None, *, settle_s: float | None = None,
     stable, or the reverse). Such a loop is linearised as it is, along its trajectory at
     t = settle_s, with the time-varying inputs as they are: the radius is then a local
     contraction measure of one period at t, reported as such (``reading``), never as stable or
-    unstable; ``equilibrium_residual`` is then the state's motion over that period.
+    unstable; ``equilibrium_residual`` is then the state's motion over that period. The same
+    holds for a time-invariant loop whose state Newton's steps leave moving by more than
+    ``EQUILIBRIUM_TOLERANCE`` per period (a limit cycle, a loop still drifting).
 
     Returns a plain dict: the loop, T and the update periods (s), t (s), ``time_invariant``,
     ``time_sources`` and ``time_dependence``, ``reading``, the spectral radius, the dominant
     eigenvalues (``DOMINANT``, largest modulus first) and ``LocalStability.as_dict``'s fields
-    (``stable`` is None for a time-varying loop). Raises ValueError naming the loop when it has
-    no periodic update or does not convert to AutoDiffXd."""
+    (``stable`` is None where no verdict is given: a time-varying loop, no equilibrium).
+    Raises ValueError naming the loop when it has no periodic update or does not convert to
+    AutoDiffXd."""
     from exo_drake.faults import Fault
     s = loop.scenario() if scenario is None else scenario
     built = loop.build(s, Fault())
@@ -369,10 +375,16 @@ def loop_stability(loop, scenario=None, *, settle_s: float | None = None,
     r = local_stability(diagram, ctx, period, substeps=substeps)
     order = np.argsort(-np.abs(r.eigenvalues), kind="stable")[:DOMINANT]
     dominant = r.eigenvalues[order]
-    if invariant:
+    at_rest = r.equilibrium_residual <= EQUILIBRIUM_TOLERANCE * (1.0 + np.max(
+        np.abs(full_state(ctx)), initial=0.0))
+    if invariant and at_rest:
         reading = (f"one-period map at its equilibrium (residual {r.equilibrium_residual:.2g}):"
                    f" the loop is time-invariant, a spectral radius below 1 certifies local "
                    f"stability of that equilibrium")
+    elif invariant:
+        reading = (f"one-period map of a time-invariant loop at a state that is no equilibrium "
+                   f"(it moves {r.equilibrium_residual:.2g} per period after Newton's steps): "
+                   f"a local contraction measure there, not a stability certificate")
     else:
         reading = (f"one-period map at t = {t:g} s along the trajectory of a time-varying loop:"
                    f" a local contraction measure over one period, not a stability (Floquet) "
@@ -385,6 +397,6 @@ def loop_stability(loop, scenario=None, *, settle_s: float | None = None,
         "dominant_eigenvalues_real": dominant.real.tolist(),
         "dominant_eigenvalues_imag": dominant.imag.tolist(),
         "dominant_eigenvalues_abs": np.abs(dominant).tolist()}
-    if not invariant:
+    if not (invariant and at_rest):
         out["stable"] = None
     return out
