@@ -205,3 +205,24 @@ def test_import_osim_command_writes_a_muscle_set_the_loops_read(tmp_path):
     muscles = load_muscle_set(out)
     assert muscles.names == ["BIC", "TRI"]
     assert "moment arm" in out.read_text()
+
+
+def test_stability_and_bench_help_name_the_loop_option(capsys):
+    """Both take any loop (--loop REF); the stability help says what a time-varying loop's
+    radius is, and the bench's run.py help names --loop."""
+    with pytest.raises(SystemExit) as done:
+        main(["stability", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert done.value.code == 0 and "--loop REF" in text and "--settle-s S" in text
+    assert "not a stability (Floquet) certificate" in text and "lower_limb_impedance" in text
+    from exo_drake.cli import bench
+    proc = subprocess.run([sys.executable, str(bench.RUN_PY), "--help"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and "--loop REF" in proc.stdout and "--duration S" in proc.stdout
+
+
+def test_bench_loop_bad_reference_is_one_line(tmp_path, capfd):
+    assert _run("bench", "--out", tmp_path / "b", "--loop", "no_such_loop", "--mc-runs",
+                "0") == 2
+    err = capfd.readouterr().err.strip()
+    assert err.count("\n") == 0 and "'no_such_loop' is not registered" in err

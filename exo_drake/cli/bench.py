@@ -3,6 +3,9 @@
 The benchmarks live in the repository's benchmarks/ folder, not in the package: this subcommand
 runs benchmarks/run.py of the checkout the package is imported from, with the options given
 (``exo-drake bench --help`` shows them), and needs a clone of the repository otherwise.
+``--loop REF`` (repeatable) benches only that loop, registered or a user's own
+(``package.module:NAME``, ``path/to/file.py:NAME``): modular against compiled, their agreement,
+and a study's marginal cost per run (docs/studies.md).
 """
 
 from __future__ import annotations

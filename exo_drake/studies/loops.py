@@ -7,7 +7,9 @@ other controller kind, ``lower_limb_<kind>`` (``lower_limb_impedance``, ``lower_
 ``lower_limb_torque_feedback``): the controller kind is the loop's, not a scenario field or a spec
 key. A user's loop lives in the user's own module as a module-level ``Loop`` and is named by
 ``"package.module:NAME"`` (importable) or ``"path/to/file.py:NAME"`` (``load_loop``); see
-``examples/user_loop.py`` and ``docs/studies.md``.
+``examples/user_loop.py`` and ``docs/studies.md``. Monte Carlo, the warm-up, the stability
+analysis (``stability.loop_stability``, ``exo-drake stability --loop``) and the bench
+(``exo-drake bench --loop``) take any of them.
 
 Workers receive the loop's reference (a registered name or that string), never the ``Loop``
 itself, and resolve it with ``get_loop``: a loop defined in a file a worker can import by path
