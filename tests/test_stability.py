@@ -268,3 +268,8 @@ def test_stability_loop_bad_reference_and_misplaced_option_are_one_line(tmp_path
     assert run_main(lambda _: main(["stability", "--settle-s", "1", "--out",
                                     str(tmp_path / "b")])) == 2
     assert "--settle-s applies to --loop only" in capsys.readouterr().err
+    assert run_main(lambda _: main(["stability", "--loop", "lower_limb", "--out",
+                                    str(tmp_path / "c")])) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "the lower_limb loop cannot be linearised" in err
+    assert not (tmp_path / "c").exists()

@@ -53,6 +53,7 @@ from exo_drake.robot.plants import mass_matrix
 from exo_drake.control.reference_model import factorise
 from exo_drake.studies.loops import LOOPS, get_loop
 from exo_drake.studies.stability import (
+    check_loop,
     loop_stability,
     lower_limb_point,
     sweep,
@@ -225,6 +226,7 @@ def main_loop(args, record) -> int:
     ``stability.json`` (with ``scenario.yaml``) and summarised in three lines."""
     loop = get_loop(args.loop)
     s = load_config(loop.scenario, args.config)
+    check_loop(loop, s)                 # a loop that cannot be linearised writes nothing
     out = claim_out(args.out, args.overwrite)
     rerun = f"--loop {args.loop}" + (f" --settle-s {args.settle_s:g}"
                                      if args.settle_s is not None else "")
@@ -243,7 +245,7 @@ def main_loop(args, record) -> int:
     print(f"{loop.name}: spectral radius {r['spectral_radius']:.8f} of the one-period map "
           f"(T = {r['period_s']:g} s, {r['n_states']} states) ({verdict})")
     print("  dominant eigenvalues: " + ", ".join(
-        f"{complex(a, b):.6g}" for a, b in zip(r["dominant_eigenvalues_real"],
+        f"{complex(a, b):.9g}" for a, b in zip(r["dominant_eigenvalues_real"],
                                                 r["dominant_eigenvalues_imag"])))
     sources = f" (time sources: {', '.join(r['time_sources'])})" if r["time_sources"] else ""
     print(f"  {r['reading']}{sources}")

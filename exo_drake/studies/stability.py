@@ -18,6 +18,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator_
 from pydrake.systems.framework import Diagram
 
+from exo_drake.faults import Fault
 from exo_drake.simulation import full_state, set_full_state
 
 
@@ -313,6 +314,17 @@ def map_time_dependence(diagram, context, period: float, substeps: int = 8) -> f
                      / (1.0 + np.max(np.abs(x1), initial=0.0))) for d in shifts)
 
 
+def check_loop(loop, scenario=None) -> float:
+    """The period T (s) of ``loop``'s one-period map on ``scenario`` (default: its default),
+    after the checks ``loop_stability`` makes before simulating (``control_period``,
+    ``check_autodiff``): a caller refuses a loop before it writes anything."""
+    s = loop.scenario() if scenario is None else scenario
+    diagram = loop.build(s, Fault()).diagram
+    period, _ = control_period(diagram, loop.name)
+    check_autodiff(diagram, loop.name)
+    return period
+
+
 TIME_INVARIANT_TOLERANCE = 1e-10
 """``map_time_dependence`` above this: the loop is time-varying."""
 EQUILIBRIUM_TOLERANCE = 1e-8
@@ -352,7 +364,6 @@ def loop_stability(loop, scenario=None, *, settle_s: float | None = None,
     (``stable`` is None where no verdict is given: a time-varying loop, no equilibrium).
     Raises ValueError naming the loop when it has no periodic update or does not convert to
     AutoDiffXd."""
-    from exo_drake.faults import Fault
     s = loop.scenario() if scenario is None else scenario
     built = loop.build(s, Fault())
     diagram = built.diagram
