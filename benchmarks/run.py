@@ -402,6 +402,8 @@ def _loops_main(args) -> int:
     results = {"machine": _machine(),
                "note": "medians of alternating rounds; realtime factor = simulated s / wall s "
                        "of the simulation (building and compiling apart)", "loops": {}}
+    for ref in args.loop:               # every reference and --duration checked first
+        bench_loops.loop_spec(ref, args.duration)
     for ref in args.loop:
         print(f"loop {ref}: modular against compiled, {args.rounds} rounds")
         row = bench_loops.loop_row(ref, args.duration, args.rounds)

@@ -68,6 +68,11 @@ def test_bench_loop_errors_are_one_line(tmp_path):
     run = _bench_run()
     with pytest.raises(ValueError, match="'no_such_loop' is not registered"):
         run.main(["--out", str(tmp_path), "--loop", "no_such_loop", "--mc-runs", "0"])
+    ref = f"{ROOT / 'examples' / 'user_loop.py'}:LOOP"
+    with pytest.raises(ValueError, match="lower_limb_impedance loop's scenario "
+                                         "LowerLimbScenario has no duration_s field"):
+        run.main(["--out", str(tmp_path), "--loop", ref, "--loop", "lower_limb_impedance",
+                  "--duration", "0.1"])
     with pytest.raises(ValueError, match="--duration applies to --loop only"):
         run.main(["--out", str(tmp_path), "--duration", "1"])
     assert not (tmp_path / "benchmarks.json").exists()
