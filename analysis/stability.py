@@ -1,6 +1,6 @@
 """Stability maps and Theorem 1, as a script: the same analysis as ``exo-drake stability``.
 
-    python analysis/stability.py --out DIR [--config FILE]
+    python analysis/stability.py --out DIR [--config FILE] [--loop REF [--settle-s S]]
 
 Its logic is ``exo_drake.cli.stability`` (``--help`` lists what it writes); the linearisation
 and sweeps themselves are ``exo_drake.studies.stability``.
