@@ -35,7 +35,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import pydrake
 from pydrake.common.schema import Deterministic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -56,6 +55,7 @@ from exo_drake.experiments.lower_limb import LowerLimbScenario, build_lower_limb
 from exo_drake.studies.loops import get_loop, load_loop
 from exo_drake.studies.montecarlo import MonteCarloSpec, load_spec, read_rows, run_study
 from exo_drake.simulation import simulate, write_json
+from exo_drake.provenance import versions
 from exo_drake.experiments.upper_limb import LOG_PERIOD_S as UPPER_LOG_S
 from exo_drake.experiments.upper_limb import UpperLimbScenario, build_upper_limb, eq19_scenario
 from exo_drake.experiments.upper_limb import initial_context as upper_initial_context
@@ -390,7 +390,7 @@ def main(argv=None):
 def _machine() -> dict:
     return {"platform": platform.platform(), "processor": platform.processor(),
             "cpus": os.cpu_count(), "python": platform.python_version(),
-            "drake": getattr(pydrake, "__version__", "unknown")}
+            "drake": versions()["drake"]}
 
 
 def _loops_main(args) -> int:
