@@ -238,6 +238,17 @@ def _discrete(program: Program, names: dict) -> list:
     return code + _function("update", "t, x, xn, u, c, due", body)
 
 
+def _own_constants(lines: list) -> tuple[list, list]:
+    """``lines`` reading the constants ``cd[j]`` instead of ``c[n]``, and the n read, in order
+    of j: the derivative takes a tuple of its own members' constants. numba passes a tuple as
+    its flattened leaves, so the whole ``c`` (the Section V loop's has 196) cost about 1.5 us
+    of every derivative call, a third of it."""
+    read = sorted({int(n) for line in lines for n in re.findall(r"\bc\[(\d+)\]", line)})
+    index = {n: j for j, n in enumerate(read)}
+    return [re.sub(r"\bc\[(\d+)\]", lambda m: f"cd[{index[int(m.group(1))]}]", line)
+            for line in lines], read
+
+
 def _integrated(program: Program, names: dict) -> list:
     """derivative and update of a group that integrates (module docstring)."""
     nd, nc = program.nd, len(program.x0) - program.nd
@@ -254,9 +265,10 @@ def _integrated(program: Program, names: dict) -> list:
     used = [derivative.done[read] for read in derivative.order
             if not varies(program, read, memo)
             and re.search(rf"\b{derivative.done[read]}\b", "\n".join(stage + body))]
+    lines, read = _own_constants([*stage, *body])
     code = _state_outputs(program, names)
-    code += _function("derivative", ", ".join(["t, xd, xc, c", *used]),
-                      [*stage, *body, "    return dx"])
+    code += _function("derivative", ", ".join(["t, xd, xc, cd", *used]),
+                      [*lines, "    return dx"])
     inputs = {m: f"u[{j}][i]" for j, m in enumerate(program.update_inputs())}
     body = _discrete_updates(program, names, inputs, "x", 0)
     body += [f"    xd = out[:{nd}]", *held]
@@ -271,7 +283,7 @@ def _integrated(program: Program, names: dict) -> list:
              "            step, limited = rk3_attempt(h_max, attempt, max_step)",
              "            for stage in range(3):",
              "                t_s, y_s = rk3_stage(stage, tn, step, y, k)",
-             f"                k[stage] = derivative({', '.join(['t_s, xd, y_s, c', *used])})",
+             f"                k[stage] = derivative({', '.join(['t_s, xd, y_s, cd', *used])})",
              "            y_1, error = rk3_combine(y, step, k)",
              "            accepted, attempt = rk3_adjust(error, step, accuracy, max_step)",
              "            if accepted:",
@@ -283,7 +295,8 @@ def _integrated(program: Program, names: dict) -> list:
              "        y = y_1",
              "        tn = target if step == h_max else tn + step",
              f"    out[{nd}:] = y", "    x = out"]
-    loop = ["    for i in range(t.shape[0] - 1):",
+    loop = [f"    cd = ({''.join(f'c[{n}], ' for n in read)})",
+            "    for i in range(t.shape[0] - 1):",
             *["    " + line for line in body],
             "    return x, ideal, True, state_outputs(t[-1], x, c)"]
     return code + _function("update", "t, due, x, u, c, ideal, max_step, accuracy", loop)
