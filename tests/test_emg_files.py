@@ -140,22 +140,29 @@ def test_bad_arguments(tmp_path):
         read_emg(path, units="kV")
 
 
-def test_c3d_analog_channels(tmp_path, recording):
+def _write_c3d(path, raw, fs):
+    """``raw`` (mV) as the analog channels EMG1..EMG4 of a C3D file, in mV, uV, mV and V, with
+    no marker; returns the number of samples written (whole point frames at fs / 8)."""
     ezc3d = pytest.importorskip("ezc3d", reason="C3D files need the optional extra "
                                                 "exo-drake[c3d] (ezc3d)")
-    raw, mvc = recording
     n = raw.shape[0] - raw.shape[0] % 8          # whole point frames at 1024 / 8 = 128 Hz
     c3d = ezc3d.c3d()
-    c3d["parameters"]["POINT"]["RATE"]["value"] = [PARAMS.fs / 8]
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [fs / 8]
     c3d["parameters"]["POINT"]["LABELS"]["value"] = []
     c3d["data"]["points"] = np.zeros((4, 0, n // 8))
-    c3d["parameters"]["ANALOG"]["RATE"]["value"] = [PARAMS.fs]
+    c3d["parameters"]["ANALOG"]["RATE"]["value"] = [fs]
     c3d["parameters"]["ANALOG"]["LABELS"]["value"] = ["EMG1", "EMG2", "EMG3", "EMG4"]
     c3d["parameters"]["ANALOG"]["UNITS"]["value"] = ["mV", "uV", "mV", "V"]
     scale = np.array([1.0, 1e3, 1.0, 1e-3])
     c3d["data"]["analogs"] = (raw[:n] * scale).T[None]
-    path = tmp_path / "session.c3d"
     c3d.write(str(path))
+    return n
+
+
+def test_c3d_analog_channels(tmp_path, recording):
+    raw, mvc = recording
+    path = tmp_path / "session.c3d"
+    n = _write_c3d(path, raw, PARAMS.fs)
     rec = read_emg(path, channels={m: f"EMG{i + 1}" for i, m in enumerate(MUSCLES)})
     assert rec.fs == PARAMS.fs and rec.channels == MUSCLES
     np.testing.assert_allclose(rec.raw, raw[:n], rtol=1e-6, atol=1e-6)   # float32 on disk
@@ -164,3 +171,22 @@ def test_c3d_analog_channels(tmp_path, recording):
                                atol=1e-5)
     with pytest.raises(ValueError, match="no column 'biceps' .for BILH.; the file has EMG1"):
         read_emg(path, channels={"BILH": "biceps"})
+
+
+def test_upper_limb_plays_a_c3d_file(tmp_path):
+    """exo-drake upper-limb --emg FILE.c3d: the test recording as C3D analog channels (in mixed
+    units), mapped by --emg-channels, plays into the loop, and the run ends ok."""
+    import json
+
+    from exo_drake.cli import main
+    from exo_drake.experiments.upper_limb import UpperLimbScenario
+
+    human = UpperLimbScenario().human
+    raw, _, _ = synthetic_recording(human, 1.0)
+    path = tmp_path / "session.c3d"
+    _write_c3d(path, raw, human.fs)
+    out = tmp_path / "run"
+    assert main(["upper-limb", "--out", str(out), "--duration", "0.3", "--no-html", "--emg",
+                 str(path), "--emg-channels", "BILH=EMG1,TRIM=EMG2,PMJC=EMG3,DELS=EMG4"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    assert str(path.resolve()) in (out / "scenario.yaml").read_text()
