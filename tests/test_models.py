@@ -99,8 +99,12 @@ def test_a_wheel_carries_its_data_and_runs_from_an_empty_folder(tmp_path):
 
 def test_the_wheel_lists_every_subpackage():
     """Every package folder of ``exo_drake`` is in pyproject's explicit package list (a
-    subpackage missing there is missing from the wheel: ``exo_drake.compiler`` once was)."""
-    import tomllib
+    subpackage missing there is missing from the wheel: ``exo_drake.compiler`` once was).
+    ``tomllib`` is 3.11+; on 3.10 the test needs ``tomli`` and skips, saying so, without it."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:                          # Python 3.10
+        tomllib = pytest.importorskip("tomli", reason="Python 3.10 without tomli reads no TOML")
     root = Path(__file__).resolve().parent.parent
     listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
         "packages"])
