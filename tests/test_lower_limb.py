@@ -1,3 +1,4 @@
+import csv
 import dataclasses
 import json
 import subprocess
@@ -214,6 +215,42 @@ def test_bad_values_name_the_field(make, name):
     assert "\n" not in str(err.value)
 
 
+GAIN_COLUMNS = [f"{j}_{q}" for q in ("impedance_stiffness_Nm_per_rad",
+                                     "impedance_damping_Nms_per_rad", "impedance_inertia_kgm2",
+                                     "compensation_torque_Nm") for j in ("hip", "knee")]
+
+
+def test_time_series_carry_the_controllers_impedance():
+    """The logged gains (GAIN_NAMES by joint, row-major) become per-joint columns with units:
+    stiffness, damping, inertia and the compensation torque, under OpenSim labels too."""
+    from exo_drake.cli.lower_limb import columns
+    from exo_drake.control.variable_impedance import GAIN_NAMES
+
+    class Log:
+        def __init__(self, rows):
+            self._rows = np.asarray(rows, float)
+
+        def data(self):
+            return self._rows
+
+    n = 3
+    gains = np.arange(2 * len(GAIN_NAMES) * n, dtype=float).reshape(2 * len(GAIN_NAMES), n)
+    logs = {k: Log(np.zeros((4 if k == "state" else 2, n))) for k in (
+        "state", "desired", "exo_torque", "interaction_torque", "measured_interaction_torque")}
+    logs["gains"] = Log(gains)
+    by_name = {c.name: c for c in columns(logs)}
+    assert set(GAIN_COLUMNS) <= set(by_name)
+    row = {g: i for i, g in enumerate(GAIN_NAMES)}          # gains[2 * gain + joint]
+    for gain, name in (("K", "impedance_stiffness_Nm_per_rad"),
+                       ("B", "impedance_damping_Nms_per_rad"), ("M", "impedance_inertia_kgm2"),
+                       ("f", "compensation_torque_Nm")):
+        for j, joint in enumerate(("hip", "knee")):
+            np.testing.assert_array_equal(by_name[f"{joint}_{name}"].values,
+                                          gains[2 * row[gain] + j])
+    assert by_name["knee_impedance_stiffness_Nm_per_rad"].sto == "knee_angle_r_stiffness"
+    assert by_name["hip_impedance_damping_Nms_per_rad"].sto == "hip_flexion_r_damping"
+
+
 def test_script_writes_the_comparison(tmp_path, warm_loops):
     from exo_drake.params import load_yaml
     warm_loops("lower_limb", forms=("compiled",))
@@ -236,7 +273,14 @@ def test_script_writes_the_comparison(tmp_path, warm_loops):
     for run in (*CONTROLLERS, "unloaded", "overrange", "estop"):
         header = (out / f"timeseries_{run}.csv").read_text().splitlines()[0]
         assert header.startswith("time_s,hip_angle_rad,knee_angle_rad"), run
-        assert "knee_angle_r\t" in (out / f"timeseries_{run}.sto").read_text()
+        for name in GAIN_COLUMNS:
+            assert f",{name}" in header, (run, name)
+        sto = (out / f"timeseries_{run}.sto").read_text()
+        assert "knee_angle_r\t" in sto and "hip_flexion_r_stiffness\t" in sto, run
+    with (out / "timeseries_rbf_fvi.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    k_hip = [float(r["hip_impedance_stiffness_Nm_per_rad"]) for r in rows]
+    assert data["rbf_fvi"]["gain_ranges"]["K"][0] == pytest.approx([min(k_hip), max(k_hip)])
     assert load_yaml(LowerLimbScenario, filename=out / "scenario.yaml").cycles == 1
     bad = subprocess.run([sys.executable, str(ROOT / "diagrams/lower_limb.py"), "--out",
                           str(out), "--cycles", "0", "--overwrite"], capture_output=True,

@@ -6,7 +6,8 @@ test (the human asks for a larger hip range) and an emergency stop. Writes into 
 scenario.yaml (every field of the resolved scenario: --config reruns it), metrics.json (with its
 provenance), timeseries_<run>.csv and timeseries_<run>.sto for each run (<run>: a controller, or
 unloaded, overrange, estop; OpenSim coordinates hip_flexion_r, knee_angle_r in degrees, the knee
-negative in flexion), comparison.md, tracking_hip.png, tracking_knee.png, errors.png,
+negative in flexion; the controller's stiffness, damping and inertia per joint among them),
+comparison.md, tracking_hip.png, tracking_knee.png, errors.png,
 torques.png (Figs 16-17), currents.png (Figs 14-15, point S), gains.png, diagram.svg and (unless
 --no-html) recording_<controller>.html, drawn from the run's logs (``exo_drake.robot.replay``).
 Each loop's diagram (diagram.svg, one system per block) is compiled into one fast system for its
@@ -163,12 +164,24 @@ def build_parser(prog=None):
     return parser
 
 
+IMPEDANCE_COLUMNS = (("K", "impedance_stiffness", "Nm_per_rad", "{}_stiffness"),
+                     ("B", "impedance_damping", "Nms_per_rad", "{}_damping"),
+                     ("M", "impedance_inertia", "kgm2", "{}_inertia"),
+                     ("f", "compensation_torque", "Nm", "{}_compensation_moment"))
+"""The controller's logged gains a run's time series carries (``GAIN_NAMES`` entry, quantity,
+unit, OpenSim label): the variable impedance K, B, M (zero for torque feedback, which has none)
+and RBF-FVI's compensation torque f (zero for the others). The PID gains, whose units differ
+between torque feedback and the impedance family, are in ``metrics.json``'s gain_ranges."""
+
+
 def columns(logs) -> list:
     """One run's logged signals as ``timeseries`` columns: exoskeleton angles and velocities,
     the desired gait, the torque applied to the exoskeleton, the true and the estimated
-    interaction (strap) torque, the safety supervisor's torque where it runs and, with the
-    active human, the human's angles, torque and intent."""
+    interaction (strap) torque, the controller's impedance (stiffness, damping, inertia) and
+    compensation torque (``IMPEDANCE_COLUMNS``), the safety supervisor's torque where it runs
+    and, with the active human, the human's angles, torque and intent."""
     state = logs["state"].data()
+    gains = logs["gains"].data().reshape(len(GAIN_NAMES), 2, -1)      # (gain, joint, sample)
     cols = (per_joint(JOINTS, "angle", "rad", state[:2], "{}", degrees=True)
             + per_joint(JOINTS, "velocity", "rad_s", state[2:4])
             + per_joint(JOINTS, "desired_angle", "rad", logs["desired"].data()[:2],
@@ -179,6 +192,8 @@ def columns(logs) -> list:
             + per_joint(JOINTS, "measured_interaction_torque", "Nm",
                         logs["measured_interaction_torque"].data(),
                         "{}_measured_interaction_moment"))
+    for gain, quantity, unit, sto in IMPEDANCE_COLUMNS:
+        cols += per_joint(JOINTS, quantity, unit, gains[GAIN_NAMES.index(gain)], sto)
     optional = [("safe_torque", "safe_torque", "Nm", "{}_safe_moment", False),
                 ("human_state", "human_angle", "rad", "{}_human", True),
                 ("human_torque", "human_torque", "Nm", "{}_human_moment", False),
