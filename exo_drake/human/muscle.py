@@ -213,31 +213,51 @@ def force_length_kernel(l, continuous):
 
 
 @kernel
+def hill_point(ai, qi, b0i, b1i, l_si, l_opti, hi, f_maxi, gamma, continuous):
+    """Eqs (2)-(8) for one muscle at activation ai on its joint's angle qi: (force F_mt, fibre
+    length l_m, normalised length l, cos psi, dF_mt / d theta) (N, m, -, -, N/rad; the slope
+    along the muscle's own joint angle: the chain rule through l_mt = b0 + b1 theta, the truth
+    of the human's joint stiffness). Compiled callers that keep only the force lose the rest
+    when numba inlines it."""
+    slack = b0i + b1i * qi - l_si                                        # (7)
+    along = positive_part(slack)                                         # (6), rigid tendon;
+    l_m = np.sqrt(along * along + hi * hi + 1e-12)                       # slack: no force
+    cos_psi = along / l_m                                                # (3)+(6); 1 um floor
+    scale = l_opti * (gamma * (1.0 - ai) + 1.0)
+    l_norm = l_m / scale                                                 # (5)
+    f_l, slope = force_length_point(l_norm, continuous)                  # (4) and its slope
+    f_p = np.exp(10.0 * l_norm - 15.0)
+    d_along = select(greater(slack, 0.0), b1i, 0.0 * b1i)
+    d_l_m = along * d_along / l_m
+    d_cos = (d_along - cos_psi * d_l_m) / l_m
+    total = f_l * ai + f_p
+    force = f_maxi * total * cos_psi                                     # (2)
+    d_force = f_maxi * ((slope * ai + 10.0 * f_p) * (d_l_m / scale) * cos_psi + total * d_cos)
+    return force, l_m, l_norm, cos_psi, d_force
+
+
+@kernel
 def hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
-    """Eqs (2)-(8) on arrays: rows force F_mt, fibre length l_m, normalised length l, cos psi,
-    and dF_mt / d theta (N/rad, along the muscle's own joint angle: the chain rule through
-    l_mt = b0 + b1 theta; the truth of the human's joint stiffness). One array: each array a
-    compiled kernel returns costs a boxing of about 1.5 us. A loop over the muscles: compiled,
-    each whole-array operation would allocate its result (about 2.7 us a call against 0.3)."""
+    """Eqs (2)-(8) on arrays (``hill_point`` per muscle): rows force F_mt, fibre length l_m,
+    normalised length l, cos psi, and dF_mt / d theta. One array: each array a compiled kernel
+    returns costs a boxing of about 1.5 us. A loop over the muscles: compiled, each whole-array
+    operation would allocate its result (about 2.7 us a call against 0.3)."""
     out = result_array((5, a.shape[0]), a, q)
     for i in range(a.shape[0]):
-        ai, b1i = a[i], b1[i]
-        slack = b0[i] + b1i * q[joint[i]] - l_s[i]                        # (7)
-        along = positive_part(slack)                                     # (6), rigid tendon;
-        l_m = np.sqrt(along * along + h[i] * h[i] + 1e-12)               # slack: no force
-        cos_psi = along / l_m                                            # (3)+(6); 1 um floor
-        scale = l_opt[i] * (gamma * (1.0 - ai) + 1.0)
-        l_norm = l_m / scale                                             # (5)
-        f_l, slope = force_length_point(l_norm, continuous)              # (4) and its slope
-        f_p = np.exp(10.0 * l_norm - 15.0)
-        d_along = select(greater(slack, 0.0), b1i, 0.0 * b1i)
-        d_l_m = along * d_along / l_m
-        d_cos = (d_along - cos_psi * d_l_m) / l_m
-        total = f_l * ai + f_p
-        out[0, i] = f_max[i] * total * cos_psi                           # (2)
-        out[1, i], out[2, i], out[3, i] = l_m, l_norm, cos_psi
-        out[4, i] = f_max[i] * ((slope * ai + 10.0 * f_p) * (d_l_m / scale) * cos_psi
-                                + total * d_cos)
+        out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = hill_point(
+            a[i], q[joint[i]], b0[i], b1[i], l_s[i], l_opt[i], h[i], f_max[i], gamma,
+            continuous)
+    return out
+
+
+@kernel
+def hill_force_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous):
+    """``hill_kernel``'s first row alone, F_mt of every muscle (N): what the human's dynamics
+    and excitations read at every integration stage."""
+    out = result_array(a.shape[0], a, q)
+    for i in range(a.shape[0]):
+        out[i] = hill_point(a[i], q[joint[i]], b0[i], b1[i], l_s[i], l_opt[i], h[i], f_max[i],
+                            gamma, continuous)[0]
     return out
 
 
@@ -285,7 +305,7 @@ def hill_muscle_checked(activation, joint_angles, params: MuscleSetParams):
 def muscle_force_kernel(a, q, hill):
     """Eq (2): F_mt of every muscle (N), ``hill_kernel``'s first row; ``hill``: the tuple of
     its arguments after a and q (``hill_constants``)."""
-    return hill_kernel(a, q, *hill)[0]
+    return hill_force_kernel(a, q, *hill)
 
 
 @kernel

@@ -44,6 +44,7 @@ from exo_drake.block import (
 from exo_drake.human.muscle import (
     MuscleSetParams,
     hill_constants,
+    hill_force_kernel,
     hill_kernel,
     hill_muscle,
 )
@@ -121,8 +122,9 @@ def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f
     arithmetic)."""
     m = b0.shape[0]
     zero = 0.0 * b1
-    f0 = hill_kernel(zero, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
-    f1 = hill_kernel(zero + 1.0, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+    f0 = hill_force_kernel(zero, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)
+    f1 = hill_force_kernel(zero + 1.0, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
+                           continuous)
     d = demand - matvec(g, f0)                                    # demand net of passive
     cap = result_array(m, f0, f1)
     for i in range(m):
@@ -139,7 +141,7 @@ def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f
         base = cocontraction * clip(ratio, 0.0, 1.0)
         a[i] = clip(base + toward_point(d[joint[i]], side[i], cap[i]), 0.0, 1.0)
     for _ in range(corrections):
-        force = hill_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)[0]
+        force = hill_force_kernel(a, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)
         error = demand - matvec(g, force)
         for i in range(m):
             a[i] = clip(a[i] + toward_point(error[joint[i]], side[i], cap[i]), 0.0, 1.0)
