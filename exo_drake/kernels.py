@@ -48,6 +48,13 @@ try:
 except ImportError:  # plain Python everywhere
     numba = None
 
+ERROR_MODEL = "numpy"
+"""numba's error model of every compiled kernel and generated step: a float division by zero
+gives inf or NaN, as NumPy and the AutoDiff and symbolic path do, instead of a Python
+``ZeroDivisionError`` (a run that divides by zero then ends ``diverged`` on its non-finite
+state). The same floats otherwise; without the check before each division the excitation
+split runs about 20 % faster."""
+
 KEPT_VERSIONS = 3
 """Cache directories of older sources kept per module (another checkout may be using them)."""
 
@@ -241,7 +248,7 @@ def kernel(fn):
     if numba is not None:
         _KERNEL_FUNCTIONS.add(fn)
         cache = os.path.isfile(inspect.getfile(fn)) and _cache_writable()
-        compiled = numba.njit(cache=cache, nogil=True)(fn)
+        compiled = numba.njit(cache=cache, nogil=True, error_model=ERROR_MODEL)(fn)
     else:
         compiled = fn
     # the dispatcher and numba's overload factory need fn's exact parameter names; inside

@@ -351,7 +351,8 @@ def _load(source: str, called: dict, key: str):
     module_name = f"exo_drake_compiled_{key}"
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
-    jit = (kernels.numba.njit(cache=True, nogil=True) if kernels.numba is not None
+    jit = (kernels.numba.njit(cache=True, nogil=True, error_model=kernels.ERROR_MODEL)
+           if kernels.numba is not None
            else (lambda fn: fn))
     module.__dict__.update(called, np=np, matvec=matvec, jit=jit)
     sys.modules[module_name] = module
