@@ -4,18 +4,20 @@ A system belongs to one diagram, so each kept leaf (plant, observer, sources, lo
 named not compilable) is added as its ``Clone()``, under its original name (its path name when
 two leaves share a name). Connections between kept leaves are copied; a connection from a fused
 leaf becomes one from the group's output port of that signal; a fused leaf's input from outside
-becomes the group's input port of that signal. The top diagram's exported ports are exported
-again under their names.
+becomes the group's input port of that signal. The group's state outputs leave it as one port
+(``system.STATE_OUTPUTS``), split into the outputs by a ``Demultiplexer`` (Drake's C++). The
+top diagram's exported ports are exported again under their names.
 """
 
 from __future__ import annotations
 
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer
 
 from exo_drake.compiler.graph import DiagramInput, FlatDiagram
 from exo_drake.compiler.plan import NotCompilable
 from exo_drake.compiler.program import Program
-from exo_drake.compiler.system import CompiledGroup
+from exo_drake.compiler.system import STATE_OUTPUTS, CompiledGroup
 
 
 def _clone(system):
@@ -40,11 +42,20 @@ def assemble(flat: FlatDiagram, program: Program, group: CompiledGroup):
         used.add(name)
         kept[leaf] = builder.AddNamedSystem(name, _clone(leaf))
 
+    split = None
+    if program.state_outputs:
+        split = builder.AddNamedSystem(f"{group.get_name()}_state_outputs", Demultiplexer(
+            [out.size for out in program.state_outputs]))
+        builder.Connect(group.GetOutputPort(STATE_OUTPUTS), split.get_input_port())
+    served = {out.name: k for k, out in enumerate(program.state_outputs)}
+
     def source_port(src):
         leaf, index = src
-        if leaf in fused:
-            return group.GetOutputPort(program.port_of[(leaf, index)])
-        return kept[leaf].get_output_port(index)
+        if leaf not in fused:
+            return kept[leaf].get_output_port(index)
+        name = program.port_of[(leaf, index)]
+        return split.get_output_port(served[name]) if name in served \
+            else group.GetOutputPort(name)
 
     for (dst, index), src in flat.sources.items():
         if dst in kept and not isinstance(src, DiagramInput):

@@ -1,7 +1,8 @@
 """The compiled system: one Drake ``LeafSystem`` (float only) running a generated program.
 
-Discrete state: group 0 is X, the members' states one after the other; then one group per state
-output (Y), which ``DeclareStateOutputPort`` serves from C++. One periodic update per rate
+Discrete state: group 0 is X, the members' states one after the other; then Y, the state
+outputs one after the other, which ``DeclareStateOutputPort`` serves from C++ as one port
+(``STATE_OUTPUTS``, split into the outputs in the compiled diagram). One periodic update per rate
 (period, offset) of the members reads X and the inputs the members' updates read, calls the
 generated ``update`` once for the members of that rate and stores X_next and every Y. Drake
 calls the updates of the rates due at one instant with the same context, each writing into the
@@ -50,6 +51,11 @@ from exo_drake.simulation import initial_step_target
 FIX = "use the uncompiled diagram"
 """In the errors of a group that integrates."""
 
+STATE_OUTPUTS = "state_outputs"
+"""The group's one output port of Y, every state output one after the other (in the order of
+``Program.state_outputs``): the compiled diagram splits it with a ``Demultiplexer``, so an
+update stores Y with one write instead of one per output."""
+
 
 class CompiledGroup(LeafSystem):
     """The fused group of a diagram (module docstring); ``program`` describes it and
@@ -74,13 +80,10 @@ class CompiledGroup(LeafSystem):
         self._x = self.DeclareDiscreteState(program.x0)
         if program.integrates:         # [T', ideal step, due at T' per rate]
             self._clock = self.DeclareDiscreteState(np.full(2 + len(program.rates), np.nan))
-        y0 = self._outputs_of(0.0, program.x0)
-        self._nx, self._y, start = len(program.x0), [], 0
-        for out in program.state_outputs:
-            group = self.DeclareDiscreteState(y0[start:start + out.size])
-            self.DeclareStateOutputPort(out.name, group)
-            self._y.append((group, start, start + out.size))
-            start += out.size
+        self._nx, self._y = len(program.x0), None
+        if program.state_outputs:       # Y, one group: split by a Demultiplexer (assemble)
+            self._y = self.DeclareDiscreteState(self._outputs_of(0.0, program.x0))
+            self.DeclareStateOutputPort(STATE_OUTPUTS, self._y)
         for k, out in enumerate(program.read_outputs):
             self._declare_read_output(out, getattr(module, f"output_{k}"))
         self._update_ports = [self._inputs[m] for m in program.update_inputs()]
@@ -138,8 +141,8 @@ class CompiledGroup(LeafSystem):
                          self._constants, due)
         nx = self._nx
         discrete_state.set_value(self._x, out[:nx])
-        for group, lo, hi in self._y:
-            discrete_state.set_value(group, out[nx + lo:nx + hi])
+        if self._y is not None:
+            discrete_state.set_value(self._y, out[nx:])
 
     def _integrate(self, context, discrete_state):
         t = context.get_time()
@@ -170,8 +173,8 @@ class CompiledGroup(LeafSystem):
                 f"minimum (a NaN or a stiff state); {FIX}")
         discrete_state.set_value(self._x, x)
         discrete_state.set_value(self._clock, np.concatenate(([times[-1], ideal], due_next)))
-        for group, lo, hi in self._y:
-            discrete_state.set_value(group, y[lo:hi])
+        if self._y is not None:
+            discrete_state.set_value(self._y, y)
 
     def _check_step(self, context, discrete_state):
         """Refuses a step from a time where X is not known (module docstring): the simulator
@@ -208,9 +211,8 @@ class CompiledGroup(LeafSystem):
         lo, hi = nodes[0].state
         x[lo:hi] = np.asarray(value, dtype=float)
         context.SetDiscreteState(self._x, x)
-        y = self._outputs_of(self._valid_time(context), x)
-        for group, lo, hi in self._y:
-            context.SetDiscreteState(group, y[lo:hi])
+        if self._y is not None:
+            context.SetDiscreteState(self._y, self._outputs_of(self._valid_time(context), x))
 
 
 @kernel
