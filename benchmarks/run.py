@@ -149,11 +149,13 @@ def _compare(name, duration, build, baselines: dict, context_fn, repeats):
     return row
 
 
-def _user_loop(duration: float, repeats: int) -> dict:
+def _user_loop(duration: float, repeats: int, plant: str = "closed_form") -> dict:
     """The user-style loop of ``examples/user_loop.py`` (library observer, adaptive controller,
-    deadzone and arm, a sine reference, the user's own PD block): modular and compiled."""
+    deadzone and arm, a sine reference, the user's own PD block): modular and compiled; with
+    ``plant="urdf"`` the arm is its URDF through Drake's ``Parser``, which the compiler keeps
+    as a Drake system (only the discrete chain is compiled)."""
     loop = load_loop(f"{USER_LOOP}:LOOP")
-    s = loop.scenario(duration_s=duration)
+    s = loop.scenario(duration_s=duration, plant=plant)
 
     def build(period):
         built = loop.build(dataclasses.replace(s, log_period_s=period) if period else s)
@@ -161,8 +163,9 @@ def _user_loop(duration: float, repeats: int) -> dict:
         return built
     row = {"simulated_s": duration, "repeats": repeats,
            "diagram_realtime_factor": _timed(build, duration, None, repeats)}
-    print(f"  user loop: diagram {row['diagram_realtime_factor']:.2f}x real time")
-    return _compiled_path(row, "user loop", duration, build, s.log_period_s, None, repeats)
+    name = "user loop" + ("" if plant == "closed_form" else f", {plant} plant")
+    print(f"  {name}: diagram {row['diagram_realtime_factor']:.2f}x real time")
+    return _compiled_path(row, name, duration, build, s.log_period_s, None, repeats)
 
 
 def _throughput(runs, spec, workers, scheduler=None, loop="upper_limb") -> dict:
@@ -307,6 +310,7 @@ def main(argv=None):
         name, active_leg.duration_s, lower(active_leg, "rbf_fvi"), LOWER_LOG_S, context,
         repeats)
     results["user_loop"] = _user_loop(upper_s, repeats)
+    results["user_loop_urdf_plant"] = _user_loop(upper_s, repeats, plant="urdf")
     results["fuzzy_inference"] = fz = _fuzzy_speed(2 if args.quick else 20)
     print("fuzzy inference: " + ", ".join(f"{k} {v:.3g}" for k, v in fz.items()
                                          if isinstance(v, float)))

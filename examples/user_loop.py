@@ -21,6 +21,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Demultiplexer, Gain, LogVectorOutput, Sine
 
@@ -29,10 +31,11 @@ from exo_drake.block import block_system
 from exo_drake.control.adaptive import AdaptiveControllerParams, AdaptiveNeuralController
 from exo_drake.faults import Fault, SignalFault
 from exo_drake.kernels import kernel
-from exo_drake.params import check_positive, check_range, check_size
+from exo_drake.params import check_choice, check_positive, check_range, check_size
 from exo_drake.robot.actuators import Deadzone, DeadzoneParams
 from exo_drake.robot.observers import HighGainObserver
-from exo_drake.robot.plants import add_plant, upper_limb_params
+from exo_drake.robot.plants import add_plant, model_path, upper_limb_params
+from exo_drake.robot.two_link import GRAVITY
 from exo_drake.simulation import Built, find_logs, only_what_was_computed
 from exo_drake.studies.loops import Loop
 
@@ -86,8 +89,14 @@ class UserLoopScenario:
     deadzone: DeadzoneParams = DeadzoneParams()
     pd: PDParams = PDParams()
     log_period_s: float = 0.01
+    plant: str = "closed_form"
+    """``closed_form``: ``add_plant``'s arm, which the compiler integrates inside the compiled
+    update; ``urdf``: the same arm's URDF through Drake's ``Parser``, a ``MultibodyPlant``
+    without a registered closed form: it stays a Drake system and only the discrete chain
+    around it is compiled."""
 
     def __post_init__(self):
+        check_choice("plant", self.plant, {"closed_form", "urdf"})
         check_positive("duration_s", self.duration_s)
         check_range("duration_s", self.duration_s, high=600.0)
         for name in ("amplitude_rad", "frequency_rad_s", "phase_rad"):
@@ -128,11 +137,21 @@ def _faulty(builder, port, fault: Fault, kinds, s: UserLoopScenario):
     return block.get_output_port()
 
 
+def _parsed_plant(builder):
+    """The arm's URDF through Drake's ``Parser``, under the library's gravity."""
+    plant = builder.AddNamedSystem("plant", MultibodyPlant(0.0))
+    Parser(plant).AddModels(str(model_path(upper_limb_params())))
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY])
+    plant.Finalize()
+    return plant
+
+
 def build_user_loop(s: UserLoopScenario = UserLoopScenario(), fault: Fault = Fault()) -> Built:
     """The loop of ``s`` with ``fault`` injected: a joint-angle sensor fault on the measured
     angles, an actuator fault on the applied torque (``exo_drake.faults``)."""
     builder = DiagramBuilder()
-    plant, _ = add_plant(builder, upper_limb_params(), with_scene_graph=False)
+    plant = (add_plant(builder, upper_limb_params(), with_scene_graph=False)[0]
+             if s.plant == "closed_form" else _parsed_plant(builder))
     state = builder.AddNamedSystem("state_split", Demultiplexer([2, 2]))
     builder.Connect(plant.get_state_output_port(), state.get_input_port())
     q = _faulty(builder, state.get_output_port(0), fault, ("sensor_noise", "sensor_freeze"), s)

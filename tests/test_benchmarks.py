@@ -22,7 +22,8 @@ def test_benchmark_quick_run(tmp_path, warm_loops):
         assert data[key]["max_trajectory_difference_competent_rad"] < 1e-6
         assert data[key]["competent_numpy_realtime_factor"] > 0
     for key in ("upper_limb_section_v_eq19", "upper_limb_section_v_active_human",
-                "lower_limb_torque_feedback", "lower_limb_rbf_fvi_active_human", "user_loop"):
+                "lower_limb_torque_feedback", "lower_limb_rbf_fvi_active_human", "user_loop",
+                "user_loop_urdf_plant"):
         assert data[key]["max_compiled_modular_difference_rad"] < 1e-9
         assert data[key]["compiled_realtime_factor"] > 0
     mc = data["monte_carlo_upper_limb"]
