@@ -221,11 +221,15 @@ def as_array(x) -> np.ndarray:
 
 
 def _all_float(args) -> bool:
-    """True when no argument is an object array or a Drake scalar (the compiled path)."""
+    """True when no argument is an object array or a Drake scalar (the compiled path); a
+    tuple argument (a kernel's grouped constants) is looked into."""
     for a in args:
         t = type(a)
         if t is np.ndarray:
             if a.dtype == object:
+                return False
+        elif t is tuple:
+            if not _all_float(a):
                 return False
         elif not (t is float or t is int or t is bool or t is str or isinstance(a, np.generic)):
             return False
