@@ -424,7 +424,8 @@ def _robot_sample(q, v, d, envelope, k_in, c_in, x, constants):
     x = [tau, D(tau), eta_l, W, W_tau] (row-major); returns x after the sample."""
     shape, hill, impedance, matching, period_ref, law, dz = constants
     n = q.shape[0]
-    nodes, nodes_tau = law[0].shape[0], law[4].shape[0]
+    _, (basis, *_), (basis_tau, *_), *_ = law               # law_constants' layers
+    nodes, nodes_tau = basis[0].shape[0], basis_tau[0].shape[0]
     a = activation_kernel(envelope, shape)
     force = hill_kernel(a, q, *hill)[0]
     torque = joint_impedance_kernel(hill[1] * force, *impedance)[0]
@@ -433,7 +434,7 @@ def _robot_sample(q, v, d, envelope, k_in, c_in, x, constants):
     W_tau = x[3 * n + nodes * n:].reshape((nodes_tau, n))
     m = matching_kernel(q, v, d, k_in, c_in, torque, eta_l, *matching)
     tau_next, W_next, W_tau_next = control_law_kernel(q, v, m[:n], m[n:2 * n], m[2 * n:3 * n],
-                                                      tau, W, W_tau, *law)
+                                                      tau, W, W_tau, law)
     eta_next = eta_step_kernel(eta_l, m[5 * n:6 * n], m[6 * n:7 * n], period_ref)
     return np.concatenate((tau_next, deadzone_kernel(tau_next, *dz), eta_next,
                            W_next.ravel(), W_tau_next.ravel()))

@@ -68,7 +68,7 @@ def _law_args(rng):
     signals = [rng.normal(size=2) for _ in range(6)]
     W = np.asfortranarray(rng.normal(size=(256, 2)) * 0.1)
     W_tau = np.asfortranarray(rng.normal(size=(64, 2)) * 0.1)
-    return (*signals, W, W_tau, *law_constants(p, basis, basis_tau))
+    return (*signals, W, W_tau, law_constants(p, basis, basis_tau))
 
 
 def _matching_args(rng):

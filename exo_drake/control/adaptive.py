@@ -112,12 +112,20 @@ def robust_kernel(z2_hat, f_bar, form, boundary):
 
 def law_constants(p: AdaptiveControllerParams, basis: GaussianBasis,
                   basis_tau: GaussianBasis) -> tuple:
-    """``control_law_kernel``'s arguments after the signals and weights."""
+    """``control_law_kernel``'s ``law``: (feedback, layer, layer_tau, period, learning) with
+    feedback = (K2, f_bar, robust, boundary): eq (45)'s gain and robust term
+    (``robust_kernel``'s f_bar, form index in ``ROBUST_FORMS`` and boundary layer, rad/s);
+    layer = (basis, gamma, theta, use_nn) for W (eq (46)) and layer_tau = (basis_tau,
+    gamma_tau, theta_tau, use_dz) for W_tau (eq (47)), each basis ``basis_kernel``'s
+    (centres, c_sq, scale, corner) (``GaussianBasis.kernel_arguments``) and the bool whether
+    the layer is used; period T (s) of the Euler step; learning: False freezes the weights."""
     f = lambda v: np.asarray(v, dtype=float)  # noqa: E731
-    return (*basis.kernel_arguments, *basis_tau.kernel_arguments, f(p.K2), f(p.f_bar),
-            ROBUST_FORMS.index(p.robust_form), float(p.boundary_layer), f(p.gamma), f(p.theta),
-            f(p.gamma_tau), f(p.theta_tau), float(p.period_s), bool(p.use_nn),
-            bool(p.use_deadzone_compensation), bool(p.learning))
+    feedback = (f(p.K2), f(p.f_bar), ROBUST_FORMS.index(p.robust_form),
+                float(p.boundary_layer))
+    layer = (basis.kernel_arguments, f(p.gamma), f(p.theta), bool(p.use_nn))
+    layer_tau = (basis_tau.kernel_arguments, f(p.gamma_tau), f(p.theta_tau),
+                 bool(p.use_deadzone_compensation))
+    return feedback, layer, layer_tau, float(p.period_s), bool(p.learning)
 
 
 @kernel
@@ -132,12 +140,14 @@ def weight_step_kernel(W, s, z2_hat, period, gamma, theta):
 
 
 @kernel
-def law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq, scale,
-               corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar, robust, boundary,
-               use_nn, use_dz):
+def law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, feedback, layer, layer_tau):
     """Eq (45) on arrays: (tau, z2_hat, S (empty without the network), S_tau (empty without the
     dead-zone compensation)), the torque joint by joint (compiled, whole-array operations would
-    allocate their results)."""
+    allocate their results). ``feedback``, ``layer``, ``layer_tau``: ``law_constants``' (only
+    the layers' bases and switches are read here)."""
+    K2, f_bar, robust, boundary = feedback
+    basis, _, _, use_nn = layer
+    basis_tau, _, _, use_dz = layer_tau
     n = x1.shape[0]
     z2_hat = result_array(n, x2_hat, qr_dot)
     tau = result_array(n, x2_hat, qr_dot, z1)
@@ -147,27 +157,23 @@ def law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_s
                                                              boundary)
     s, s_tau = result_array(0, x1, x2_hat), result_array(0, tau_prev, x1, x2_hat)
     if use_nn:
-        s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), centres, c_sq, scale,
-                         corner)
+        s = basis_kernel(np.concatenate((x1, x2_hat, qr_dot, qr_ddot)), *basis)
         tau = tau + vecmat(s, W)
     if use_dz:
-        s_tau = basis_kernel(np.concatenate((tau_prev, x1, x2_hat)), centres_tau, c_sq_tau,
-                             scale_tau, corner_tau)
+        s_tau = basis_kernel(np.concatenate((tau_prev, x1, x2_hat)), *basis_tau)
         tau = tau + vecmat(s_tau, W_tau)
     return tau, z2_hat, s, s_tau
 
 
 @kernel
-def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, centres, c_sq,
-                       scale, corner, centres_tau, c_sq_tau, scale_tau, corner_tau, K2, f_bar,
-                       robust, boundary, gamma, theta, gamma_tau, theta_tau, period, use_nn,
-                       use_dz, learning):
-    """Eq (45) (``law_torque``) and the Euler step of (46)-(47) on arrays (constants from
-    ``law_constants``)."""
+def control_law_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, law):
+    """Eq (45) (``law_torque``) and the Euler step of (46)-(47) on arrays; ``law``:
+    ``law_constants``' tuple."""
+    feedback, layer, layer_tau, period, learning = law
+    _, gamma, theta, use_nn = layer
+    _, gamma_tau, theta_tau, use_dz = layer_tau
     tau, z2_hat, s, s_tau = law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau,
-                                       centres, c_sq, scale, corner, centres_tau, c_sq_tau,
-                                       scale_tau, corner_tau, K2, f_bar, robust, boundary,
-                                       use_nn, use_dz)
+                                       feedback, layer, layer_tau)
     W_next, W_tau_next = W, W_tau
     if use_nn and learning:
         W_next = weight_step_kernel(W, s, z2_hat, period, gamma, theta)
@@ -219,7 +225,7 @@ def control_law(x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev, W, W_tau, basis, basi
     """Eq (45) and the Euler step of (46)-(47); returns (tau, W_next, W_tau_next)."""
     signals = [as_array(v) for v in (x1, x2_hat, qr_dot, qr_ddot, z1, tau_prev)]
     return control_law_kernel(*signals, as_array(W), as_array(W_tau),
-                              *law_constants(p, basis, basis_tau))
+                              law_constants(p, basis, basis_tau))
 
 
 @kernel
@@ -244,19 +250,19 @@ def controller_update_kernel(x1, x2_hat, qr_dot, qr_ddot, z1, x, law):
     state x = [tau, W, W_tau] (``weights_of_state``); ``law``: ``law_constants``' tuple. The
     torque by ``law_torque``, the weights stepped straight into the next state (a loop: the
     intermediate matrices and their copy into the state cost about as much as the step)."""
-    n, nodes, nodes_tau = x1.shape[0], law[0].shape[0], law[4].shape[0]
+    feedback, layer, layer_tau, period, learning = law
+    basis, gamma, theta, use_nn = layer
+    basis_tau, gamma_tau, theta_tau, use_dz = layer_tau
+    n, nodes, nodes_tau = x1.shape[0], basis[0].shape[0], basis_tau[0].shape[0]
     W, W_tau = weights_of_state(x, n, nodes, nodes_tau)
     tau, z2_hat, s, s_tau = law_torque(x1, x2_hat, qr_dot, qr_ddot, z1, x[:n], W, W_tau,
-                                       law[0], law[1], law[2], law[3], law[4], law[5], law[6],
-                                       law[7], law[8], law[9], law[10], law[11], law[17],
-                                       law[18])
+                                       feedback, layer, layer_tau)
     out = result_array(x.shape[0], tau, x)
     for i in range(n):
         out[i] = tau[i]
-    weight_step_into(out, x, n, nodes, s, z2_hat, law[16], law[12], law[13],
-                     law[17] and law[19])
-    weight_step_into(out, x, n + nodes * n, nodes_tau, s_tau, z2_hat, law[16], law[14],
-                     law[15], law[18] and law[19])
+    weight_step_into(out, x, n, nodes, s, z2_hat, period, gamma, theta, use_nn and learning)
+    weight_step_into(out, x, n + nodes * n, nodes_tau, s_tau, z2_hat, period, gamma_tau,
+                     theta_tau, use_dz and learning)
     return out
 
 
