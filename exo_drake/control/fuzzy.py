@@ -115,9 +115,11 @@ class FuzzyInference:
 
     @property
     def kernel_arguments(self) -> tuple:
-        """``fuzzy_kernel``'s arguments after e and ec."""
-        return (float(self.e_range[0]), float(self.e_range[1]), *self._e_sets,
-                float(self.ec_range[0]), float(self.ec_range[1]), *self._ec_sets, self.tables,
+        """``fuzzy_kernel``'s arguments after e and ec: the input sets of e and of ec, each
+        ``_memberships``' (low, high, centres, half), then the tables, the output sets and the
+        universe."""
+        return ((float(self.e_range[0]), float(self.e_range[1]), *self._e_sets),
+                (float(self.ec_range[0]), float(self.ec_range[1]), *self._ec_sets), self.tables,
                 self.output_mf, self.universe)
 
     def __call__(self, e, ec) -> np.ndarray:
@@ -137,11 +139,11 @@ def _memberships(x, low, high, centres, half):
 
 
 @kernel
-def fuzzy_kernel(e, ec, e_low, e_high, e_centres, e_half, ec_low, ec_high, ec_centres, ec_half,
-                 tables, output_mf, universe):
-    """``FuzzyInference`` of e, ec (k,): (k, n_tables) (``FuzzyInference.kernel_arguments``)."""
-    return mamdani_kernel(_memberships(e, e_low, e_high, e_centres, e_half),
-                          _memberships(ec, ec_low, ec_high, ec_centres, ec_half), tables,
+def fuzzy_kernel(e, ec, e_sets, ec_sets, tables, output_mf, universe):
+    """``FuzzyInference`` of e, ec (k,): (k, n_tables) (``FuzzyInference.kernel_arguments``);
+    ``e_sets``, ``ec_sets``: each input's range and seven triangular sets, ``_memberships``'
+    (low, high, centres, half) after x."""
+    return mamdani_kernel(_memberships(e, *e_sets), _memberships(ec, *ec_sets), tables,
                           output_mf, universe)
 
 

@@ -262,16 +262,18 @@ class LegControlLaw:
 
     @property
     def kernel_arguments(self) -> tuple:
-        """``leg_law_kernel``'s arguments after (x, q, v, desired, tau_int)."""
+        """``leg_law_kernel``'s arguments after (x, q, v, desired, tau_int): (kind, c, inner,
+        model, fuzzy, rbf)."""
         p = self.p
         c = np.array([p.period_s, p.tf_kp, p.tf_ki, p.tf_kd, p.tf_gain_scale, p.imp_M, p.imp_B,
                       p.imp_K, p.fvi_M0, p.fvi_B0, p.fvi_K0, p.dM_max, p.dB_max, p.dK_max,
                       self.k_e, self.k_ec, self.e_ref, self.ec_ref, self.tau_ref, p.k_imp,
                       p.learning_rate, p.momentum, *derivative_filter(p)], float)
-        return (CONTROLLERS.index(p.kind), c, np.asarray(self.kp0, float),
-                np.asarray(self.kd0, float), np.asarray(self.lam, float),
-                np.array(two_link_coefficients(self.model)), *self.fuzzy.kernel_arguments,
-                self.net_k.input_weights, self.rbf_low, self.rbf_high)
+        inner = (np.asarray(self.kp0, float), np.asarray(self.kd0, float),
+                 np.asarray(self.lam, float))
+        rbf = (self.net_k.input_weights, self.rbf_low, self.rbf_high)
+        return (CONTROLLERS.index(p.kind), c, inner, np.array(two_link_coefficients(self.model)),
+                self.fuzzy.kernel_arguments, rbf)
 
     def step(self, x, q, v, desired, tau_int):
         """(tau, x_next): one sample of the controller (``leg_law_kernel``)."""
@@ -279,17 +281,19 @@ class LegControlLaw:
 
 
 @kernel
-def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_low, e_high,
-                   e_centres, e_half, ec_low, ec_high, ec_centres, ec_half, tables, output_mf,
-                   universe, input_weights, rbf_low, rbf_high):
+def leg_law_kernel(x, q, v, desired, tau_int, kind, c, inner, model, fuzzy, rbf):
     """One sample of controller ``kind`` (the index in ``CONTROLLERS``; module docstring, items
     1-4): (tau, x_next) from ``LegControlLaw``'s state x, the measured q, v, the desired
     [theta_d, theta_d', theta_d''] and tau_int. ``c``: [T, tf_kp, tf_ki, tf_kd, tf_gain_scale,
     imp_M, imp_B, imp_K, M0, B0, K0, dM_max, dB_max, dK_max, k_e, k_ec, e_ref, ec_ref, tau_ref,
-    k_imp, learning rate, momentum, a, b (``derivative_filter``)]; kp0, kd0, lam = Kp0 / Kd0 per
-    joint; ``model``: ``two_link_coefficients`` of the controller's model; then ``fuzzy_kernel``'s
-    arguments and the RBF layer's input weights and bounds (``LegControlLaw.kernel_arguments``). Any
-    scalar type for torque feedback and impedance; FVI and RBF-FVI in double only."""
+    k_imp, learning rate, momentum, a, b (``derivative_filter``)]; ``inner``: (Kp0, Kd0,
+    lam = Kp0 / Kd0) per joint (``inner_gains``); ``model``: ``two_link_coefficients`` of the
+    controller's model; ``fuzzy``: ``fuzzy_kernel``'s arguments after e and ec
+    (``FuzzyInference.kernel_arguments``); ``rbf``: the RBF layer's (input weights, low, high
+    bounds of the packed parameters) (``LegControlLaw.kernel_arguments``). Any scalar type for
+    torque feedback and impedance; FVI and RBF-FVI in double only."""
+    kp0, kd0, lam = inner
+    input_weights, rbf_low, rbf_high = rbf
     T = c[0]
     qd, qd_dot, qd_ddot = desired[:2], desired[2:4], desired[4:6]
     started = x[8]
@@ -312,8 +316,7 @@ def leg_law_kernel(x, q, v, desired, tau_int, kind, c, kp0, kd0, lam, model, e_l
         f_hat = 0.0 * kp0
     else:                                                     # 3. FVI
         u = fuzzy_kernel(c[14] * (qd - theta_ref - q), c[15] * (qd_dot - theta_ref_dot - v),
-                         e_low, e_high, e_centres, e_half, ec_low, ec_high, ec_centres,
-                         ec_half, tables, output_mf, universe)        # (2 joints, 6 tables)
+                         *fuzzy)                                      # (2 joints, 6 tables)
         kp = kp0 * (1.0 + 0.5 * u[:, 0])
         ki = 0.5 * kp0 * clip(u[:, 1], 0.0, 1.0)
         kd = kd0 * (1.0 + 0.5 * u[:, 2])
