@@ -87,15 +87,15 @@ def inverse_activation(a, shape_factor: float):
 
 
 def excitation_constants(muscles: MuscleSetParams) -> tuple:
-    """The muscle set's arrays that ``excitations_kernel`` takes after its three signals:
-    ``hill_kernel``'s constants, then G (``joint_torque_matrix``), each muscle's partner on
-    its joint, and its side (+1 flexor, pulls toward +q; -1 extensor)."""
+    """The muscle set's constants that ``excitations_kernel`` takes after its three signals,
+    (hill, split): ``hill_kernel``'s constants (``hill_constants``), and (G
+    (``joint_torque_matrix``), each muscle's partner on its joint, its side (+1 flexor, pulls
+    toward +q; -1 extensor))."""
     n = len(muscles.names)
     joint = np.asarray(muscles.joint)
     partner = np.argmax((joint[:, None] == joint[None, :]) & ~np.eye(n, dtype=bool), axis=1)
     side = np.where(np.asarray(muscles.moment_arm_m) < 0, 1.0, -1.0)
-    return (hill_constants(muscles)
-            + (joint_torque_matrix(muscles), partner.astype(np.int64), side))
+    return hill_constants(muscles), (joint_torque_matrix(muscles), partner.astype(np.int64), side)
 
 
 @kernel
@@ -115,11 +115,13 @@ CORRECTIONS = 2
 
 
 @kernel
-def excitations_kernel(demand, cocontraction, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma,
-                       continuous, g, partner, side, shape_factor, corrections):
-    """``excitations`` on arrays (its docstring; constants from ``excitation_constants``), a
-    loop over the muscles (compiled, whole-array operations on four entries cost more than the
-    arithmetic)."""
+def excitations_kernel(demand, cocontraction, q, hill, split, shape_factor, corrections):
+    """``excitations`` on arrays (its docstring), a loop over the muscles (compiled,
+    whole-array operations on four entries cost more than the arithmetic). ``hill``:
+    ``hill_kernel``'s constants after a and q (``hill_constants``); ``split``: (G, partner,
+    side) (``excitation_constants``); ``shape_factor``: A of eq (1)."""
+    joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous = hill
+    g, partner, side = split
     m = b0.shape[0]
     zero = 0.0 * b1
     f0 = hill_force_kernel(zero, q, joint, b0, b1, l_s, l_opt, h, f_max, gamma, continuous)
@@ -164,7 +166,8 @@ def excitations(demand, cocontraction, joint_angles, muscles: MuscleSetParams,
 @kernel
 def excitation_port_kernel(demand, cocontraction, q, constants):
     """``excitations_kernel`` on the block's ports: ``cocontraction`` is a vector of one entry,
-    ``constants`` the tuple of ``excitations_kernel``'s arguments after its three signals."""
+    ``constants`` the tuple of ``excitations_kernel``'s arguments after its three signals
+    (hill, split, shape_factor, corrections)."""
     return excitations_kernel(demand, cocontraction[0], q, *constants)
 
 
