@@ -237,3 +237,15 @@ def test_an_unwritable_cache_is_named_and_kernels_compile_uncached(tmp_path):
                        capture_output=True, text=True, check=True, timeout=120)
     assert r.stdout.split() == ["(0.1,", "True)", "NullCache"]
     assert f"the cache directory {blocker / 'cache'} is not writable" in r.stderr
+
+
+def test_tuples_of_floats_take_the_compiled_path():
+    """Grouped constants (tuples, nested too) of floats and float arrays select the compiled
+    kernel; a Drake scalar or object array inside one selects the plain source."""
+    from pydrake.autodiffutils import AutoDiffXd
+
+    from exo_drake.kernels import _all_float
+    floats = (np.zeros(2), (1.0, 2, True, (np.ones((2, 2)), np.int64(3))))
+    assert _all_float(floats)
+    assert not _all_float((np.zeros(2), (1.0, (np.array([AutoDiffXd(1.0)]),))))
+    assert not _all_float(((AutoDiffXd(1.0),),))
