@@ -239,6 +239,13 @@ def block_system(name: str, *, views=None, check=None, continuous: bool = False)
     return decorate
 
 
+def _sliced_calc(value, lo: int, hi: int):
+    """An output port's calc writing entries [lo, hi) of ``value(context)``."""
+    def calc(context, output):
+        output.SetFromVector(value(context)[lo:hi])
+    return calc
+
+
 def _declare(system, block: Block, T):
     """Declares ``block``'s ports, state and update on the ``LeafSystem_[T]`` ``system``."""
     ports = {p.name: system.DeclareVectorInputPort(p.name, p.size) for p in block.inputs}
@@ -279,7 +286,6 @@ def _declare(system, block: Block, T):
             source = declared[out.slice_of[0]]
             value, tickets = source.Eval, {source.cache_entry().ticket()}
         lo, hi = (0, out.size) if out.slice_of is None else out.slice_of[1:]
-        calc = (lambda f, lo, hi: lambda context, output: output.SetFromVector(
-            f(context)[lo:hi]))(value, lo, hi)
+        calc = _sliced_calc(value, lo, hi)
         declared[out.name] = system.DeclareVectorOutputPort(
             out.name, out.size, calc, prerequisites_of_calc=tickets or {system.nothing_ticket()})

@@ -156,7 +156,7 @@ def read_emg(path, channels=None, fs: float | None = None, units: str | None = N
                          f"band edge (2 x {filters.band_hz[1]:g} Hz); sEMG needs at least "
                          f"{2.0 * filters.band_hz[1]:g} Hz")
     columns = []
-    for label, index in selected:
+    for _label, index in selected:
         scale = _to_mv(path, names[index], file_units[index], units)
         column = data[:, index] * scale
         bad = np.flatnonzero(~np.isfinite(column))
