@@ -1,5 +1,6 @@
 """Registered loops, a user's loop named by module or file, and a study of it via the command."""
 
+import dataclasses
 import os
 import signal
 import sqlite3
@@ -12,7 +13,9 @@ import pytest
 
 from exo_drake.cli.monte_carlo import main
 from exo_drake.cli_support import run_main
-from exo_drake.studies.loops import LOOPS, Loop, get_loop, load_loop, reference
+from exo_drake.faults import Fault
+from exo_drake.simulation import Built
+from exo_drake.studies.loops import LOOPS, Loop, get_loop, load_loop, reference, simulate_run
 from exo_drake.studies.montecarlo import read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -96,3 +99,67 @@ def test_a_user_loop_study_runs_and_a_killed_one_resumes_to_n_rows(tmp_path):
     resumed = read_rows(db)
     assert [(r["run_index"], r["params"], r["fault"]) for r in resumed] == [
         (r["run_index"], r["params"], r["fault"]) for r in rows]
+
+
+@dataclasses.dataclass(frozen=True)
+class _SlowBuildScenario:
+    """A loop whose build sleeps ``build_s`` (a big diagram, a slow model file)."""
+
+    duration_s: float = 0.05
+    max_wall_s: float = 0.2
+    build_s: float = 0.0
+
+
+def _slow_build(s, fault):
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+    time.sleep(s.build_s)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource([1.0]))
+    logger = LogVectorOutput(source.get_output_port(), builder, 0.01)
+    return Built(builder.Build(), {}, {"x": logger})
+
+
+def _slow_loop(compiled: bool) -> Loop:
+    return Loop(name="slow_build", scenario=_SlowBuildScenario, build=_slow_build,
+                initial_context=lambda built, s: built.diagram.CreateDefaultContext(),
+                metrics=lambda built, result, s: {}, compiled=compiled)
+
+
+def test_a_build_longer_than_the_wall_budget_ends_the_run_stalled():
+    """The budget covers building: a build of 0.3 s against a 0.1 s budget is a stalled run
+    that says so (not an exception, nothing simulated)."""
+    loop = _slow_loop(compiled=False)
+    _, result, why = simulate_run(loop, _SlowBuildScenario(build_s=0.3, max_wall_s=0.1), Fault())
+    assert result.status == "stalled" and result.final_time_s == 0.0 and why == ""
+    assert result.message.startswith("building took 0.3")
+    assert "over the run's wall-time budget of 0.1 s: nothing was simulated" in result.message
+    assert result.context is not None and result.wall_time_s >= 0.3
+
+
+def test_compiling_counts_against_the_wall_budget_too(monkeypatch):
+    import exo_drake.compiler.built as compiler_built
+
+    def slow_compile(built, **options):
+        time.sleep(0.15)
+
+    monkeypatch.setattr(compiler_built, "compile_built", slow_compile)
+    _, result, _ = simulate_run(_slow_loop(compiled=True),
+                                _SlowBuildScenario(max_wall_s=0.1), Fault())
+    assert result.status == "stalled"
+    assert result.message.startswith("building and compiling took")
+
+
+def test_the_simulation_gets_what_building_left_of_the_wall_budget(monkeypatch):
+    import exo_drake.simulation as simulation
+    given = []
+    real = simulation.simulate
+
+    def spy(diagram, duration_s, **options):
+        given.append(options["max_wall_s"])
+        return real(diagram, duration_s, **options)
+
+    monkeypatch.setattr(simulation, "simulate", spy)
+    _, result, _ = simulate_run(_slow_loop(compiled=False),
+                                _SlowBuildScenario(build_s=0.1, max_wall_s=0.5), Fault())
+    assert result.ok and len(given) == 1 and 0.0 < given[0] <= 0.4

@@ -22,6 +22,7 @@ import dataclasses
 import importlib
 import importlib.util
 import sys
+import time
 import typing
 from pathlib import Path
 
@@ -180,25 +181,63 @@ def simulate_run(loop: Loop, s, fault: Fault, duration_s: float | None = None):
     """Builds one run of ``loop`` on scenario ``s``, compiles it (``Loop.compiled``) and
     simulates ``duration_s`` (default: the loop's duration of ``s``); where the compiled run
     stops with the compiled group's own error, the modular diagram is simulated instead.
-    Returns (built, result, why): ``built`` the form that ran, ``why`` the compiled run's error
-    when the modular diagram ran instead of it (else ""); an interrupted simulation raises
-    KeyboardInterrupt (not a result)."""
-    from exo_drake.compiler.built import simulate_compiled
+
+    The wall-time budget (``wall_budget``) covers the whole run: building, the initial context,
+    compiling and every simulation each take their share, and a simulation is given only what
+    is left. When nothing is left before a simulation starts, the run ends ``stalled`` with a
+    message saying which stage used the budget up (nothing more is simulated; the loggers hold
+    what ran). Returns (built, result, why): ``built`` the form that ran, ``why`` the compiled
+    run's error when the modular diagram ran instead of it (else ""); an interrupted simulation
+    raises KeyboardInterrupt (not a result)."""
+    from exo_drake.compiler.built import compile_built
+    from exo_drake.compiler.system import FIX
     from exo_drake.simulation import simulate
+    start = time.perf_counter()
     duration_s = loop.duration_s(s) if duration_s is None else duration_s
     budget = wall_budget(loop, s)
+
+    def left() -> float:
+        return budget - (time.perf_counter() - start)
+
     built = loop.build(s, fault)
     context = loop.initial_context(built, s)
+    if left() <= 0:
+        return built, _over_budget(budget, start, "building", context), ""
+    why = ""
     if loop.compiled:
-        built, result, why = simulate_compiled(
-            built, duration_s, context=context, max_wall_s=budget,
-            block_s=loop.block_s(s) if loop.block_s else None)
-    else:
-        result, why = simulate(built.diagram, duration_s, context=context,
-                               max_wall_s=budget), ""
+        fast = compile_built(built, block_s=loop.block_s(s) if loop.block_s else None)
+        if left() <= 0:
+            return built, _over_budget(budget, start, "building and compiling", context), ""
+        result = simulate(fast.diagram, duration_s, context=fast.context_from(context),
+                          max_wall_s=left())
+        if not (result.status == "error" and FIX in result.message):
+            return _finished(fast, result, "", budget)
+        why = result.message
+        if left() <= 0:
+            return built, _over_budget(budget, start, "the compiled run", context), why
+    result = simulate(built.diagram, duration_s, context=context, max_wall_s=left())
+    return _finished(built, result, why, budget)
+
+
+def _finished(built, result, why: str, budget: float):
+    """``simulate_run``'s answer from a simulation's ``result``: an interrupt raised, a stall
+    said to be the end of the run's whole ``budget``."""
     if result.status == "interrupted":
         raise KeyboardInterrupt(result.message)
+    if result.status == "stalled":
+        result.message += f" (what was left of the run's {budget:g} s wall-time budget)"
     return built, result, why
+
+
+def _over_budget(budget: float, start: float, stage: str, context):
+    """The ``stalled`` result of a run whose ``stage`` used up the wall-time ``budget``."""
+    from exo_drake.simulation import RunResult
+    wall = time.perf_counter() - start
+    rest = ("the modular diagram was not simulated" if stage == "the compiled run"
+            else "nothing was simulated")
+    return RunResult(context.get_time(), "stalled",
+                     f"{stage} took {wall:.3g} s, over the run's wall-time budget of "
+                     f"{budget:g} s: {rest}", wall, context)
 
 
 def warm(loop: Loop, s) -> None:
