@@ -127,6 +127,34 @@ def wall_budget(args, default: float) -> float:
     return value
 
 
+RUN_MARGIN_BYTES = 8 * 2**20
+"""Disk space a run needs besides its time series or rows: metrics, figures, the diagram
+(bytes; a generous margin, ``check_free_space``)."""
+
+
+def check_free_space(path, need_bytes: float, what: str, reclaimed_bytes: float = 0.0) -> None:
+    """Raises OSError, one line naming the folder, its free bytes and ``need_bytes`` (a
+    conservative estimate of what ``what`` writes), when the filesystem holding ``path`` (or
+    its nearest existing parent, for a folder not created yet) has less free space, counting
+    ``reclaimed_bytes`` (files about to be replaced) as free. Checked before a long run starts,
+    so a full disk is found before the simulation, not after it; where the free space cannot
+    be read nothing is checked."""
+    import shutil
+    from pathlib import Path
+
+    probe = Path(path).absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        free = shutil.disk_usage(probe).free
+    except OSError:
+        return
+    if free + reclaimed_bytes < need_bytes:
+        raise OSError(f"--out={str(path)!r} has {free} bytes free, less than the about "
+                      f"{need_bytes:.0f} bytes {what} will write (an estimate); free some "
+                      f"space or choose another folder")
+
+
 def prepare_out(path):
     """Creates the output folder and checks it is writable, before any simulation runs."""
     from pathlib import Path

@@ -26,6 +26,16 @@ import numpy as np
 FORMAT = "%.10g"
 """Ten significant digits: beyond what any logged signal resolves."""
 
+BYTES_PER_VALUE = 20
+"""Disk space one written value takes at most (bytes): ``FORMAT``'s ten digits, a sign, a
+decimal point, an exponent and the separator."""
+
+
+def timeseries_bytes(samples: float, columns: int) -> float:
+    """A conservative estimate of what ``write_timeseries`` writes for ``samples`` rows of
+    ``columns`` columns besides the time (bytes, the CSV and the STO file together)."""
+    return 2.0 * float(samples) * (columns + 1) * BYTES_PER_VALUE
+
 
 @dataclasses.dataclass(frozen=True)
 class Column:

@@ -226,3 +226,29 @@ def test_bench_loop_bad_reference_is_one_line(tmp_path, capfd):
                 "0") == 2
     err = capfd.readouterr().err.strip()
     assert err.count("\n") == 0 and "'no_such_loop' is not registered" in err
+
+
+def test_a_run_the_disk_cannot_hold_is_refused_before_it_simulates(tmp_path, monkeypatch, capsys):
+    """``claim_out`` checks the free space against the run's estimate (its time series, samples
+    x columns x 20 bytes, plus a margin) before anything is simulated or written: one line
+    naming the folder, the free bytes and the estimate, exit 2. An --overwrite counts the files
+    it would remove as free."""
+    import shutil
+
+    from exo_drake.cli import common
+
+    free = [1000]
+    monkeypatch.setattr(shutil, "disk_usage",
+                        lambda path: shutil._ntuple_diskusage(2**40, 2**40 - free[0], free[0]))
+    out = tmp_path / "run"
+    code = run_main(main, ["upper-limb", "--duration", "200", "--out", str(out), "--no-html"])
+    err = capsys.readouterr().err.strip()
+    need = common.run_bytes(200.0, 0.01, 20)
+    assert code == 2 and err == (
+        f"error: --out={str(out)!r} has 1000 bytes free, less than the about {need:.0f} bytes "
+        f"the run will write (an estimate); free some space or choose another folder"), err
+    assert need > 200 / 0.01 * 21 * 20 * 2 and sorted(p.name for p in out.iterdir()) == [
+        common.LOCK_NAME]
+    (out / "metrics.json").write_bytes(b"x" * 5000)   # an earlier run, replaced on --overwrite
+    common.claim_out(out, overwrite=True, need_bytes=5500)
+    assert not (out / "metrics.json").exists()

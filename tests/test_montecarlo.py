@@ -228,3 +228,27 @@ def test_the_setup_probe_passes_a_draw_that_makes_drake_shrink_its_steps():
     stiff = _scenario(loop, {}, 1, "observer: {epsilon: 3.0e-4}\nstiffness_source: eq11\n")
     probe_scenario(loop, stiff)
     probe_scenario(loop, _scenario(loop, {}, 1, None))
+
+
+def _disk_with(monkeypatch, free: int):
+    """``shutil.disk_usage`` faked: every filesystem has ``free`` bytes left."""
+    import shutil
+    monkeypatch.setattr(shutil, "disk_usage",
+                        lambda path: shutil._ntuple_diskusage(10 * 2**30, 10 * 2**30 - free, free))
+
+
+def test_a_study_the_disk_cannot_hold_is_refused_before_it_starts(tmp_path, capsys, monkeypatch):
+    """Free space is checked before the probe, the store or any run: one line naming the
+    folder, the free bytes and the estimate (runs times ROW_BYTES plus a margin); exit 2 and
+    no --out folder."""
+    from exo_drake.cli_support import RUN_MARGIN_BYTES
+    from exo_drake.studies.montecarlo import ROW_BYTES
+    _disk_with(monkeypatch, 1000)
+    out = tmp_path / "s"
+    code, _, err = _cli(["--scenario", "upper_limb", "--runs", 50, "--out", out,
+                         "--no-progress"], capsys)
+    assert code == 2 and err == (
+        f"error: --out={str(out)!r} has 1000 bytes free, less than the about "
+        f"{50 * ROW_BYTES + RUN_MARGIN_BYTES} bytes a study of 50 runs will write (an "
+        f"estimate); free some space or choose another folder")
+    assert not out.exists()

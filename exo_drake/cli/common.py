@@ -96,19 +96,33 @@ RUN_OUTPUTS = ("metrics.json", "scenario.yaml", "diagram.svg", "diagram.dot", "*
 """The files a run command writes into its ``--out`` (``claim_out`` removes these, and only
 these, on ``--overwrite``)."""
 LOCK_NAME = ".exo-drake.lock"
+
+
+def run_bytes(duration_s: float, log_period_s: float, columns: int, runs: int = 1) -> float:
+    """A conservative estimate of the disk space a run command writes (bytes): the time series
+    of ``runs`` simulations of ``duration_s`` logged every ``log_period_s`` with ``columns``
+    columns each (``timeseries.timeseries_bytes``), plus ``cli_support.RUN_MARGIN_BYTES`` for
+    the metrics, figures and diagram."""
+    from exo_drake.cli_support import RUN_MARGIN_BYTES
+    from exo_drake.timeseries import timeseries_bytes
+
+    samples = duration_s / log_period_s + 1
+    return runs * timeseries_bytes(samples, columns) + RUN_MARGIN_BYTES
 _HELD_LOCKS: dict = {}
 """Folder -> its open lock file, for the folders this process has claimed."""
 
 
-def claim_out(path: Path, overwrite: bool = False) -> Path:
+def claim_out(path: Path, overwrite: bool = False, need_bytes: float = 0.0) -> Path:
     """The run folder ``path``, created, writable, and this process's alone, before anything is
     simulated or written: a lock file (``.exo-drake.lock``, held until the process ends) makes
     a second run into the same folder at the same time an error; a folder that already holds a
     run's files is refused unless ``overwrite``, which removes them first (and refuses a folder
-    that holds files no run writes), so a folder never mixes two runs."""
+    that holds files no run writes), so a folder never mixes two runs. ``need_bytes``: what the
+    run will write (an estimate, ``run_bytes``), refused up front when the disk has less free
+    (``cli_support.check_free_space``; the files an overwrite removes count as free)."""
     import fcntl
 
-    from exo_drake.cli_support import prepare_out
+    from exo_drake.cli_support import check_free_space, prepare_out
 
     path = prepare_out(path)
     key = path.resolve()
@@ -122,9 +136,11 @@ def claim_out(path: Path, overwrite: bool = False) -> Path:
                              f"for it to finish or choose another folder") from None
         _HELD_LOCKS[key] = lock
     present = [p for p in path.iterdir() if p.name != LOCK_NAME]
+    ours = {p for pattern in RUN_OUTPUTS for p in path.glob(pattern)}
+    check_free_space(path, need_bytes, "the run",
+                     sum(p.stat().st_size for p in ours if p.is_file()) if overwrite else 0.0)
     if not present:
         return path
-    ours = {p for pattern in RUN_OUTPUTS for p in path.glob(pattern)}
     if not overwrite:
         names = ", ".join(sorted(p.name for p in present)[:4])
         raise ValueError(f"--out={str(path)!r} already holds {len(present)} files ({names}"

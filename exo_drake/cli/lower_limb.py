@@ -23,6 +23,7 @@ import numpy as np
 from exo_drake.cli.common import (
     claim_out,
     command_parser,
+    run_bytes,
     load_config,
     parse,
     write_results,
@@ -173,6 +174,11 @@ unit, OpenSim label): the variable impedance K, B, M (zero for torque feedback, 
 and RBF-FVI's compensation torque f (zero for the others). The PID gains, whose units differ
 between torque feedback and the impedance family, are in ``metrics.json``'s gain_ranges."""
 
+TIMESERIES_COLUMNS = 12 + 2 * len(IMPEDANCE_COLUMNS) + 8
+"""Columns of one run's time series at most (``columns``: the fixed ones, the impedance, the
+optional ones): the disk space the comparison needs (every controller and the three Section 5
+variants) is estimated with it before the first run."""
+
 
 def columns(logs) -> list:
     """One run's logged signals as ``timeseries`` columns: exoskeleton angles and velocities,
@@ -214,7 +220,8 @@ def main(argv=None, prog=None):
         s = dataclasses.replace(s, cycles=args.cycles)
     s = dataclasses.replace(s, max_wall_s=wall_budget(args, s.max_wall_s))
     out = args.out
-    claim_out(args.out, args.overwrite)
+    claim_out(args.out, args.overwrite,
+              run_bytes(s.duration_s, LOG_PERIOD_S, TIMESERIES_COLUMNS, runs=len(CONTROLLERS) + 3))
     write_scenario(out, s, record)
     results, logs, section5 = {}, {}, {}
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from exo_drake.cli.common import (
     claim_out,
     command_parser,
+    run_bytes,
     load_config,
     parse,
     write_results,
@@ -83,7 +84,8 @@ def main(argv=None, prog=None):
                                   else "")
     elif args.emg_channels or args.emg_mvc_file:
         raise ValueError("--emg-channels and --emg-mvc-file need --emg FILE")
-    claim_out(args.out, args.overwrite)
+    claim_out(args.out, args.overwrite,
+              run_bytes(scenario.duration_s, LOG_PERIOD_S, TIMESERIES_COLUMNS))
     modular = build_upper_limb(scenario)
     out = args.out
     write_scenario(out, scenario, record)
@@ -129,6 +131,11 @@ def _record(path, s: UpperLimbScenario, logs):
         [LoggedLimb(s.plant_params(exo_only=True), "exo", q),
          LoggedLimb(arm, "human", logs["human_state"].data()[:2]),
          LoggedLimb(arm, "ghost", logs["desired"].data()[:2], name="intended")], path)
+
+
+TIMESERIES_COLUMNS = 20
+"""Columns of the time series at most (``columns``, the active human's included): the disk
+space a run needs is estimated with it before the run starts."""
 
 
 def columns(logs) -> list:

@@ -37,7 +37,8 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.common.schema import Deterministic, Gaussian, Uniform, UniformDiscrete
 
-from exo_drake.cli_support import RunStopped, interrupt_signals, prepare_out
+from exo_drake.cli_support import RUN_MARGIN_BYTES, RunStopped, check_free_space
+from exo_drake.cli_support import interrupt_signals, prepare_out
 from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
 from exo_drake.params import check_choice, check_duplicate_keys, check_positive, check_range
 from exo_drake.params import load_yaml
@@ -195,6 +196,10 @@ def _plain(x):
     return x
 
 
+ROW_BYTES = 16 * 2**10
+"""Disk space one run takes at most (bytes): its row in the store (a few kB of plain numbers)
+and its line in the exported tables, generously: checked before a study starts."""
+
 PROBE_S = 2e-3
 """Simulated time of the setup probe a study runs in its parent before any worker starts."""
 
@@ -252,7 +257,8 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
     ``"package.module:NAME"`` or ``"file.py:NAME"`` (``loops.get_loop``; the workers resolve
     the same string). Everything is checked before anything is written to ``out``: the spec
     against the scenario YAML (``config_yaml``), a short run of the scenario
-    (``probe_scenario``), the results store and the scheduler (``check_scheduler``). SIGINT,
+    (``probe_scenario``), the free disk space (``ROW_BYTES`` a run), the results store and the
+    scheduler (``check_scheduler``). SIGINT,
     SIGTERM or SIGHUP cancels the pending runs, keeps every finished one and raises
     ``StudyInterrupted`` ("interrupted: k of N runs kept; --resume finishes the study"). Runs
     lost to dead workers or a dead scheduler that could not be run again raise
@@ -271,8 +277,9 @@ def run_study(spec: MonteCarloSpec, scenario: str, runs: int, out: str | Path, *
     seeds = run_seeds(int(seed), runs)
     base = base_scenario(loop, config_yaml, seeds[0])
     validate_spec(spec, loop, base)
-    probe_scenario(loop, base)
     out = Path(out)
+    check_free_space(out, runs * ROW_BYTES + RUN_MARGIN_BYTES, f"a study of {runs} runs")
+    probe_scenario(loop, base)
     db_path = out / "results.sqlite"
     check_store(db_path)
     if scheduler:
