@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import sys
 import typing
 from pathlib import Path
 
@@ -211,9 +212,73 @@ def _from_mirror(cls, mirror):
     return cls(**kwargs)
 
 
-def check_duplicate_keys(text: str, source: str = "<string>") -> None:
-    """Raises ``ValueError`` naming the first key that a YAML mapping repeats (YAML parsers keep
-    the last one silently). Tags such as Drake's ``!Uniform`` are accepted as plain nodes."""
+ALIAS_EXPANSION_LIMIT = 100_000
+"""How many nodes a YAML document's aliases (``*name``, ``<<: *name``) may add to what is
+written, once expanded: a few nested aliases can stand for billions of nodes (an alias bomb)."""
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _expanded_size(root, source: str) -> tuple[int, int]:
+    """(nodes of the composed document ``root`` with every alias written out, distinct nodes
+    written); memoised, so a bomb is counted without being expanded. An alias inside its own
+    anchor (a cycle) is a ``ValueError``."""
+    import yaml
+
+    sizes, active = {}, set()
+
+    def size(node) -> int:
+        if id(node) in sizes:
+            return sizes[id(node)]
+        if id(node) in active:
+            raise ValueError(f"{source}: the anchor at line {node.start_mark.line + 1} holds an "
+                             f"alias to itself (a recursive YAML document): write the values out")
+        active.add(id(node))
+        n = 1
+        if isinstance(node, yaml.SequenceNode):
+            n += sum(size(child) for child in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            n += sum(size(k) + size(v) for k, v in node.value)
+        active.discard(id(node))
+        sizes[id(node)] = n
+        return n
+    return (size(root) if root is not None else 0), len(sizes)
+
+
+def _merged_keys(loader, node, source: str) -> set:
+    """The keys a mapping ``node`` takes from its merge keys (``<<: *base``, ``<<: [*a, *b]``);
+    a key two merged mappings both give is a ``ValueError`` (which one wins is easy to get
+    wrong; an explicit key in ``node`` itself overrides a merged one, as YAML says)."""
+    import yaml
+
+    merged = {}
+    for key_node, value_node in node.value:
+        if key_node.tag != _MERGE_TAG:
+            continue
+        sources = value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
+        for src in sources:
+            if not isinstance(src, yaml.MappingNode):
+                raise ValueError(f"{source}: the merge key '<<' at line "
+                                 f"{key_node.start_mark.line + 1} must name mappings (<<: *base)")
+            keys = {loader.construct_object(k) for k, _ in src.value if k.tag != _MERGE_TAG}
+            keys |= _merged_keys(loader, src, source)
+            twice = sorted(map(str, keys & set(merged)))
+            if twice:
+                raise ValueError(f"{source}: duplicate key {twice[0]!r}: two mappings merged at "
+                                 f"line {key_node.start_mark.line + 1} both give it; give it once "
+                                 f"(or explicitly beside the '<<')")
+            merged.update(dict.fromkeys(keys))
+    return set(merged)
+
+
+def check_duplicate_keys(text: str, source: str = "<string>"):
+    """The YAML ``text`` parsed (tags such as Drake's ``!Uniform`` kept as plain nodes), or a
+    one-line ``ValueError`` naming ``source``: a key that a mapping repeats (YAML parsers keep
+    the last one silently) or that two mappings merged into one (``<<: [*a, *b]``) both give,
+    aliases that would expand to more than ``ALIAS_EXPANSION_LIMIT`` extra nodes (an alias bomb,
+    refused before anything is expanded), an alias inside its own anchor, nesting deeper than
+    the parser can follow, and text that is not YAML. Merge keys (``<<: *base``) and aliases
+    are otherwise read as YAML defines them, as Drake's loader reads them."""
     import yaml
 
     class Loader(yaml.SafeLoader):
@@ -222,11 +287,14 @@ def check_duplicate_keys(text: str, source: str = "<string>") -> None:
     def mapping(loader, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
+            if key_node.tag == _MERGE_TAG:
+                continue
             key = loader.construct_object(key_node, deep=deep)
             if key in seen:
                 line = key_node.start_mark.line + 1
                 raise ValueError(f"{source}: duplicate key {key!r} (line {line})")
             seen.add(key)
+        _merged_keys(loader, node, source)
         return loader.construct_mapping(node, deep=deep)
 
     def any_tag(loader, suffix, node):
@@ -238,16 +306,30 @@ def check_duplicate_keys(text: str, source: str = "<string>") -> None:
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
     Loader.add_multi_constructor("!", any_tag)
+    loader = Loader(text)
     try:
-        return yaml.load(text, Loader=Loader)
+        root = loader.get_single_node()
+        expanded, written = _expanded_size(root, source)
+        if expanded - written > ALIAS_EXPANSION_LIMIT:
+            raise ValueError(f"{source}: its aliases would expand to about "
+                             f"{float(expanded):.3g} nodes from {written} written (more than "
+                             f"{ALIAS_EXPANSION_LIMIT} added: an alias bomb?); refused: write "
+                             f"the values out or nest fewer aliases")
+        return loader.construct_document(root) if root is not None else None
     except yaml.YAMLError as err:
         raise ValueError(f"{source}: not valid YAML: {str(err).splitlines()[0]}") from None
+    except RecursionError:
+        raise ValueError(f"{source}: nested deeper than the YAML parser can follow "
+                         f"(about {sys.getrecursionlimit()} levels)") from None
+    finally:
+        loader.dispose()
 
 
 def check_yaml_shapes(cls, tree, source: str = "<string>", where: str = "") -> None:
-    """Raises ``ValueError`` naming the field where the YAML ``tree`` gives a scalar for a list,
-    a flat list for a matrix, or a scalar for a nested parameter set (before the typed loader,
-    whose messages for these are Python type errors)."""
+    """Raises ``ValueError`` naming the field (its dotted name) where the YAML ``tree`` gives a
+    key that is not a field (also one an alias or merge key brought in), a scalar for a list, a
+    flat list for a matrix, or a scalar for a nested parameter set (before the typed loader,
+    whose messages for these are Python type errors or do not say where the key is)."""
     if not isinstance(tree, dict) or not dataclasses.is_dataclass(cls):
         return
     hints = typing.get_type_hints(cls)
@@ -255,7 +337,9 @@ def check_yaml_shapes(cls, tree, source: str = "<string>", where: str = "") -> N
         hint = hints.get(key)
         name = f"{where}{key}"
         if hint is None:
-            continue                       # unknown keys: the typed loader names them
+            known = ", ".join(f.name for f in dataclasses.fields(cls))
+            raise ValueError(f"{source}: {name} is not a field of {cls.__name__} "
+                             f"(its fields: {known})")
         if value is None:
             if type(None) in typing.get_args(hint):
                 continue                   # an optional field: null means None

@@ -34,7 +34,11 @@ from exo_drake.studies.montecarlo import MonteCarloSpec, load_spec, read_rows
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 
-# ---------------------------------------------------------------- YAML loaders (41 cases)
+# ---------------------------------------------------------------- YAML loaders (53 cases)
+BILLION_LAUGHS = "l_a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
+    f"l_{c}: &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi")
+) + "friction_Nms: *i\n"
+"""Nine nested aliases that stand for 9**9 strings: refused before anything is expanded."""
 YAML_CASES = [
     (LowerLimbScenario, "cycles: 1\ncycles: 2\n", "duplicate key 'cycles'"),
     (LowerLimbScenario, "human: {strength: 0.5, strength: 0.7}\n", "duplicate key 'strength'"),
@@ -80,6 +84,22 @@ YAML_CASES = [
     (CalibrationScenario, "posture_rad: [0.5]\n", "posture_rad"),
     (HumanArmParams, "fs: 0\n", "fs"),
     (HumanArmParams, "tight_s: [1.0, 2.0, 3.0]\n", "tight_s"),
+    # anchors, aliases and merge keys: the expanded key is named by its dotted field
+    (LowerLimbScenario, "human: &h {strength: 0.5}\nstraps: *h\n",
+     "straps.strength is not a field of StrapParams"),
+    (LowerLimbScenario, "human: {<<: {bogus: 1}, strength: 0.5}\n",
+     "human.bogus is not a field of HumanParams"),
+    (LowerLimbScenario, "_base: &b {strength: 0.5}\nhuman: {<<: *b}\n",
+     "_base is not a field of LowerLimbScenario"),
+    (LowerLimbScenario, "human:\n  <<: [{strength: 0.5}, {strength: 0.6}]\n",
+     "duplicate key 'strength': two mappings merged at line 2"),
+    (LowerLimbScenario, "human:\n  <<: {strength: 0.5}\n  strength: 0.7\n  strength: 0.8\n",
+     "duplicate key 'strength' (line 4)"),
+    (LowerLimbScenario, "human:\n  <<: 3\n", "the merge key '<<' at line 2 must name mappings"),
+    (LowerLimbScenario, BILLION_LAUGHS, "aliases would expand to about 9.26e+08 nodes"),
+    (LowerLimbScenario, "friction_Nms: &a [1.0, *a]\n", "holds an alias to itself"),
+    (LowerLimbScenario, "friction_Nms: " + "[" * 3000 + "]" * 3000 + "\n",
+     "nested deeper than the YAML parser can follow"),
 ]
 
 
@@ -99,6 +119,13 @@ SPEC_CASES = [
     ("fault_probability: 0.5\nfault_kinds: [electrode_dropout]\n", "electrode_dropout"),
     ("parameters:\n  k_imp: !Uniform {min: 1, max: 2}\n  k_imp: !Uniform {min: 1, max: 2}\n",
      "duplicate key 'k_imp'"),
+    ("common: &c {k_imp: !Uniform {min: 1, max: 2}}\nparameters: {<<: *c}\n",
+     "common is not a field of MonteCarloSpec"),
+    ("parameters:\n  <<: [{k_imp: !Uniform {min: 1, max: 2}},\n"
+     "       {k_imp: !Deterministic {value: 1}}]\n",
+     "duplicate key 'k_imp': two mappings merged"),
+    ("parameters:\n  <<: {nope: !Uniform {min: 0, max: 1}}\n", "nope"),
+    (BILLION_LAUGHS.replace("friction_Nms: *i", "parameters: {x: *i}"), "alias bomb"),
 ]
 
 
@@ -109,6 +136,28 @@ def test_study_specs_name_the_field(tmp_path, text, needle):
     with pytest.raises(ValueError) as err:
         load_spec(path, "lower_limb")
     assert needle in str(err.value) and "\n" not in str(err.value).strip()
+
+
+def test_merge_keys_and_aliases_load_as_yaml_says_and_errors_name_the_file(tmp_path):
+    """A merged mapping's keys, overridden by a key beside the ``<<``, load as Drake reads them
+    (PyYAML and Drake agree); an unknown key a merge brings in names its field and the file; an
+    alias bomb is refused at once, in little memory."""
+    s = load_yaml(LowerLimbScenario, data="human:\n  <<: {strength: 0.5, neural_delay_s: 0.09}\n"
+                                          "  strength: 0.7\n")
+    assert (s.human.strength, s.human.neural_delay_s) == (0.7, 0.09)
+    path = tmp_path / "scenario.yaml"
+    path.write_text("_defaults: &d {strength: 0.5, strenght: 0.6}\nhuman: {<<: *d}\n")
+    with pytest.raises(ValueError, match=rf"^{path}: _defaults is not a field"):
+        load_yaml(LowerLimbScenario, filename=path)
+    path.write_text("human: {<<: {strenght: 0.6}}\n")
+    with pytest.raises(ValueError, match=rf"^{path}: human.strenght is not a field of "
+                                         r"HumanParams \(its fields: strength, "):
+        load_yaml(LowerLimbScenario, filename=path)
+    path.write_text(BILLION_LAUGHS)
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match=rf"^{path}: its aliases would expand"):
+        load_yaml(LowerLimbScenario, filename=path)
+    assert time.perf_counter() - start < 1.0
 
 
 def test_pair_fields_load_from_yaml():
