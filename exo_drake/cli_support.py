@@ -14,6 +14,15 @@ import threading
 
 EXIT_INTERRUPTED = 130
 INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_RECEIVED: list = []
+"""The names of the signals ``interrupt_signals`` has handled in this process, in order: an
+interrupt that a library turned into another exception, or swallowed, is still known."""
+
+
+def signals_received() -> int:
+    """How many interrupting signals this process has handled so far (``interrupt_signals``);
+    compare two counts to learn whether one arrived in between."""
+    return len(_RECEIVED)
 
 
 class RunStopped(Exception):
@@ -38,6 +47,7 @@ def interrupt_signals():
     from exo_drake.simulation import defer_interrupt
 
     def handler(signum, frame):
+        _RECEIVED.append(signal.Signals(signum).name)
         if not defer_interrupt():          # a running simulation stops at its next step
             raise KeyboardInterrupt(f"{signal.Signals(signum).name} outside a simulation step")
 
@@ -50,20 +60,35 @@ def interrupt_signals():
 
 
 def run_main(main, argv=None) -> int:
-    """Calls ``main(argv)`` and turns every way it can end into one line and an exit code."""
+    """Calls ``main(argv)`` and turns every way it can end into one line and an exit code. An
+    interrupt is never exit 0 nor another error: where a signal arrived while ``main`` ran and
+    it then raised something else (a library that turned the KeyboardInterrupt into its own
+    error) or returned normally (one that swallowed it), the run ends ``interrupted``, 130."""
+    before = signals_received()
     try:
         with interrupt_signals():
-            return main(argv) or 0
+            code = main(argv) or 0
     except RunStopped as err:
         print(f"{err.status}: {err}", file=sys.stderr)
         return EXIT_INTERRUPTED if err.status == "interrupted" else 2
     except KeyboardInterrupt as err:
         print(f"interrupted: {err}" if str(err) else "interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (ValueError, OSError, RuntimeError) as err:
+    except Exception as err:  # noqa: BLE001 - sorted below: an interrupt, an error, a bug
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        if signals_received() > before:
+            print(f"interrupted: {_RECEIVED[-1]} (it surfaced as {type(err).__name__}: "
+                  f"{first})", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if not isinstance(err, (ValueError, OSError, RuntimeError)):
+            raise
         print(f"error: {first}", file=sys.stderr)
         return 2
+    if signals_received() > before:
+        print(f"interrupted: {_RECEIVED[-1]} arrived and was swallowed on the way; the run's "
+              f"files may be incomplete", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return code
 
 
 def stop_unless_finished(runs: dict, written) -> None:
@@ -97,17 +122,24 @@ def figures_or_warning(draw, *args) -> bool:
     """Calls ``draw(*args)``; a failure prints one warning line instead of hiding the run's own
     status behind a plotting traceback. Returns whether the figures were written. A signal
     while they are drawn (the callers write their metrics first) ends as
-    ``RunStopped("interrupted", ...)`` saying so."""
+    ``RunStopped("interrupted", ...)`` saying so, also where the plotting library turned the
+    KeyboardInterrupt into an error of its own or swallowed it: a signal is never a warning."""
+    before = signals_received()
+    stopped = RunStopped("interrupted", "while the figures were drawn: the run finished and its "
+                         "metrics are written; the figures may be incomplete")
     try:
         draw(*args)
-        return True
     except KeyboardInterrupt:
-        raise RunStopped("interrupted", "while the figures were drawn: the run finished and its "
-                         "metrics are written; the figures may be incomplete") from None
+        raise stopped from None
     except Exception as err:  # noqa: BLE001 - figures are never worth losing the result for
+        if signals_received() > before:
+            raise stopped from None
         first = (str(err).strip().splitlines() or [""])[0]
         print(f"warning: figures not written ({type(err).__name__}: {first})", file=sys.stderr)
         return False
+    if signals_received() > before:
+        raise stopped
+    return True
 
 
 def add_wall_budget_option(parser) -> None:

@@ -252,3 +252,58 @@ def test_a_run_the_disk_cannot_hold_is_refused_before_it_simulates(tmp_path, mon
     (out / "metrics.json").write_bytes(b"x" * 5000)   # an earlier run, replaced on --overwrite
     common.claim_out(out, overwrite=True, need_bytes=5500)
     assert not (out / "metrics.json").exists()
+
+
+def _interrupt_then(then: str):
+    """A figure function (or writer) that gets SIGINT through the command's handler and then,
+    as a plotting library might, lets the KeyboardInterrupt out (``raise``), turns it into an
+    error of its own (``convert``), or swallows it (``swallow``)."""
+    import os
+    import signal
+    import time
+
+    def interrupted(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)                    # the handler raises here
+        except KeyboardInterrupt:
+            if then == "raise":
+                raise
+            if then == "convert":
+                raise ValueError("could not convert string to float: 'made up'") from None
+    return interrupted
+
+
+@pytest.mark.parametrize("then", ["raise", "convert", "swallow"])
+def test_an_interrupt_while_figures_are_drawn_is_exit_130_with_whole_metrics(tmp_path, capsys,
+                                                                             monkeypatch, then):
+    """Ctrl-C while the figures are drawn ends with 130 and one line, never exit 0 with a
+    warning about a made-up error, however the plotting code passed the interrupt on; the
+    metrics written before are whole and no temporary file is left."""
+    import exo_drake.cli.upper_limb as upper_limb
+
+    monkeypatch.setattr(upper_limb, "_figures", _interrupt_then(then))
+    out = tmp_path / "run"
+    code = run_main(main, ["upper-limb", "--duration", "0.3", "--out", str(out), "--no-html"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 130 and err[-1].startswith("interrupted: while the figures were drawn"), err
+    assert not any(line.startswith("warning: figures not written") for line in err)
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    assert not list(out.glob(".*.part"))
+
+
+def test_an_interrupt_that_surfaces_as_another_error_after_the_run_is_exit_130(tmp_path,
+                                                                              capsys, monkeypatch):
+    """A signal while the time series are written, turned into a ValueError by the code it
+    landed in, is an interrupt (130), not 'error: ...' (2); the metrics.json written before
+    it is whole."""
+    import exo_drake.cli.upper_limb as upper_limb
+
+    monkeypatch.setattr(upper_limb, "write_timeseries", _interrupt_then("convert"))
+    out = tmp_path / "run"
+    code = run_main(main, ["upper-limb", "--duration", "0.3", "--out", str(out), "--no-html"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 130 and err == ("interrupted: SIGINT (it surfaced as ValueError: could not "
+                                   "convert string to float: 'made up')"), err
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    assert not list(out.glob(".*.part")) and not list(out.glob("timeseries*"))

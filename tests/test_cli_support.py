@@ -41,3 +41,28 @@ def test_a_signal_outside_any_run_names_itself(capsys):
 
     assert run_main(main, []) == 130
     assert capsys.readouterr().err.strip() == "interrupted: SIGTERM outside a simulation step"
+
+
+def test_a_swallowed_or_converted_interrupt_is_never_exit_0_or_an_error(capsys):
+    """``run_main`` counts the signals its handler takes: a main that returns normally after
+    one (a library swallowed the KeyboardInterrupt) or raises another error is 130."""
+    import os
+    import signal
+    import time
+
+    def main(then):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            if then == "convert":
+                raise RuntimeError("wrapped by C++") from None
+        return 0
+
+    assert run_main(main, "swallow") == 130
+    assert capsys.readouterr().err.strip() == ("interrupted: SIGTERM arrived and was swallowed "
+                                               "on the way; the run's files may be incomplete")
+    assert run_main(main, "convert") == 130
+    assert capsys.readouterr().err.strip() == ("interrupted: SIGTERM (it surfaced as "
+                                               "RuntimeError: wrapped by C++)")
+    assert run_main(lambda argv: 0, []) == 0            # an earlier signal is not this run's

@@ -13,9 +13,11 @@ and null in Parquet.
 from __future__ import annotations
 
 import csv
+import io
 import json
 from pathlib import Path
 
+from exo_drake.simulation import write_whole
 from exo_drake.studies.montecarlo import read_rows
 
 RUN_FIELDS = ("run_index", "seed", "fault_kind", "status", "error", "wall_time_s")
@@ -50,20 +52,22 @@ def flat_rows(rows: list[dict]) -> tuple[list[str], list[dict]]:
 
 def export_runs(db_path: str | Path, out: str | Path) -> list[Path]:
     """Writes ``out/runs.csv`` (and ``out/runs.parquet`` with ``pyarrow``) from the study store
-    ``db_path``; returns the written paths."""
+    ``db_path``, each whole or not at all (``simulation.write_whole``); returns the written
+    paths."""
     out = Path(out)
     names, flat = flat_rows(read_rows(db_path))
     path = out / "runs.csv"
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=names, restval="")
-        writer.writeheader()
-        writer.writerows(flat)
-    written = [path]
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=names, restval="")
+    writer.writeheader()
+    writer.writerows(flat)
+    written = [write_whole(path, text.getvalue())]
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
         return written
     table = pa.Table.from_pylist([{k: d.get(k) for k in names} for d in flat])
-    pq.write_table(table, out / "runs.parquet")
-    return written + [out / "runs.parquet"]
+    buffer = pa.BufferOutputStream()
+    pq.write_table(table, buffer)
+    return written + [write_whole(out / "runs.parquet", buffer.getvalue().to_pybytes())]
