@@ -4,6 +4,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -307,3 +308,32 @@ def test_an_interrupt_that_surfaces_as_another_error_after_the_run_is_exit_130(t
                                    "convert string to float: 'made up')"), err
     assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
     assert not list(out.glob(".*.part")) and not list(out.glob("timeseries*"))
+
+
+def test_run_any_loop_writes_its_metrics_signals_and_a_scenario_that_reruns_it(tmp_path):
+    """``exo-drake run --loop`` on the user's loop file: metrics as the loop measures them, the
+    loggers' signals, and scenario.yaml, which --config reruns to the same metrics."""
+    ref = f"{Path(__file__).resolve().parent.parent / 'examples' / 'user_loop.py'}:LOOP"
+    config = tmp_path / "short.yaml"
+    config.write_text("duration_s: 0.2\ncontroller:\n  gamma: [5.0, 5.0]\n")
+    assert _run("run", "--loop", ref, "--config", config, "--out", tmp_path / "a") == 0
+    first = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert first["status"] == "ok" and first["loop_ref"] == ref
+    assert len(first["rms_error_rad"]) == 2 and first["provenance"]["command"][:2] == [
+        "exo-drake", "run"]
+    with open(tmp_path / "a" / "timeseries.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:3] == ["time_s", "q_0", "q_1"] and len(rows) == 1 + 21   # 0.2 s at 10 ms
+    from exo_drake.studies.loops import get_loop
+    s = load_yaml(get_loop(ref).scenario, filename=tmp_path / "a" / "scenario.yaml")
+    assert list(s.controller.gamma) == [5.0, 5.0] and s.duration_s == 0.2
+    assert _run("run", "--loop", ref, "--config", tmp_path / "a" / "scenario.yaml", "--out",
+                tmp_path / "b") == 0
+    again = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert again["rms_error_rad"] == first["rms_error_rad"]
+
+
+def test_run_with_a_loop_that_does_not_exist_is_one_line(tmp_path, capfd):
+    assert _run("run", "--loop", "no_such_loop", "--out", tmp_path / "o") == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no_such_loop" in err[0] and not (tmp_path / "o").exists()

@@ -31,6 +31,8 @@ COMMANDS = {
                                                        "calibration protocol on the simulated "
                                                        "human"),
     "stability": ("stability", "linearised stability of the loops, stability maps, Theorem 1"),
+    "run": ("run", "one run of any registered loop or of a user's own (--loop REF): its "
+                   "scenario, metrics and logged signals"),
     "monte-carlo": ("monte_carlo", "Monte Carlo robustness with fault injection, on local "
                                    "processes or a Dask cluster"),
     "tune-lower-limb": ("tune_lower_limb", "the even-handed gain search of the leg "
