@@ -66,6 +66,8 @@ def check_distribution(name: str, d) -> None:
         check_range(f"{name}.max", d.max)
         if d.min > d.max:
             raise ValueError(f"{name}: Uniform min={d.min} is above max={d.max}")
+        if d.max - d.min == float("inf"):   # Drake draws min + (max - min) u: inf
+            raise ValueError(f"{name}: Uniform max - min overflows: every draw would be inf")
     elif isinstance(d, UniformDiscrete):
         if not list(d.values):
             raise ValueError(f"{name}: UniformDiscrete needs at least one value")
