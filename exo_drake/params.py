@@ -87,7 +87,7 @@ def check_fits_in_memory(name: str, value: float, bytes_per_unit: float, unit: s
     if need > limit:
         raise ValueError(f"{name}={value:g} would need about {need / 2**30:.3g} GiB "
                          f"({bytes_per_unit / 2**20:.2g} MiB per {unit}); this machine allows at "
-                         f"most {limit / bytes_per_unit:.4g} ({fraction:.0%} of its "
+                         f"most {limit / bytes_per_unit:.4g} {unit} ({fraction:.0%} of its "
                          f"{machine_memory_bytes() / 2**30:.3g} GiB)")
 
 

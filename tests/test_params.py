@@ -49,6 +49,8 @@ def test_a_duration_the_machine_cannot_hold_is_refused_before_anything_is_alloca
                        (lambda: LowerLimbScenario(cycles=10**9), "cycles=1e\\+09")]:
         with pytest.raises(ValueError, match=f"^{name} would need about .* GiB"):
             make()
+    with pytest.raises(ValueError, match=r"this machine allows at most [\d.e+]+ s \(50% of"):
+        UpperLimbScenario(duration_s=1e7)        # the limit names its unit
     assert machine_memory_bytes() > 2**30
     UpperLimbScenario(duration_s=200.0)          # well inside: no error
 
