@@ -21,7 +21,7 @@ from exo_drake.cli.common import write_scenario
 from exo_drake.cli_support import stop_unless_finished
 from exo_drake.faults import Fault
 from exo_drake.simulation import find_logs
-from exo_drake.studies.loops import LOOPS, get_loop, simulate_run
+from exo_drake.studies.loops import LOOPS, get_loop, run_metrics, simulate_run
 from exo_drake.timeseries import Column, write_csv
 
 
@@ -53,10 +53,7 @@ def main(argv=None, prog=None):
     out = claim_out(args.out, args.overwrite)
     write_scenario(out, s, record, rerun=f"--loop {args.loop}")
     built, result, why = simulate_run(loop, s, Fault())
-    m = loop.metrics(built, result, s)
-    if why:
-        m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram, the "
-                                                   "compiled run stopped: " + why]
+    m = run_metrics(loop, built, result, s, why)
     write_results(out / "metrics.json", {"loop_ref": args.loop, **m}, record)
     logs = find_logs(built, result.context)
     if logs:

@@ -219,6 +219,16 @@ def simulate_run(loop: Loop, s, fault: Fault, duration_s: float | None = None):
     return _finished(built, result, why, budget)
 
 
+def run_metrics(loop: Loop, built, result, s, why: str) -> dict:
+    """``loop.metrics`` of a run ``simulate_run`` returned, with a warning saying so when the
+    modular diagram ran because the compiled run stopped (``why``)."""
+    m = loop.metrics(built, result, s)
+    if why:
+        m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram, the "
+                                                   "compiled run stopped: " + why]
+    return m
+
+
 def _finished(built, result, why: str, budget: float):
     """``simulate_run``'s answer from a simulation's ``result``: an interrupt raised, a stall
     said to be the end of the run's whole ``budget``."""

@@ -42,7 +42,7 @@ from exo_drake.cli_support import interrupt_signals, prepare_out
 from exo_drake.faults import FAULT_KINDS, SEMG_FAULTS, Fault
 from exo_drake.params import check_choice, check_duplicate_keys, check_positive, check_range
 from exo_drake.params import load_yaml
-from exo_drake.studies.loops import Loop, get_loop, reference, simulate_run, warm
+from exo_drake.studies.loops import Loop, get_loop, reference, run_metrics, simulate_run, warm
 from exo_drake.studies.study_execution import (  # noqa: F401 - public names of a study
     MAIN_GUARD,
     Ending,
@@ -214,10 +214,7 @@ def run_one(task: dict) -> dict:
         loop = get_loop(task["scenario"])
         s = _scenario(loop, task["params"], task["seed"], task.get("config_yaml"))
         built, result, why = simulate_run(loop, s, Fault(**task["fault"]))
-        m = loop.metrics(built, result, s)
-        if why:
-            m["warnings"] = [*m.get("warnings", []), "simulated with the modular diagram, "
-                             "the compiled run stopped: " + why]
+        m = run_metrics(loop, built, result, s, why)
         out["metrics"] = _plain({k: v for k, v in m.items() if k not in ("message",)})
         if result.ok:
             out["status"] = "ok"
