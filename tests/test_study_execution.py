@@ -133,9 +133,10 @@ def _study(tmp_path, *extra, runs=6, duration=0.6):
 def test_a_killed_local_worker_costs_a_new_pool_not_the_study(tmp_path):
     """SIGKILL of one of two workers after the first row: the pool is rebuilt, the study ends 0
     with every run ok (none stored as failed), saying what happened and not blaming a main
-    guard."""
+    guard. Runs of 4 s (about half a second of wall time each, compiled): the kill lands
+    while the other runs are still running (0.1 s runs could all finish before it)."""
     db = tmp_path / "study" / "results.sqlite"
-    proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=3, duration=0.1),
+    proc = subprocess.Popen(_study(tmp_path, "--workers", "2", runs=3, duration=4.0),
                             stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     _wait_for(lambda: len(_rows(db)) >= 1 and _workers(proc.pid), 180, "first row")
